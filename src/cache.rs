@@ -198,10 +198,17 @@ fn record_checksum(kind: Kind, key: &Hash, payload: &[u8]) -> Hash {
     *h.finalize().as_bytes()
 }
 
-fn decode<T>(cache: &DiskCache, kind: Kind, key: &Hash, f: impl FnOnce(&[u8]) -> Result<T, String>) -> Result<Option<T>, Corrupt> {
+fn decode<T>(
+    cache: &DiskCache,
+    kind: Kind,
+    key: &Hash,
+    f: impl FnOnce(&[u8]) -> Result<T, String>,
+) -> Result<Option<T>, Corrupt> {
     match cache.read(kind, key)? {
         None => Ok(None),
-        Some(bytes) => f(&bytes).map(Some).map_err(|reason| Corrupt { path: cache.path(kind, key), reason: format!("cannot decode: {reason}") }),
+        Some(bytes) => f(&bytes)
+            .map(Some)
+            .map_err(|reason| Corrupt { path: cache.path(kind, key), reason: format!("cannot decode: {reason}") }),
     }
 }
 

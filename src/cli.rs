@@ -27,7 +27,11 @@ pub const EXIT_INVALID: u8 = 2;
 pub const EXIT_INTERRUPTED: u8 = 130;
 
 #[derive(Parser)]
-#[command(name = "regionink", version, about = "Region-aware simplification and stylization of 3D line drawings, as a node graph")]
+#[command(
+    name = "regionink",
+    version,
+    about = "Region-aware simplification and stylization of 3D line drawings, as a node graph"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -105,7 +109,12 @@ pub fn main_with(registry: Registry) -> ExitCode {
     };
     let code = match cli.command {
         Command::Run(args) => run(registry, &args),
-        Command::Watch(args) => crate::watch::watch(registry, &args.graph.graph, &parse_overrides(&args.graph.set).unwrap_or_default(), &watch_options(&args)),
+        Command::Watch(args) => crate::watch::watch(
+            registry,
+            &args.graph.graph,
+            &parse_overrides(&args.graph.set).unwrap_or_default(),
+            &watch_options(&args),
+        ),
         Command::Check(args) => check(&registry, &args),
         Command::Nodes { stage } => nodes(&registry, stage.as_deref()),
         Command::Graph { graph, dot: _ } => match load(&registry, &graph) {
@@ -134,7 +143,8 @@ fn parse_overrides(set: &[String]) -> Result<Vec<Override>, Diagnostics> {
 
 fn load(registry: &Registry, args: &GraphArgs) -> Result<graph::Graph, u8> {
     // A malformed `--set` does not hide the graph's own problems: all are reported together.
-    let (overrides, mut problems): (Vec<_>, Vec<_>) = args.set.iter().map(|s| Override::parse(s)).partition(Result::is_ok);
+    let (overrides, mut problems): (Vec<_>, Vec<_>) =
+        args.set.iter().map(|s| Override::parse(s)).partition(Result::is_ok);
     let overrides: Vec<Override> = overrides.into_iter().filter_map(Result::ok).collect();
     let mut problems: Vec<_> = problems.drain(..).filter_map(Result::err).collect();
     match graph::load(&args.graph, registry, &overrides) {
@@ -287,7 +297,9 @@ fn nodes(registry: &Registry, only: Option<&str>) -> u8 {
     }
     if !any {
         if let Some(o) = only {
-            let hint = crate::diagnostics::nearest(o, registry.names()).map(|n| format!("; did you mean `{n}`?")).unwrap_or_default();
+            let hint = crate::diagnostics::nearest(o, registry.names())
+                .map(|n| format!("; did you mean `{n}`?"))
+                .unwrap_or_default();
             eprintln!("error: unknown stage `{o}`{hint}\n  known stages: {}", registry.names().join(", "));
             return EXIT_INVALID;
         }

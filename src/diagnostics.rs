@@ -119,11 +119,8 @@ impl fmt::Display for Diagnostic {
                 writeln!(f, "{:gutter$}--> {}:{line}:{col}", "", path.display())?;
                 writeln!(f, "{:gutter$} |", "")?;
                 writeln!(f, "{line} | {line_text}")?;
-                let pad: String = line_text
-                    .chars()
-                    .take(col.saturating_sub(1))
-                    .map(|c| if c == '\t' { '\t' } else { ' ' })
-                    .collect();
+                let pad: String =
+                    line_text.chars().take(col.saturating_sub(1)).map(|c| if c == '\t' { '\t' } else { ' ' }).collect();
                 writeln!(f, "{:gutter$} | {pad}{}", "", "^".repeat(*len))?;
                 for note in &self.notes {
                     writeln!(f, "{:gutter$} = {note}", "")?;

@@ -385,7 +385,11 @@ impl<'a> RunState<'a> {
         match record {
             Ok(r) => r,
             Err(c) => {
-                self.cache_warnings.push(format!("cache record {} is corrupt ({}); discarded", c.path.display(), c.reason));
+                self.cache_warnings.push(format!(
+                    "cache record {} is corrupt ({}); discarded",
+                    c.path.display(),
+                    c.reason
+                ));
                 if let Some(disk) = &self.engine.disk {
                     disk.discard(&c);
                 }
@@ -495,22 +499,26 @@ impl<'a> RunState<'a> {
             for _ in 0..jobs {
                 let job_rx = job_rx.clone();
                 let done_tx = done_tx.clone();
-                let spawned = std::thread::Builder::new().name("regionink-worker".into()).spawn_scoped(scope, move || {
-                    while let Ok((i, job)) = job_rx.recv() {
-                        // Whatever happens in a job, the coordinator gets an outcome.
-                        let outcome = std::panic::catch_unwind(AssertUnwindSafe(job)).unwrap_or_else(|panic| {
-                            Outcome::Ran(Ran {
-                                result: Err(format!("the engine panicked while handling this node: {}", panic_message(&*panic))),
-                                cache_warnings: Vec::new(),
-                                warnings: Vec::new(),
-                                attempted: Vec::new(),
-                            })
-                        });
-                        if done_tx.send((i, outcome)).is_err() {
-                            break;
+                let spawned =
+                    std::thread::Builder::new().name("regionink-worker".into()).spawn_scoped(scope, move || {
+                        while let Ok((i, job)) = job_rx.recv() {
+                            // Whatever happens in a job, the coordinator gets an outcome.
+                            let outcome = std::panic::catch_unwind(AssertUnwindSafe(job)).unwrap_or_else(|panic| {
+                                Outcome::Ran(Ran {
+                                    result: Err(format!(
+                                        "the engine panicked while handling this node: {}",
+                                        panic_message(&*panic)
+                                    )),
+                                    cache_warnings: Vec::new(),
+                                    warnings: Vec::new(),
+                                    attempted: Vec::new(),
+                                })
+                            });
+                            if done_tx.send((i, outcome)).is_err() {
+                                break;
+                            }
                         }
-                    }
-                });
+                    });
                 match spawned {
                     Ok(_) => workers += 1,
                     Err(e) => {
@@ -718,7 +726,9 @@ fn fits_ports(outputs: &Outputs, node: &crate::graph::Node) -> Result<(), String
     for spec in &node.output_ports {
         match outputs.get(&spec.name) {
             Some(v) if spec.accepts(v.kind()) => {}
-            Some(v) => return Err(format!("holds a {} on output `{}`, declared {}", v.kind(), spec.name, spec.kinds_text())),
+            Some(v) => {
+                return Err(format!("holds a {} on output `{}`, declared {}", v.kind(), spec.name, spec.kinds_text()));
+            }
             None => return Err(format!("lacks the output `{}`", spec.name)),
         }
     }
@@ -786,7 +796,12 @@ fn run_node(engine: &Engine, graph: &Graph, options: &RunOptions, i: usize, prek
     let seconds = started.elapsed().as_secs_f64();
     let records = ctx.records();
     let fail = |e: String| {
-        Outcome::Ran(Ran { result: Err(e), cache_warnings: Vec::new(), warnings: records.warnings.clone(), attempted: records.attempted.clone() })
+        Outcome::Ran(Ran {
+            result: Err(e),
+            cache_warnings: Vec::new(),
+            warnings: records.warnings.clone(),
+            attempted: records.attempted.clone(),
+        })
     };
     let result = match result {
         Ok(Ok(outputs)) => Ok(outputs),
@@ -853,4 +868,3 @@ fn run_node(engine: &Engine, graph: &Graph, options: &RunOptions, i: usize, prek
         attempted: records.attempted,
     })
 }
-

@@ -20,5 +20,6 @@ pub fn builtin_registry() -> regionink_core::Registry {
     regionink_io::register(&mut registry);
     regionink_lines::register(&mut registry);
     regionink_planar::register(&mut registry);
+    regionink_optimize::register(&mut registry);
     registry
 }

@@ -122,31 +122,35 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
             .map(|r| normalize(&r.path))
             .collect();
         // Wait for a change to one of the files.
-        let changed = if !stale.is_empty() { Some(stale) } else { loop {
-            if interrupted.load(Ordering::SeqCst) {
-                break None;
-            }
-            match rx.recv_timeout(Duration::from_millis(200)) {
-                Ok(Ok(events)) => {
-                    let hits: BTreeSet<PathBuf> = events
-                        .iter()
-                        .flat_map(|e| e.paths.iter())
-                        .map(|p| normalize(p))
-                        .filter(|p| deps.contains(p))
-                        .collect();
-                    if !hits.is_empty() {
-                        break Some(hits);
-                    }
+        let changed = if !stale.is_empty() {
+            Some(stale)
+        } else {
+            loop {
+                if interrupted.load(Ordering::SeqCst) {
+                    break None;
                 }
-                Ok(Err(errors)) => {
-                    for e in errors {
-                        eprintln!("warning: file watcher: {e}");
+                match rx.recv_timeout(Duration::from_millis(200)) {
+                    Ok(Ok(events)) => {
+                        let hits: BTreeSet<PathBuf> = events
+                            .iter()
+                            .flat_map(|e| e.paths.iter())
+                            .map(|p| normalize(p))
+                            .filter(|p| deps.contains(p))
+                            .collect();
+                        if !hits.is_empty() {
+                            break Some(hits);
+                        }
                     }
+                    Ok(Err(errors)) => {
+                        for e in errors {
+                            eprintln!("warning: file watcher: {e}");
+                        }
+                    }
+                    Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+                    Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break None,
                 }
-                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
-                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break None,
             }
-        } };
+        };
         let Some(changed) = changed else { break };
         // Let a burst of saves settle, then take everything that arrived.
         std::thread::sleep(Duration::from_millis(50));

@@ -19,8 +19,8 @@
 use std::fmt;
 
 use ron::value::RawValue;
-use serde::de::{self, Deserializer, MapAccess, Visitor};
 use serde::Deserialize;
+use serde::de::{self, Deserializer, MapAccess, Visitor};
 
 use crate::diagnostics::{Diagnostic, Location, SourceFile};
 
@@ -173,7 +173,13 @@ fn located_text(whole: &str, raw: &RawValue) -> (String, usize) {
 }
 
 /// Turns a RON error inside `sub` (a slice of the file) into a located diagnostic.
-pub(crate) fn ron_error_in(source: &SourceFile, sub_offset: usize, sub: &str, err: &ron::error::SpannedError, what: &str) -> Diagnostic {
+pub(crate) fn ron_error_in(
+    source: &SourceFile,
+    sub_offset: usize,
+    sub: &str,
+    err: &ron::error::SpannedError,
+    what: &str,
+) -> Diagnostic {
     let local = SourceFile { path: source.path.clone(), text: sub.to_string() };
     let within = local.offset_of_line_col(err.span.start.line, err.span.start.col);
     Diagnostic::new(format!("{what}: {}", err.code)).at(Some(source.locate(sub_offset + within, 1)))
@@ -187,8 +193,9 @@ pub fn parse(mut source: SourceFile) -> Result<(RawGraph, Vec<Diagnostic>), Vec<
     }
     let text = source.text.as_str();
     if text.trim().is_empty() {
-        return Err(vec![Diagnostic::new(format!("{} is empty", source.path.display()))
-            .help(format!("a graph file is `(version: {FORMAT_VERSION}, nodes: {{ ... }})`; see graphs/default.ron"))]);
+        return Err(vec![Diagnostic::new(format!("{} is empty", source.path.display())).help(format!(
+            "a graph file is `(version: {FORMAT_VERSION}, nodes: {{ ... }})`; see graphs/default.ron"
+        ))]);
     }
     let top: TopLevel = match ron_options().from_str(text) {
         Ok(t) => t,
@@ -234,7 +241,13 @@ pub fn parse(mut source: SourceFile) -> Result<(RawGraph, Vec<Diagnostic>), Vec<
                 let raw_off = offset_in(text, raw.get_ron());
                 problems.push(ron_error_in(&source, raw_off, raw.get_ron(), &e, &format!("node `{name}`")));
                 // Kept without a stage, so inputs naming it are not reported as missing nodes.
-                nodes.push(RawNode { name: name_loc, stage: None, inputs: Vec::new(), params: Vec::new(), decl_offset });
+                nodes.push(RawNode {
+                    name: name_loc,
+                    stage: None,
+                    inputs: Vec::new(),
+                    params: Vec::new(),
+                    decl_offset,
+                });
                 continue;
             }
         };
@@ -289,7 +302,12 @@ pub fn parse(mut source: SourceFile) -> Result<(RawGraph, Vec<Diagnostic>), Vec<
                     for (param, r) in entries.0 {
                         let (t, off) = located_text(text, r);
                         let name_offset = text[..off].rfind(param.as_str());
-                        node.params.push(RawParam { name: param, name_offset, text: t, origin: ParamOrigin::File(off) });
+                        node.params.push(RawParam {
+                            name: param,
+                            name_offset,
+                            text: t,
+                            origin: ParamOrigin::File(off),
+                        });
                     }
                 }
                 Err(e) => {

@@ -143,16 +143,19 @@ pub fn load(path: &Path, registry: &Registry, overrides: &[Override]) -> Result<
         let what = if path.is_dir() { "is a directory, expected a graph file".to_string() } else { e.to_string() };
         Diagnostics(vec![Diagnostic::new(format!("cannot read graph {}: {what}", path.display()))])
     })?;
-    let base_dir = path
-        .parent()
-        .map(|p| if p.as_os_str().is_empty() { Path::new(".") } else { p })
-        .unwrap_or(Path::new("."));
+    let base_dir =
+        path.parent().map(|p| if p.as_os_str().is_empty() { Path::new(".") } else { p }).unwrap_or(Path::new("."));
     let base_dir = std::path::absolute(base_dir).unwrap_or_else(|_| base_dir.to_path_buf());
     load_text(source, &base_dir, registry, overrides)
 }
 
 /// Parses and validates graph text whose relative paths resolve against `base_dir`.
-pub fn load_text(source: SourceFile, base_dir: &Path, registry: &Registry, overrides: &[Override]) -> Result<Graph, Diagnostics> {
+pub fn load_text(
+    source: SourceFile,
+    base_dir: &Path,
+    registry: &Registry,
+    overrides: &[Override],
+) -> Result<Graph, Diagnostics> {
     let path = source.path.clone();
     let (raw, mut problems) = file::parse(source).map_err(Diagnostics)?;
     match validate(raw, base_dir, registry, overrides) {
@@ -182,7 +185,12 @@ struct Checked {
 }
 
 /// Checks a parsed graph; returns its nodes in topological order.
-pub fn validate(raw: RawGraph, _base_dir: &Path, registry: &Registry, overrides: &[Override]) -> Result<Vec<Node>, Diagnostics> {
+pub fn validate(
+    raw: RawGraph,
+    _base_dir: &Path,
+    registry: &Registry,
+    overrides: &[Override],
+) -> Result<Vec<Node>, Diagnostics> {
     let mut problems = Vec::new();
     let mut first_seen: HashMap<&str, usize> = HashMap::new();
     for (i, node) in raw.nodes.iter().enumerate() {
@@ -233,7 +241,11 @@ pub fn validate(raw: RawGraph, _base_dir: &Path, registry: &Registry, overrides:
         .iter()
         .zip(&checked)
         .map(|(node, c)| match c {
-            Some(c) => Some(PortView { stage: c.stage.clone(), input_ports: c.input_ports.clone(), output_ports: c.output_ports.clone() }),
+            Some(c) => Some(PortView {
+                stage: c.stage.clone(),
+                input_ports: c.input_ports.clone(),
+                output_ports: c.output_ports.clone(),
+            }),
             None => {
                 let stage = registry.get(&node.stage.as_ref()?.value)?.clone();
                 let defaults = stage.parse_params("()").ok()?;
@@ -254,7 +266,11 @@ pub fn validate(raw: RawGraph, _base_dir: &Path, registry: &Registry, overrides:
                 problems.push(
                     Diagnostic::new(format!("stage `{}` has no input port `{}`", c.stage.name(), inp.port.value))
                         .at(port_loc)
-                        .note(if ports.is_empty() { "it has no inputs".into() } else { format!("its inputs: {}", ports.join(", ")) }),
+                        .note(if ports.is_empty() {
+                            "it has no inputs".into()
+                        } else {
+                            format!("its inputs: {}", ports.join(", "))
+                        }),
                 );
                 continue;
             };
@@ -268,7 +284,11 @@ pub fn validate(raw: RawGraph, _base_dir: &Path, registry: &Registry, overrides:
                 None => (inp.source.value.as_str(), None),
             };
             let Some(&j) = index.get(src_name) else {
-                let mut d = Diagnostic::new(format!("input `{}` names a node `{src_name}` that does not exist", inp.port.value)).at(src_loc);
+                let mut d = Diagnostic::new(format!(
+                    "input `{}` names a node `{src_name}` that does not exist",
+                    inp.port.value
+                ))
+                .at(src_loc);
                 if let Some(near) = nearest(src_name, raw.nodes.iter().map(|n| n.name.value.as_str())) {
                     d = d.help(format!("did you mean `{near}`?"));
                 }
@@ -276,7 +296,8 @@ pub fn validate(raw: RawGraph, _base_dir: &Path, registry: &Registry, overrides:
                 continue;
             };
             let Some(src) = &views[j] else { continue };
-            let out_names: Vec<_> = src.output_ports.iter().map(|p| format!("{} ({})", p.name, p.kinds_text())).collect();
+            let out_names: Vec<_> =
+                src.output_ports.iter().map(|p| format!("{} ({})", p.name, p.kinds_text())).collect();
             let src_spec = match src_port {
                 Some(p) => src.output_ports.iter().find(|o| o.name == p),
                 None if src.output_ports.len() == 1 => src.output_ports.first(),
@@ -285,7 +306,9 @@ pub fn validate(raw: RawGraph, _base_dir: &Path, registry: &Registry, overrides:
             let Some(src_spec) = src_spec else {
                 let msg = match src_port {
                     Some(p) => format!("node `{src_name}` ({}) has no output port `{p}`", src.stage.name()),
-                    None if src.output_ports.is_empty() => format!("node `{src_name}` ({}) is a sink and has no outputs", src.stage.name()),
+                    None if src.output_ports.is_empty() => {
+                        format!("node `{src_name}` ({}) is a sink and has no outputs", src.stage.name())
+                    }
                     None => format!("node `{src_name}` has several outputs: name one as \"{src_name}.PORT\""),
                 };
                 problems.push(Diagnostic::new(msg).at(src_loc).note(format!("its outputs: {}", out_names.join(", "))));
@@ -384,7 +407,11 @@ pub fn validate(raw: RawGraph, _base_dir: &Path, registry: &Registry, overrides:
             let c = checked[old].take().expect("every node passed its checks");
             let mut ins: Vec<_> = inputs[old]
                 .iter()
-                .map(|inp| super::NodeInput { port: inp.port.clone(), source: new_index[inp.source], source_port: inp.source_port.clone() })
+                .map(|inp| super::NodeInput {
+                    port: inp.port.clone(),
+                    source: new_index[inp.source],
+                    source_port: inp.source_port.clone(),
+                })
                 .collect();
             ins.sort_by(|a, b| a.port.cmp(&b.port));
             Node {
@@ -423,7 +450,11 @@ pub fn params_listing(stage: &dyn DynStage) -> String {
             format!("{name} = {default}{req}  {text}")
         })
         .collect();
-    if lines.is_empty() { "it has no parameters".into() } else { format!("parameters of `{}`:\n      {}", stage.name(), lines.join("\n      ")) }
+    if lines.is_empty() {
+        "it has no parameters".into()
+    } else {
+        format!("parameters of `{}`:\n      {}", stage.name(), lines.join("\n      "))
+    }
 }
 
 fn compose(params: &[(&str, &str)]) -> String {
@@ -441,7 +472,13 @@ fn param_location(raw: &RawGraph, p: &RawParam) -> Location {
     }
 }
 
-fn check_node(raw: &RawGraph, node: &RawNode, registry: &Registry, overrides: &[Override], problems: &mut Vec<Diagnostic>) -> Option<Checked> {
+fn check_node(
+    raw: &RawGraph,
+    node: &RawNode,
+    registry: &Registry,
+    overrides: &[Override],
+    problems: &mut Vec<Diagnostic>,
+) -> Option<Checked> {
     let name = &node.name.value;
     let stage_name = node.stage.as_ref()?;
     let Some(stage) = registry.get(&stage_name.value) else {
@@ -462,14 +499,22 @@ fn check_node(raw: &RawGraph, node: &RawNode, registry: &Registry, overrides: &[
     let mut params: Vec<RawParam> = Vec::new();
     for p in &node.params {
         if params.iter().any(|q| q.name == p.name) {
-            problems.push(Diagnostic::new(format!("node `{name}`: parameter `{}` is set twice", p.name)).at(Some(param_location(raw, p))));
+            problems.push(
+                Diagnostic::new(format!("node `{name}`: parameter `{}` is set twice", p.name))
+                    .at(Some(param_location(raw, p))),
+            );
             continue;
         }
         params.push(p.clone());
     }
     for o in overrides.iter().filter(|o| &o.node == name) {
         let text = o.value.clone();
-        let over = RawParam { name: o.param.clone(), name_offset: None, text, origin: ParamOrigin::CommandLine(o.arg.clone()) };
+        let over = RawParam {
+            name: o.param.clone(),
+            name_offset: None,
+            text,
+            origin: ParamOrigin::CommandLine(o.arg.clone()),
+        };
         match params.iter_mut().find(|q| q.name == o.param) {
             Some(q) => *q = over,
             None => params.push(over),
@@ -485,7 +530,9 @@ fn check_node(raw: &RawGraph, node: &RawNode, registry: &Registry, overrides: &[
             _ => param_location(raw, p),
         };
         if !known.contains(&p.name.as_str()) {
-            let mut d = Diagnostic::new(format!("node `{name}`: stage `{}` has no parameter `{}`", stage.name(), p.name)).at(Some(loc));
+            let mut d =
+                Diagnostic::new(format!("node `{name}`: stage `{}` has no parameter `{}`", stage.name(), p.name))
+                    .at(Some(loc));
             if let Some(near) = nearest(&p.name, known.iter().copied()) {
                 d = d.help(format!("did you mean `{near}`?"));
             }
@@ -506,9 +553,14 @@ fn check_node(raw: &RawGraph, node: &RawNode, registry: &Registry, overrides: &[
         if let Err(e) = result {
             let prefix = 1 + p.name.len() + 2;
             let local = SourceFile { path: PathBuf::new(), text: alone.clone() };
-            let at = local.offset_of_line_col(e.span.start.line, e.span.start.col).saturating_sub(prefix).min(p.text.len().saturating_sub(1));
+            let at = local
+                .offset_of_line_col(e.span.start.line, e.span.start.col)
+                .saturating_sub(prefix)
+                .min(p.text.len().saturating_sub(1));
             let location = match &p.origin {
-                ParamOrigin::File(off) => raw.locate(off + at, (p.text.len() - at).min(p.text.lines().next().unwrap_or("").len().max(1))),
+                ParamOrigin::File(off) => {
+                    raw.locate(off + at, (p.text.len() - at).min(p.text.lines().next().unwrap_or("").len().max(1)))
+                }
                 ParamOrigin::CommandLine(arg) => Location::CommandLine(arg.clone()),
             };
             let default = defaults.iter().find(|(k, _)| k == &p.name).map(|(_, v)| v.as_str()).unwrap_or("?");
@@ -557,7 +609,9 @@ fn check_node(raw: &RawGraph, node: &RawNode, registry: &Registry, overrides: &[
             .find(|p| p.name == issue.param)
             .map(|p| param_location(raw, p))
             .unwrap_or_else(|| raw.locate(node.name.offset, node.name.len));
-        problems.push(Diagnostic::new(format!("node `{name}`: parameter `{}` {}", issue.param, issue.message)).at(Some(loc)));
+        problems.push(
+            Diagnostic::new(format!("node `{name}`: parameter `{}` {}", issue.param, issue.message)).at(Some(loc)),
+        );
     }
     if problems.len() > before {
         return None;

@@ -4,7 +4,8 @@
 //! - [`Stage`]: the one trait a pipeline stage implements (ports, parameters, `run`), and
 //!   [`Registry`], where stage crates register their stages.
 //! - [`Value`] and [`ValueKind`]: the closed set of values that travel along graph edges
-//!   (scenes, cameras, buffers, images, lines, planar maps, structured data).
+//!   (scenes, cameras, buffers, images, lines, planar maps, priorities, simplified drawings,
+//!   structured data).
 //! - [`Context`]: what a running stage may touch of the world — files it reads and writes
 //!   (recorded, so the engine can key caches on their content and watch them), progress,
 //!   cancellation and warnings.
@@ -23,6 +24,7 @@ pub mod lines;
 pub mod planar;
 pub mod registry;
 pub mod scene;
+pub mod simplify;
 pub mod stage;
 pub mod value;
 
@@ -37,13 +39,14 @@ pub use lines::{LineKind, LineVertex, Lines, MeshEdge, Polyline};
 pub use planar::PlanarMap;
 pub use registry::Registry;
 pub use scene::{MeshObject, Scene, SceneCamera};
+pub use simplify::{Priorities, PriorityIndex, RoundRecord, Simplified, SimplifiedRegion};
 pub use stage::{DynStage, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Stage};
 pub use value::{Value, ValueKind};
 
 /// The version of the value types' serialised layout. It is part of every cache key, so a
 /// build whose `Value` layout changed never decodes an older build's cache records: bump it
 /// whenever a value type in this crate changes shape.
-pub const VALUE_SCHEMA: u32 = 3;
+pub const VALUE_SCHEMA: u32 = 4;
 
 /// A 32-byte content hash (blake3), used for cache keys and file contents.
 pub type Hash = [u8; 32];

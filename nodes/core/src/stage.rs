@@ -188,10 +188,7 @@ pub trait DynStage: Send + Sync {
 }
 
 fn typed<P: 'static>(params: &ParsedParams) -> &P {
-    params
-        .value
-        .downcast_ref::<P>()
-        .expect("the engine passes a stage only the parameters that stage parsed")
+    params.value.downcast_ref::<P>().expect("the engine passes a stage only the parameters that stage parsed")
 }
 
 impl<S: Stage> DynStage for S {

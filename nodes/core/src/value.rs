@@ -9,7 +9,7 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, json};
 
-use crate::{Buffers, Camera, Image, ImageData, LineKind, Lines, PlanarMap, Scene};
+use crate::{Buffers, Camera, Image, ImageData, LineKind, Lines, PlanarMap, Priorities, Scene, Simplified};
 
 /// The type of a port or value.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -26,14 +26,27 @@ pub enum ValueKind {
     Lines,
     /// Regions, curves and variables of a drawing ([`PlanarMap`]).
     PlanarMap,
+    /// Optimised priorities and the objective's history ([`Priorities`]).
+    Priorities,
+    /// A thresholded drawing: kept curves and merged regions ([`Simplified`]).
+    Simplified,
     /// Free-form structured data (JSON), e.g. from a plugin.
     Data,
 }
 
 impl ValueKind {
     /// Every kind, for listings.
-    pub const ALL: [ValueKind; 7] =
-        [Self::Scene, Self::Camera, Self::Buffers, Self::Image, Self::Lines, Self::PlanarMap, Self::Data];
+    pub const ALL: [ValueKind; 9] = [
+        Self::Scene,
+        Self::Camera,
+        Self::Buffers,
+        Self::Image,
+        Self::Lines,
+        Self::PlanarMap,
+        Self::Priorities,
+        Self::Simplified,
+        Self::Data,
+    ];
 
     /// The kind's name as written in graph files and listings.
     pub fn name(self) -> &'static str {
@@ -44,6 +57,8 @@ impl ValueKind {
             Self::Image => "Image",
             Self::Lines => "Lines",
             Self::PlanarMap => "PlanarMap",
+            Self::Priorities => "Priorities",
+            Self::Simplified => "Simplified",
             Self::Data => "Data",
         }
     }
@@ -75,6 +90,10 @@ pub enum Value {
     Lines(Arc<Lines>),
     /// See [`ValueKind::PlanarMap`].
     PlanarMap(Arc<PlanarMap>),
+    /// See [`ValueKind::Priorities`].
+    Priorities(Arc<Priorities>),
+    /// See [`ValueKind::Simplified`].
+    Simplified(Arc<Simplified>),
     /// See [`ValueKind::Data`]. Serialised as JSON text, so non-self-describing formats
     /// (the disk cache's postcard) can carry it.
     Data(#[serde(with = "json_text")] Arc<serde_json::Value>),
@@ -105,6 +124,8 @@ impl Value {
             Self::Image(_) => ValueKind::Image,
             Self::Lines(_) => ValueKind::Lines,
             Self::PlanarMap(_) => ValueKind::PlanarMap,
+            Self::Priorities(_) => ValueKind::Priorities,
+            Self::Simplified(_) => ValueKind::Simplified,
             Self::Data(_) => ValueKind::Data,
         }
     }
@@ -172,6 +193,29 @@ impl Value {
                 }
                 m
             }
+            Self::Priorities(p) => {
+                let last = p.history.last().copied().unwrap_or_default();
+                json!({
+                    "z": p.z.len(),
+                    "rounds": last.round,
+                    "zeros": last.zeros,
+                    "ones": last.ones,
+                    "below_tau": last.below_tau,
+                    "total": round4(last.total),
+                    "region": round4(last.region),
+                    "perceptual": round4(last.perceptual),
+                    "density": round4(last.density),
+                })
+            }
+            Self::Simplified(s) => json!({
+                "regions": s.map.regions.len(),
+                "curves": s.map.curves.len(),
+                "kept_original_curves": s.kept_curves.len(),
+                "original_regions": s.original_regions,
+                "original_curves": s.original_curves,
+                "background_regions": s.map.background_count(),
+                "tau": s.tau,
+            }),
             Self::Data(d) => match d.as_ref() {
                 serde_json::Value::Object(m) => json!({ "keys": m.len() }),
                 serde_json::Value::Array(a) => json!({ "items": a.len() }),
@@ -207,6 +251,14 @@ impl Value {
     /// The planar map inside, if this is one.
     pub fn as_planar_map(&self) -> Option<&Arc<PlanarMap>> {
         if let Self::PlanarMap(p) = self { Some(p) } else { None }
+    }
+    /// The priorities inside, if this is one.
+    pub fn as_priorities(&self) -> Option<&Arc<Priorities>> {
+        if let Self::Priorities(p) = self { Some(p) } else { None }
+    }
+    /// The simplified drawing inside, if this is one.
+    pub fn as_simplified(&self) -> Option<&Arc<Simplified>> {
+        if let Self::Simplified(s) = self { Some(s) } else { None }
     }
     /// The data inside, if this is one.
     pub fn as_data(&self) -> Option<&Arc<serde_json::Value>> {

@@ -28,12 +28,14 @@ pub fn draw_lines(lines: &Lines, scale: f32) -> Result<Image, String> {
     if width > MAX_SIDE || height > MAX_SIDE {
         return Err(format!("a {width} x {height} drawing is larger than {MAX_SIDE} pixels a side"));
     }
-    let mut pixmap = Pixmap::new(width, height).ok_or_else(|| format!("cannot allocate a {width} x {height} picture"))?;
+    let mut pixmap =
+        Pixmap::new(width, height).ok_or_else(|| format!("cannot allocate a {width} x {height} picture"))?;
     pixmap.fill(tiny_skia::Color::WHITE);
     let mut paint = Paint::default();
     paint.set_color_rgba8(0, 0, 0, 255);
     paint.anti_alias = true;
-    let stroke = Stroke { width: LINE_WIDTH * scale, line_cap: LineCap::Round, line_join: LineJoin::Round, ..Stroke::default() };
+    let stroke =
+        Stroke { width: LINE_WIDTH * scale, line_cap: LineCap::Round, line_join: LineJoin::Round, ..Stroke::default() };
     let transform = Transform::from_scale(scale, scale);
     for polyline in &lines.polylines {
         let mut pb = PathBuilder::new();
@@ -113,8 +115,18 @@ mod tests {
             width: 40,
             height: 20,
             polylines: vec![
-                Polyline { kind: LineKind::Contour, object: 0, closed: false, vertices: vec![v(5.0, 10.5), v(35.0, 10.5)] },
-                Polyline { kind: LineKind::Crease, object: 1, closed: true, vertices: vec![v(2.0, 2.0), v(8.0, 2.0), v(8.0, 6.0)] },
+                Polyline {
+                    kind: LineKind::Contour,
+                    object: 0,
+                    closed: false,
+                    vertices: vec![v(5.0, 10.5), v(35.0, 10.5)],
+                },
+                Polyline {
+                    kind: LineKind::Crease,
+                    object: 1,
+                    closed: true,
+                    vertices: vec![v(2.0, 2.0), v(8.0, 2.0), v(8.0, 6.0)],
+                },
             ],
         }
     }

@@ -35,7 +35,11 @@ impl Stage for WriteSvg {
         vec![ParamDoc::req("path", "output SVG file, relative to the graph folder")]
     }
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
-        if p.path.trim().is_empty() { vec![ParamIssue::new("path", "must name the SVG file to write")] } else { Vec::new() }
+        if p.path.trim().is_empty() {
+            vec![ParamIssue::new("path", "must name the SVG file to write")]
+        } else {
+            Vec::new()
+        }
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::new("lines", ValueKind::Lines, "the lines to write")]

@@ -1,0 +1,99 @@
+//! `Priorities` (what `optimize` found, SPEC 5) and `Simplified` (what `threshold` kept, SPEC 6).
+
+use serde::{Deserialize, Serialize};
+
+use crate::PlanarMap;
+
+/// What the entries of [`Priorities::z`] stand for.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PriorityIndex {
+    /// One z per variable of the map (curves between the same two regions share one; SPEC 3).
+    #[default]
+    Variables,
+    /// One z per curve (the "no region grouping" ablation, paper figure 9a).
+    Curves,
+}
+
+/// The objective's terms at one moment of the optimisation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RoundRecord {
+    /// Rounds completed before this record (0: the initial z).
+    pub round: u32,
+    /// S = w1 R + w2 P + w3 D.
+    pub total: f64,
+    /// R, unweighted.
+    pub region: f64,
+    /// P, unweighted.
+    pub perceptual: f64,
+    /// D, unweighted.
+    pub density: f64,
+    /// Entries of z at 0.
+    pub zeros: u32,
+    /// Entries of z at 1.
+    pub ones: u32,
+    /// Entries below the threshold tau = 0.1 (what `threshold` would delete now).
+    pub below_tau: u32,
+}
+
+/// The final priorities of an optimisation and the history of its terms.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Priorities {
+    /// What `z` is indexed by.
+    pub index: PriorityIndex,
+    /// Final priority per variable (or per curve), in [0, 1].
+    pub z: Vec<f32>,
+    /// The terms entering each round (round 0: the initial z) and after the last one.
+    pub history: Vec<RoundRecord>,
+    /// The scale alpha the objective used (px).
+    pub alpha: f64,
+    /// The weights w1, w2, w3 the objective used (0 for a term an ablation switched off).
+    pub weights: [f64; 3],
+}
+
+/// A region of the simplified drawing: the union of original regions merged by `threshold`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SimplifiedRegion {
+    /// Area in pixels^2 at image resolution.
+    pub area: f64,
+    /// The original regions it is made of, ascending.
+    pub parts: Vec<u32>,
+    /// The original region with the largest area (it gives the colour).
+    pub largest_part: u32,
+    /// Mostly background pixels.
+    pub background: bool,
+    /// Smallest normalised depth of its object pixels (`f32::INFINITY` when it has none).
+    pub depth_min: f32,
+    /// Largest normalised depth of its object pixels (`f32::INFINITY` when it has none).
+    pub depth_max: f32,
+    /// 25th and 75th percentiles of that depth (as in [`crate::planar::Region`]).
+    pub depth_p25: f32,
+    /// See `depth_p25`.
+    pub depth_p75: f32,
+    /// Mean world-space normal of its object pixels, unit length (zero when it has none).
+    pub mean_normal: [f32; 3],
+    /// The colour transferred from its largest original region (sRGB).
+    pub colour: [u8; 3],
+}
+
+/// A simplified drawing (SPEC 6): the planar map rebuilt from the kept curves alone, and how its
+/// regions relate to the original ones.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Simplified {
+    /// The map rebuilt from the kept curves (kept curves meeting at a degree-2 vertex are one
+    /// curve again). Its `z` is empty.
+    pub map: PlanarMap,
+    /// Per original region, the index of its region in `map` (and in `regions`).
+    pub region_of: Vec<u32>,
+    /// Per region of `map`: what it is made of and its attributes.
+    pub regions: Vec<SimplifiedRegion>,
+    /// Indices of the original map's curves that were kept, ascending.
+    pub kept_curves: Vec<u32>,
+    /// The threshold tau that deleted the rest.
+    pub tau: f32,
+    /// Curves of the original map.
+    pub original_curves: usize,
+    /// Regions of the original map.
+    pub original_regions: usize,
+    /// Seed of the original regions' colours (the same colours `planar_image` draws with it).
+    pub colour_seed: u64,
+}

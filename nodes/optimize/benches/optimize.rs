@@ -1,0 +1,170 @@
+//! The optimisation on a car-scale drawing and on the procedural scene: setup, milliseconds per
+//! step for R, P and D (value and gradient), the whole 80 x 5 run, thresholding, peak memory.
+//!
+//!   cargo bench -p regionink-optimize --bench optimize
+//!
+//! The car-scale drawing is the planar bench's synthetic one (1920 x 1080, 2x buffers: wavy
+//! chords that cross, short dangling strokes; ~1,000 curves and ~300 regions after prefilter),
+//! so the figures need nothing from ../shared.
+
+use std::path::Path;
+use std::time::Instant;
+
+use glam::{DVec2, Vec3};
+use regionink_core::{Buffers, Context, LineKind, LineVertex, Lines, MeshEdge, PlanarMap, Polyline};
+use regionink_optimize::objective::{Objective, Term};
+use regionink_optimize::optimizer::{OptimizeParams, run};
+use regionink_optimize::threshold::threshold;
+use regionink_planar::{PrefilterParams, planar_map, prefilter};
+
+fn polyline(points: Vec<DVec2>) -> Polyline {
+    let vertices = points
+        .into_iter()
+        .map(|pos| LineVertex { pos, point: Vec3::ZERO, depth: 0.5, edge: MeshEdge { a: 0, b: 1 }, object: 0 })
+        .collect();
+    Polyline { kind: LineKind::Contour, object: 0, closed: false, vertices }
+}
+
+fn car_scale() -> (Lines, Buffers) {
+    let (w, h) = (1920.0, 1080.0);
+    let mut polylines = Vec::new();
+    let mut state = 12345u64;
+    let mut rnd = || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for i in 0..14 {
+        let y = (i as f64 + 0.5) * h / 14.0;
+        let phase = rnd() * 6.0;
+        polylines.push(polyline(
+            (0..=384).map(|k| DVec2::new(k as f64 * 5.0, y + 12.0 * (k as f64 * 0.03 + phase).sin())).collect(),
+        ));
+    }
+    for i in 0..19 {
+        let x = (i as f64 + 0.5) * w / 19.0;
+        let phase = rnd() * 6.0;
+        polylines.push(polyline(
+            (0..=216).map(|k| DVec2::new(x + 15.0 * (k as f64 * 0.04 + phase).sin(), k as f64 * 5.0)).collect(),
+        ));
+    }
+    for _ in 0..450 {
+        let p = DVec2::new(rnd() * w, rnd() * h);
+        let d = DVec2::new(rnd() - 0.5, rnd() - 0.5) * 30.0;
+        polylines.push(polyline(vec![p, p + d * 0.5, p + d]));
+    }
+    let lines = Lines { width: 1920, height: 1080, polylines };
+    let (bw, bh) = (3840u32, 2160u32);
+    let n = (bw * bh) as usize;
+    let mut depth = vec![f32::INFINITY; n];
+    let mut object = vec![0u32; n];
+    for y in 0..bh {
+        for x in 0..bw {
+            let (dx, dy) = (x as f32 / bw as f32 - 0.5, y as f32 / bh as f32 - 0.5);
+            if dx * dx + dy * dy < 0.12 {
+                depth[(y * bw + x) as usize] = dx + 0.5;
+                object[(y * bw + x) as usize] = 1;
+            }
+        }
+    }
+    let buffers = Buffers {
+        width: bw,
+        height: bh,
+        scale: 2.0,
+        depth,
+        depth_range: [1.0, 2.0],
+        normal: vec![[0.0, 0.0, 1.0]; n],
+        object,
+    };
+    (lines, buffers)
+}
+
+fn procedural() -> (Lines, Buffers) {
+    use regionink_scene::camera::{CameraParams, orbit};
+    let ctx = Context::detached("bench", Path::new("."));
+    let scene = regionink_scene::procedural::build(&Default::default());
+    let camera = orbit(&scene, &CameraParams::default()).expect("camera");
+    let buffers = regionink_scene::render(&ctx, &scene, &camera, 2.0).expect("render");
+    let lines = regionink_lines::extract(&ctx, &scene, &camera, &buffers, &Default::default()).expect("lines");
+    (lines, buffers)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn per_step(objective: &Objective, term: Term, z: &[f32]) -> f64 {
+    let mut grad = vec![0.0; z.len()];
+    median(
+        (0..9)
+            .map(|_| {
+                let t = Instant::now();
+                grad.iter_mut().for_each(|g| *g = 0.0);
+                objective.term(term, z, Some(&mut grad));
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect(),
+    )
+}
+
+fn peak_rss() -> String {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines().find(|l| l.starts_with("VmHWM")).map(|l| l.split_whitespace().nth(1).unwrap_or("?").to_owned())
+        })
+        .map_or("unknown".into(), |kb| format!("{} MB", kb.parse::<f64>().map_or(0.0, |k| k / 1024.0).round()))
+}
+
+fn bench(label: &str, lines: &Lines, buffers: &Buffers) {
+    let t = Instant::now();
+    let map = planar_map(lines, buffers, &Default::default()).expect("planar map");
+    let pre: PlanarMap = prefilter(&map, buffers, &PrefilterParams::default(), &|| Ok(())).expect("prefilter");
+    let t_map = t.elapsed().as_secs_f64();
+    let p = OptimizeParams::default();
+    let t = Instant::now();
+    let objective = Objective::new(&pre, p.settings());
+    let t_setup = t.elapsed().as_secs_f64();
+    let z = pre.z.clone();
+    let (r, pp, d) = (
+        per_step(&objective, Term::Region, &z),
+        per_step(&objective, Term::Perceptual, &z),
+        per_step(&objective, Term::Density, &z),
+    );
+    let t = Instant::now();
+    let priorities = run(&pre, &objective, &p, &mut |_| Ok(())).expect("optimize");
+    let t_run = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let s = threshold(&pre, &priorities, buffers, 0.1, 0).expect("threshold");
+    let t_threshold = t.elapsed().as_secs_f64();
+    let steps = p.rounds * p.steps;
+    let pairs = pre.variables.iter().filter(|v| !v.is_interior()).count();
+    println!("  {pairs} region-pair variables, {} interior-curve variables", pre.variables.len() - pairs);
+    println!(
+        "{label}: {} curves / {} regions / {} variables -> {} curves / {} regions; window {} x {}, {} coverage entries\n  \
+         planar_map + prefilter {:.2} s; setup {:.0} ms; per step (value + gradient, initial z): R {r:.2} ms, P {pp:.2} ms, \
+         D {d:.2} ms; {steps} steps {:.2} s ({:.1} ms/step); threshold {:.0} ms; {} threads",
+        pre.curves.len(),
+        pre.regions.len(),
+        pre.variables.len(),
+        s.map.curves.len(),
+        s.map.regions.len(),
+        objective.coverage.window.width,
+        objective.coverage.window.height,
+        objective.coverage.entries(),
+        t_map,
+        t_setup * 1e3,
+        t_run,
+        t_run * 1e3 / f64::from(steps),
+        t_threshold * 1e3,
+        rayon::current_num_threads(),
+    );
+}
+
+fn main() {
+    let (lines, buffers) = car_scale();
+    bench("car-scale synthetic drawing", &lines, &buffers);
+    let (lines, buffers) = procedural();
+    bench("procedural scene", &lines, &buffers);
+    println!("peak RSS (VmHWM): {}", peak_rss());
+}

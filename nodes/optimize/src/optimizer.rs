@@ -1,0 +1,326 @@
+//! The optimisation loop (SPEC 5, paper 3.4): Adam or plain gradient descent on z, clamped to
+//! [0, 1] after every step, `rounds` rounds of `steps` steps, and intermittent thresholding after
+//! every round.
+
+use glam::DVec2;
+use regionink_core::{PlanarMap, Priorities, PriorityIndex, RoundRecord, StageError};
+use serde::{Deserialize, Serialize};
+
+use crate::objective::{Ablation, Objective, ObjectiveSettings, Terms};
+use crate::region::RegionGradient;
+
+/// The update rule.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Optimiser {
+    /// Adam (beta1 0.9, beta2 0.999, epsilon 1e-8).
+    #[default]
+    Adam,
+    /// z -= learning_rate * gradient.
+    GradientDescent,
+}
+
+/// Parameters of `optimize`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OptimizeParams {
+    /// Scale alpha (px), as the prefilter's.
+    pub alpha: f64,
+    /// Stroke-width threshold of the density term (px).
+    pub v: f64,
+    /// Weight of the region cost R.
+    pub w1: f64,
+    /// Weight of the perceptual cost P.
+    pub w2: f64,
+    /// Weight of the density cost D.
+    pub w3: f64,
+    /// Depth of the background regions in R (normalised depth; objects span 0 ..= 1).
+    pub b: f64,
+    /// Rounds, each ended by intermittent thresholding.
+    pub rounds: u32,
+    /// Steps per round.
+    pub steps: u32,
+    /// Update rule.
+    pub optimiser: Optimiser,
+    /// Step size.
+    pub learning_rate: f64,
+    /// Seed of the initial z when the map carries none (a map not prefiltered).
+    pub seed: u64,
+    /// The paper's figure 9 ablations.
+    pub ablation: Ablation,
+    /// How R's gradient is taken.
+    pub region_gradient: RegionGradient,
+    /// Width of the strokes the perceptual and density terms see (px).
+    pub stroke_width: f64,
+    /// Extension: anneal the intermittent thresholds towards 0.5 over the last rounds, so that
+    /// lines sharing a dense cluster end decided (0 or 1) instead of all parked part-way.
+    pub decide: bool,
+    /// Fraction of the rounds after which the annealing starts.
+    pub decide_from: f64,
+}
+
+/// The default weight of the perceptual term for the normalised Laplacian pyramid distance.
+pub const DEFAULT_W2: f64 = 0.1;
+
+impl Default for OptimizeParams {
+    fn default() -> Self {
+        Self {
+            alpha: 35.0,
+            v: 1.0,
+            w1: 1e3,
+            w2: DEFAULT_W2,
+            w3: 10.0,
+            b: 1.0,
+            rounds: 80,
+            steps: 5,
+            optimiser: Optimiser::Adam,
+            learning_rate: 0.1,
+            seed: 0,
+            ablation: Ablation::All,
+            region_gradient: RegionGradient::Path,
+            stroke_width: 1.0,
+            decide: true,
+            decide_from: 0.5,
+        }
+    }
+}
+
+impl OptimizeParams {
+    /// The objective's settings.
+    pub fn settings(&self) -> ObjectiveSettings {
+        ObjectiveSettings {
+            alpha: self.alpha,
+            v: self.v,
+            weights: [self.w1, self.w2, self.w3],
+            b: self.b,
+            ablation: self.ablation,
+            region_gradient: self.region_gradient,
+            stroke_width: self.stroke_width,
+        }
+    }
+}
+
+/// Below this z the intermittent thresholding (and `threshold`) deletes.
+pub const LOW: f32 = 0.1;
+/// Above this z the intermittent thresholding sets 1.
+pub const HIGH: f32 = 0.9;
+
+/// The initial z: the map's (prefiltered) z, spread to curves for per-curve priorities, or drawn
+/// from the seed when the map has none.
+pub fn initial_priorities(map: &PlanarMap, index: PriorityIndex, seed: u64) -> Vec<f32> {
+    let from_map = map.z.len() == map.variables.len() && !map.z.is_empty();
+    match (index, from_map) {
+        (PriorityIndex::Variables, true) => map.z.clone(),
+        (PriorityIndex::Variables, false) => regionink_planar::initial_z(map.variables.len(), seed),
+        (PriorityIndex::Curves, true) => map.curves.iter().map(|c| map.z[c.variable as usize]).collect(),
+        (PriorityIndex::Curves, false) => regionink_planar::initial_z(map.curves.len(), seed),
+    }
+}
+
+fn record(round: u32, t: &Terms, z: &[f32]) -> RoundRecord {
+    RoundRecord {
+        round,
+        total: t.total,
+        region: t.region,
+        perceptual: t.perceptual,
+        density: t.density,
+        zeros: z.iter().filter(|&&v| v <= 0.0).count() as u32,
+        ones: z.iter().filter(|&&v| v >= 1.0).count() as u32,
+        below_tau: z.iter().filter(|&&v| v < LOW).count() as u32,
+    }
+}
+
+fn meets(a: (DVec2, DVec2), grow: f64, b: (DVec2, DVec2)) -> bool {
+    a.0.x - grow <= b.1.x && b.0.x <= a.1.x + grow && a.0.y - grow <= b.1.y && b.0.y <= a.1.y + grow
+}
+
+/// Intermittent thresholding (SPEC 5): from the lowest z, set z < LOW to 0 unless the variable's
+/// bounds grown by alpha meet those of one already set this round; then from the highest, z > HIGH
+/// to 1 under the same rule. A z already at 0 or 1 is not "set" again. Returns (set to 0, set to 1).
+pub fn intermittent_threshold(z: &mut [f32], bounds: &[(DVec2, DVec2)], alpha: f64) -> (usize, usize) {
+    intermittent_threshold_at(z, bounds, alpha, LOW, HIGH)
+}
+
+/// [`intermittent_threshold`] with thresholds `low` and `high`.
+pub fn intermittent_threshold_at(
+    z: &mut [f32],
+    bounds: &[(DVec2, DVec2)],
+    alpha: f64,
+    low: f32,
+    high: f32,
+) -> (usize, usize) {
+    let mut order: Vec<usize> = (0..z.len()).collect();
+    order.sort_by(|&a, &b| z[a].total_cmp(&z[b]).then(a.cmp(&b)));
+    let mut set: Vec<(DVec2, DVec2)> = Vec::new();
+    let mut counts = (0, 0);
+    for &v in &order {
+        if z[v] >= low {
+            break;
+        }
+        if z[v] <= 0.0 || !bounds[v].0.is_finite() {
+            continue;
+        }
+        if set.iter().all(|&b| !meets(bounds[v], alpha, b)) {
+            z[v] = 0.0;
+            set.push(bounds[v]);
+            counts.0 += 1;
+        }
+    }
+    for &v in order.iter().rev() {
+        if z[v] <= high || z[v] < low {
+            break;
+        }
+        if z[v] >= 1.0 || !bounds[v].0.is_finite() {
+            continue;
+        }
+        if set.iter().all(|&b| !meets(bounds[v], alpha, b)) {
+            z[v] = 1.0;
+            set.push(bounds[v]);
+            counts.1 += 1;
+        }
+    }
+    counts
+}
+
+/// The intermittent thresholds after round `round` (0-based): the SPEC's 0.1 and 0.9, and, with
+/// `decide`, from round `decide_from * rounds` on, moving linearly to 0.5 and 0.5 at the last
+/// round, so that every variable the neighbour rule does not hold back ends at 0 or 1. A variable
+/// set while the thresholds anneal stays set (the rest of its cluster re-balances around it).
+pub fn thresholds(p: &OptimizeParams, round: u32) -> (f32, f32) {
+    if !p.decide || p.rounds == 0 {
+        return (LOW, HIGH);
+    }
+    let start = (p.decide_from.clamp(0.0, 1.0) * f64::from(p.rounds)).floor();
+    let last = f64::from(p.rounds - 1);
+    let r = f64::from(round);
+    if r < start {
+        return (LOW, HIGH);
+    }
+    let t = if last > start { ((r - start + 1.0) / (last - start + 1.0)).clamp(0.0, 1.0) } else { 1.0 } as f32;
+    (LOW + (0.5 - LOW) * t, HIGH + (0.5 - HIGH) * t)
+}
+
+/// Runs the optimisation of `map`. `on_round` is called after every round with its record (for
+/// progress and cancellation).
+pub fn optimize(
+    map: &PlanarMap,
+    p: &OptimizeParams,
+    on_round: &mut dyn FnMut(&RoundRecord) -> Result<(), StageError>,
+) -> Result<Priorities, StageError> {
+    let objective = Objective::new(map, p.settings());
+    run(map, &objective, p, on_round)
+}
+
+/// Runs the optimisation with a prepared objective.
+pub fn run(
+    map: &PlanarMap,
+    objective: &Objective,
+    p: &OptimizeParams,
+    on_round: &mut dyn FnMut(&RoundRecord) -> Result<(), StageError>,
+) -> Result<Priorities, StageError> {
+    let index = p.ablation.index();
+    let mut z = initial_priorities(map, index, p.seed);
+    let n = z.len();
+    let bounds = objective.bounds(map);
+    let mut grad = vec![0.0f64; n];
+    let (mut m, mut v) = (vec![0.0f64; n], vec![0.0f64; n]);
+    let (beta1, beta2, eps) = (0.9f64, 0.999f64, 1e-8f64);
+    let mut t = 0i32;
+    let mut history = Vec::with_capacity(p.rounds as usize + 1);
+    let mut last = Terms::default();
+    // Decisions taken while the thresholds anneal are final.
+    let mut frozen = vec![false; n];
+    for round in 0..p.rounds {
+        for step in 0..p.steps {
+            let terms = objective.evaluate(&z, Some(&mut grad));
+            last = terms;
+            if step == 0 {
+                history.push(record(round, &terms, &z));
+            }
+            t += 1;
+            for i in 0..n {
+                if frozen[i] {
+                    continue;
+                }
+                let g = grad[i];
+                let delta = match p.optimiser {
+                    Optimiser::Adam => {
+                        m[i] = beta1 * m[i] + (1.0 - beta1) * g;
+                        v[i] = beta2 * v[i] + (1.0 - beta2) * g * g;
+                        let mh = m[i] / (1.0 - beta1.powi(t));
+                        let vh = v[i] / (1.0 - beta2.powi(t));
+                        p.learning_rate * mh / (vh.sqrt() + eps)
+                    }
+                    Optimiser::GradientDescent => p.learning_rate * g,
+                };
+                z[i] = ((f64::from(z[i]) - delta).clamp(0.0, 1.0)) as f32;
+            }
+        }
+        let (low, high) = thresholds(p, round);
+        let before = z.clone();
+        intermittent_threshold_at(&mut z, &bounds, p.alpha, low, high);
+        if (low, high) != (LOW, HIGH) {
+            for i in 0..n {
+                frozen[i] |= z[i] != before[i];
+            }
+        }
+        // The terms of the round's last step, with the counts after thresholding.
+        on_round(&record(round + 1, &last, &z))?;
+    }
+    let terms = objective.evaluate(&z, None);
+    history.push(record(p.rounds, &terms, &z));
+    Ok(Priorities { index, z, history, alpha: p.alpha, weights: objective.weights })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testutil::random_map;
+
+    #[test]
+    fn intermittent_thresholding_keeps_set_variables_apart() {
+        let b = |x: f64| (DVec2::new(x, 0.0), DVec2::new(x + 1.0, 1.0));
+        let bounds = [b(0.0), b(5.0), b(100.0), b(103.0), b(300.0)];
+        let mut z = [0.05f32, 0.02, 0.95, 0.5, 0.0];
+        let counts = intermittent_threshold(&mut z, &bounds, 10.0);
+        // Variable 1 (lowest) is set; variable 0 is within alpha of it and waits; 2 is far: set to 1;
+        // 4 is already 0 and not set again.
+        assert_eq!(z, [0.05, 0.0, 1.0, 0.5, 0.0]);
+        assert_eq!(counts, (1, 1));
+    }
+
+    /// The paper's figure 5: a cluster of dense parallel lines thins out; every line ends decided
+    /// (at 0 or 1), some removed and some kept, not all parked at the ReLU's threshold.
+    #[test]
+    fn a_cluster_of_dense_parallel_lines_ends_with_some_removed_and_the_rest_kept() {
+        let (w, h) = (320u32, 160u32);
+        let segs: Vec<[DVec2; 2]> = (0..8)
+            .map(|i| [DVec2::new(60.0, 50.5 + 2.5 * i as f64), DVec2::new(260.0, 50.5 + 2.5 * i as f64)])
+            .collect();
+        let buffers = crate::testutil::fake_buffers(w, h);
+        let exact = regionink_planar::Tolerances { snap_tolerance: 0.0, merge_distance: 0.0 };
+        let topo = regionink_planar::build_topology(w, h, &segs, exact).unwrap();
+        let mut map = regionink_planar::raster::finish(topo, &buffers).unwrap();
+        map.z = regionink_planar::initial_z(map.variables.len(), 3);
+        assert_eq!(map.variables.len(), 8, "each line is an interior curve with its own variable");
+        let pr = optimize(&map, &OptimizeParams::default(), &mut |_| Ok(())).unwrap();
+        let removed = pr.z.iter().filter(|&&z| z == 0.0).count();
+        let kept = pr.z.iter().filter(|&&z| z == 1.0).count();
+        assert!(removed >= 1 && kept >= 1 && removed + kept == 8, "z = {:?}", pr.z);
+    }
+
+    #[test]
+    fn same_seed_same_bytes_and_history_per_round() {
+        let map = random_map(11, 160, 96, 14);
+        let p = OptimizeParams { alpha: 8.0, rounds: 6, steps: 3, ..Default::default() };
+        let a = optimize(&map, &p, &mut |_| Ok(())).unwrap();
+        let b = optimize(&map, &p, &mut |_| Ok(())).unwrap();
+        assert_eq!(
+            a.z.iter().map(|z| z.to_bits()).collect::<Vec<_>>(),
+            b.z.iter().map(|z| z.to_bits()).collect::<Vec<_>>()
+        );
+        assert_eq!(a.history, b.history);
+        assert_eq!(a.history.len(), 7);
+        assert!(a.z.iter().all(|z| (0.0..=1.0).contains(z)));
+        assert_eq!(a.z.len(), map.variables.len());
+    }
+}

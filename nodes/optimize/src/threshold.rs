@@ -1,0 +1,361 @@
+//! Thresholding (SPEC 6, paper 4): delete every priority below tau, merge the regions a deleted
+//! curve separated (union-find, transitive), rebuild the planar map from the kept curves alone,
+//! and carry each original region's attributes to the merged region that contains it.
+//!
+//! **Invariant (checked on every run, and an error if it fails):** the rebuilt map has exactly
+//! the merged regions the union-find tracked — every original region lies in one rebuilt
+//! region, two original regions share a rebuilt region exactly when they were merged, and every
+//! rebuilt region holds at least one original region. No gaps, no leaks.
+
+use glam::DVec2;
+use regionink_core::planar::Triangle;
+use regionink_core::{Buffers, PlanarMap, Priorities, PriorityIndex, Simplified, SimplifiedRegion, StageError};
+use regionink_planar::debug::colour;
+use regionink_planar::{Tolerances, build_topology};
+
+/// Union-find with path halving; the representative is the smallest index.
+struct Groups(Vec<u32>);
+
+impl Groups {
+    fn find(&mut self, mut a: u32) -> u32 {
+        while self.0[a as usize] != a {
+            self.0[a as usize] = self.0[self.0[a as usize] as usize];
+            a = self.0[a as usize];
+        }
+        a
+    }
+    fn union(&mut self, a: u32, b: u32) {
+        let (a, b) = (self.find(a), self.find(b));
+        let (lo, hi) = (a.min(b), a.max(b));
+        self.0[hi as usize] = lo;
+    }
+}
+
+/// Which curves of `map` survive priorities `p` at threshold `tau`.
+pub fn kept_curves(map: &PlanarMap, p: &Priorities, tau: f32) -> Result<Vec<bool>, StageError> {
+    let expected = match p.index {
+        PriorityIndex::Variables => map.variables.len(),
+        PriorityIndex::Curves => map.curves.len(),
+    };
+    if p.z.len() != expected {
+        return Err(StageError::new(format!(
+            "the priorities have {} entries but the map has {expected} {} (were they optimised on another map?)",
+            p.z.len(),
+            if p.index == PriorityIndex::Variables { "variables" } else { "curves" }
+        )));
+    }
+    Ok(map
+        .curves
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let z = match p.index {
+                PriorityIndex::Variables => p.z[c.variable as usize],
+                PriorityIndex::Curves => p.z[i],
+            };
+            z >= tau
+        })
+        .collect())
+}
+
+/// A point strictly inside region `r` of `map`: the centroid of its largest triangle.
+fn inner_points(map: &PlanarMap) -> Vec<Option<DVec2>> {
+    let mut best: Vec<(f64, Option<DVec2>)> = vec![(-1.0, None); map.regions.len()];
+    for t in &map.triangles {
+        let [a, b, c] = t.v.map(|i| map.vertices[i as usize]);
+        let area = ((b - a).perp_dot(c - a) / 2.0).abs();
+        let slot = &mut best[t.region as usize];
+        if area > slot.0 {
+            *slot = (area, Some((a + b + c) / 3.0));
+        }
+    }
+    best.into_iter().map(|(_, p)| p).collect()
+}
+
+/// Triangles bucketed on a grid, for point location.
+struct Locator<'a> {
+    map: &'a PlanarMap,
+    cell: f64,
+    cols: usize,
+    rows: usize,
+    buckets: Vec<Vec<u32>>,
+}
+
+impl<'a> Locator<'a> {
+    fn new(map: &'a PlanarMap) -> Self {
+        let (w, h) = (f64::from(map.width).max(1.0), f64::from(map.height).max(1.0));
+        let cell = ((w * h) / (map.triangles.len().max(1) as f64)).sqrt().max(1.0) * 2.0;
+        let (cols, rows) = ((w / cell).ceil() as usize + 1, (h / cell).ceil() as usize + 1);
+        let mut buckets = vec![Vec::new(); cols * rows];
+        for (i, t) in map.triangles.iter().enumerate() {
+            let p = t.v.map(|v| map.vertices[v as usize]);
+            let lo = p[0].min(p[1]).min(p[2]);
+            let hi = p[0].max(p[1]).max(p[2]);
+            let c0 = ((lo.x / cell).floor().max(0.0) as usize).min(cols - 1);
+            let c1 = ((hi.x / cell).floor().max(0.0) as usize).min(cols - 1);
+            let r0 = ((lo.y / cell).floor().max(0.0) as usize).min(rows - 1);
+            let r1 = ((hi.y / cell).floor().max(0.0) as usize).min(rows - 1);
+            for r in r0..=r1 {
+                for c in c0..=c1 {
+                    buckets[r * cols + c].push(i as u32);
+                }
+            }
+        }
+        Self { map, cell, cols, rows, buckets }
+    }
+
+    /// The region whose triangle contains `p` most deeply (largest smallest barycentric weight).
+    fn region_at(&self, p: DVec2) -> Option<u32> {
+        let c = ((p.x / self.cell).floor().max(0.0) as usize).min(self.cols - 1);
+        let r = ((p.y / self.cell).floor().max(0.0) as usize).min(self.rows - 1);
+        let mut best: Option<(f64, &Triangle)> = None;
+        for &i in &self.buckets[r * self.cols + c] {
+            let t = &self.map.triangles[i as usize];
+            let [a, b, cc] = t.v.map(|v| self.map.vertices[v as usize]);
+            let area = (b - a).perp_dot(cc - a);
+            if area == 0.0 {
+                continue;
+            }
+            let w0 = (b - p).perp_dot(cc - p) / area;
+            let w1 = (cc - p).perp_dot(a - p) / area;
+            let w2 = 1.0 - w0 - w1;
+            let depth = w0.min(w1).min(w2);
+            if best.is_none_or(|(d, _)| depth > d) {
+                best = Some((depth, t));
+            }
+        }
+        best.filter(|(d, _)| *d > -1e-9).map(|(_, t)| t.region)
+    }
+}
+
+/// Thresholds `map` with priorities `p` at `tau`; `buffers` give the rebuilt map's labels, depths
+/// and normals; the original regions' colours are those `planar_image` draws with `colour_seed`.
+pub fn threshold(
+    map: &PlanarMap,
+    p: &Priorities,
+    buffers: &Buffers,
+    tau: f32,
+    colour_seed: u64,
+) -> Result<Simplified, StageError> {
+    let keep = kept_curves(map, p, tau)?;
+    let n = map.regions.len();
+    let mut groups = Groups((0..n as u32).collect());
+    for (c, &kept) in map.curves.iter().zip(&keep) {
+        if !kept {
+            groups.union(c.left, c.right);
+        }
+    }
+    let segments: Vec<[DVec2; 2]> = map
+        .curves
+        .iter()
+        .zip(&keep)
+        .filter(|(_, k)| **k)
+        .flat_map(|(c, _)| c.segments().map(|[a, b]| [map.vertices[a as usize], map.vertices[b as usize]]))
+        .collect();
+    // The kept curves are constraint chains of the original triangulation: rebuilt without
+    // snapping or merging they give the same geometry, with no new crossing.
+    let exact = Tolerances { snap_tolerance: 0.0, merge_distance: 0.0 };
+    let topo = build_topology(map.width, map.height, &segments, exact)?;
+    let mut rebuilt = regionink_planar::raster::finish(topo, buffers)?;
+    rebuilt.stats = map.stats.clone();
+    rebuilt.prefilter = None;
+
+    // Locate every original region in the rebuilt map and check the invariant.
+    let locator = Locator::new(&rebuilt);
+    let points = inner_points(map);
+    let mut region_of = vec![u32::MAX; n];
+    for (r, point) in points.iter().enumerate() {
+        let Some(point) = point else { continue };
+        region_of[r] = locator.region_at(*point).ok_or_else(|| {
+            StageError::new(format!("threshold: original region {r} lies in no region of the rebuilt map"))
+        })?;
+    }
+    let m = rebuilt.regions.len();
+    let mut group_of_new = vec![u32::MAX; m];
+    let mut new_of_group = vec![u32::MAX; n];
+    for r in 0..n {
+        let (g, new) = (groups.find(r as u32), region_of[r]);
+        if new == u32::MAX {
+            return Err(StageError::new(format!("threshold: original region {r} has no triangle")));
+        }
+        let leak = group_of_new[new as usize] != u32::MAX && group_of_new[new as usize] != g;
+        let gap = new_of_group[g as usize] != u32::MAX && new_of_group[g as usize] != new;
+        if leak || gap {
+            return Err(StageError::new(format!(
+                "threshold: the rebuilt map does not match the merged regions ({} at original region {r}); \
+                 this is a bug, please report it with the graph",
+                if leak { "two merged regions share a rebuilt region" } else { "a merged region is split" }
+            )));
+        }
+        group_of_new[new as usize] = g;
+        new_of_group[g as usize] = new;
+    }
+    if let Some(empty) = group_of_new.iter().position(|&g| g == u32::MAX) {
+        return Err(StageError::new(format!("threshold: rebuilt region {empty} holds no original region")));
+    }
+
+    let regions = attributes(map, &rebuilt, &region_of, buffers, colour_seed);
+    Ok(Simplified {
+        map: rebuilt,
+        region_of,
+        regions,
+        kept_curves: keep.iter().enumerate().filter(|(_, k)| **k).map(|(i, _)| i as u32).collect(),
+        tau,
+        original_curves: map.curves.len(),
+        original_regions: n,
+        colour_seed,
+    })
+}
+
+/// Per rebuilt region: parts, colour, and depth and normal statistics from the buffers.
+fn attributes(
+    map: &PlanarMap,
+    rebuilt: &PlanarMap,
+    region_of: &[u32],
+    buffers: &Buffers,
+    colour_seed: u64,
+) -> Vec<SimplifiedRegion> {
+    let mut out: Vec<SimplifiedRegion> = rebuilt
+        .regions
+        .iter()
+        .map(|r| SimplifiedRegion {
+            area: r.area,
+            background: r.background,
+            depth_p25: r.depth_p25,
+            depth_p75: r.depth_p75,
+            depth_min: f32::INFINITY,
+            depth_max: f32::INFINITY,
+            ..Default::default()
+        })
+        .collect();
+    for (old, &new) in region_of.iter().enumerate() {
+        out[new as usize].parts.push(old as u32);
+    }
+    for region in &mut out {
+        let largest = region
+            .parts
+            .iter()
+            .copied()
+            .max_by(|&a, &b| map.regions[a as usize].area.total_cmp(&map.regions[b as usize].area).then(b.cmp(&a)))
+            .unwrap_or(0);
+        region.largest_part = largest;
+        region.colour = colour(colour_seed, largest);
+    }
+    let labels = &rebuilt.labels;
+    if labels.labels.len() == buffers.depth.len() {
+        let mut sums = vec![([0.0f64; 3], 0u64, f32::INFINITY, f32::NEG_INFINITY); out.len()];
+        for (i, &l) in labels.labels.iter().enumerate() {
+            let d = buffers.depth[i];
+            if !d.is_finite() {
+                continue;
+            }
+            let s = &mut sums[l as usize];
+            let nrm = buffers.normal[i];
+            for k in 0..3 {
+                s.0[k] += f64::from(nrm[k]);
+            }
+            s.1 += 1;
+            s.2 = s.2.min(d);
+            s.3 = s.3.max(d);
+        }
+        for (region, (n, count, lo, hi)) in out.iter_mut().zip(sums) {
+            if count == 0 {
+                continue;
+            }
+            region.depth_min = lo;
+            region.depth_max = hi;
+            let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+            if len > 0.0 {
+                region.mean_normal = n.map(|c| (c / len) as f32);
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testutil::{fake_buffers, random_map};
+
+    /// The SPEC 6 invariant, checked independently of `threshold`'s own check: the map rebuilt
+    /// from the kept curves has one region per merged group, and every original region's pixels
+    /// carry the rebuilt label of its group.
+    pub(crate) fn assert_invariant(map: &PlanarMap, s: &Simplified) {
+        let mut groups: Vec<Vec<u32>> = vec![Vec::new(); s.map.regions.len()];
+        for (old, &new) in s.region_of.iter().enumerate() {
+            groups[new as usize].push(old as u32);
+        }
+        assert!(groups.iter().all(|g| !g.is_empty()), "a rebuilt region holds no original region");
+        // Label images agree pixel by pixel (both at buffer resolution).
+        let (a, b) = (&map.labels.labels, &s.map.labels.labels);
+        assert_eq!(a.len(), b.len());
+        let disagree = a.iter().zip(b).filter(|(o, n)| s.region_of[**o as usize] != **n).count();
+        assert!(disagree * 1000 <= a.len(), "{disagree} of {} label pixels disagree", a.len());
+        // Regions merge exactly across deleted curves.
+        let kept: std::collections::HashSet<u32> = s.kept_curves.iter().copied().collect();
+        for (i, c) in map.curves.iter().enumerate() {
+            if !kept.contains(&(i as u32)) {
+                assert_eq!(
+                    s.region_of[c.left as usize], s.region_of[c.right as usize],
+                    "deleted curve {i} still separates"
+                );
+            }
+        }
+    }
+
+    fn priorities(map: &PlanarMap, seed: u64) -> Priorities {
+        let mut rng = regionink_planar::prefilter::SplitMix64(seed);
+        Priorities { z: map.variables.iter().map(|_| rng.next_f64() as f32).collect(), ..Default::default() }
+    }
+
+    #[test]
+    fn merged_regions_match_the_rebuilt_map() {
+        for seed in 0..6 {
+            let map = random_map(seed, 160, 96, 14);
+            let buffers = fake_buffers(160, 96);
+            for tau in [0.0, 0.3, 0.6, 1.1] {
+                let p = priorities(&map, seed + 1);
+                let s = threshold(&map, &p, &buffers, tau, 0).unwrap();
+                assert_invariant(&map, &s);
+                if tau == 0.0 {
+                    assert_eq!(s.map.regions.len(), map.regions.len());
+                }
+                if tau > 1.0 {
+                    assert_eq!(s.map.regions.len(), 1);
+                    assert!(s.map.curves.is_empty());
+                }
+                let total: f64 = s.regions.iter().map(|r| r.area).sum();
+                assert!((total - 160.0 * 96.0).abs() < 1e-6 * total);
+            }
+        }
+    }
+
+    #[test]
+    fn colours_come_from_the_largest_part_and_normals_from_the_buffers() {
+        let map = random_map(3, 160, 96, 14);
+        let buffers = fake_buffers(160, 96);
+        let s = threshold(&map, &priorities(&map, 9), &buffers, 0.5, 42).unwrap();
+        for r in &s.regions {
+            let largest = r
+                .parts
+                .iter()
+                .max_by(|&&a, &&b| map.regions[a as usize].area.total_cmp(&map.regions[b as usize].area))
+                .unwrap();
+            assert_eq!(r.largest_part, *largest);
+            assert_eq!(r.colour, colour(42, *largest));
+            if r.depth_min.is_finite() {
+                assert!((r.mean_normal[2] - 1.0).abs() < 1e-6);
+                assert!(r.depth_min <= r.depth_max);
+            }
+        }
+    }
+
+    #[test]
+    fn priorities_of_another_map_are_an_error() {
+        let map = random_map(1, 160, 96, 14);
+        let p = Priorities { z: vec![0.5; map.variables.len() + 1], ..Default::default() };
+        let err = threshold(&map, &p, &fake_buffers(160, 96), 0.1, 0).unwrap_err();
+        assert!(err.to_string().contains("another map"), "{err}");
+    }
+}
