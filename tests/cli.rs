@@ -46,7 +46,8 @@ fn command_line_mistakes_exit_2() {
     assert!(text(&dir.stderr).contains("is a directory"), "{}", text(&dir.stderr));
     let unknown_cmd = exe().args(["frobnicate"]).output().unwrap();
     assert_eq!(unknown_cmd.status.code(), Some(2));
-    let bad_target = exe().args(["run", "--no-cache", "tests/graphs/small.ron", "--target", "buffer"]).output().unwrap();
+    let bad_target =
+        exe().args(["run", "--no-cache", "tests/graphs/small.ron", "--target", "buffer"]).output().unwrap();
     assert_eq!(bad_target.status.code(), Some(2));
     assert!(text(&bad_target.stderr).contains("did you mean `buffers`?"));
 }
@@ -100,7 +101,8 @@ fn runs_write_pictures_then_cache_and_set_recomputes_only_downstream() {
     let (out, second) = run(&graph, &[]);
     assert!(out.status.success());
     assert!(ran(&second).is_empty(), "second run recomputed {:?}", ran(&second));
-    let keys = |r: &serde_json::Value| r["nodes"].as_array().unwrap().iter().map(|n| n["key"].clone()).collect::<Vec<_>>();
+    let keys =
+        |r: &serde_json::Value| r["nodes"].as_array().unwrap().iter().map(|n| n["key"].clone()).collect::<Vec<_>>();
     assert_eq!(keys(&report), keys(&second), "keys are stable");
 
     let (out, third) = run(&graph, &["--set", "camera.azimuth=60"]);
@@ -150,7 +152,17 @@ fn dot_and_nodes_listings() {
     let out = exe().arg("nodes").output().unwrap();
     assert!(out.status.success());
     let listing = text(&out.stdout);
-    for stage in ["load_mesh", "procedural", "camera", "render_buffers", "write_png", "write_exr", "write_json", "exec", "visualize"] {
+    for stage in [
+        "load_mesh",
+        "procedural",
+        "camera",
+        "render_buffers",
+        "write_png",
+        "write_exr",
+        "write_json",
+        "exec",
+        "visualize",
+    ] {
         assert!(listing.contains(&format!("{stage} (version")), "`nodes` lists {stage}");
     }
     let one = exe().args(["nodes", "camera"]).output().unwrap();

@@ -170,7 +170,10 @@ impl Stage for WriteText {
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &PathParams) -> Result<Outputs, StageError> {
         self.0.enter(ctx);
         self.0.leave();
-        let text = serde_json::to_string(input(inputs, "value")?.as_data().map(|d| d.as_ref()).unwrap_or(&serde_json::Value::Null)).unwrap();
+        let text = serde_json::to_string(
+            input(inputs, "value")?.as_data().map(|d| d.as_ref()).unwrap_or(&serde_json::Value::Null),
+        )
+        .unwrap();
         ctx.write_file(&ctx.resolve(&p.path), text.as_bytes())?;
         Ok(Outputs::new())
     }
@@ -441,13 +444,17 @@ fn independent_branches_run_in_parallel() {
     })"#;
     let probe = Probe::default();
     let mut engine = Engine::new(registry(&probe), None);
-    let g = graph::load_text(SourceFile { path: "t.ron".into(), text: text.into() }, dir.path(), engine.registry(), &[]).unwrap();
+    let g =
+        graph::load_text(SourceFile { path: "t.ron".into(), text: text.into() }, dir.path(), engine.registry(), &[])
+            .unwrap();
     let options = RunOptions { jobs: 2, ..RunOptions::default() };
     engine.run(&g, &options).unwrap();
     assert_eq!(probe.max_active.load(Ordering::SeqCst), 2, "the two branches overlapped");
     let probe = Probe::default();
     let mut engine = Engine::new(registry(&probe), None);
-    let g = graph::load_text(SourceFile { path: "t.ron".into(), text: text.into() }, dir.path(), engine.registry(), &[]).unwrap();
+    let g =
+        graph::load_text(SourceFile { path: "t.ron".into(), text: text.into() }, dir.path(), engine.registry(), &[])
+            .unwrap();
     let options = RunOptions { jobs: 1, ..RunOptions::default() };
     engine.run(&g, &options).unwrap();
     assert_eq!(probe.max_active.load(Ordering::SeqCst), 1);
@@ -525,7 +532,9 @@ fn two_sinks_writing_one_file_is_an_error() {
     })"#;
     let probe = Probe::default();
     let mut engine = Engine::new(registry(&probe), None);
-    let g = graph::load_text(SourceFile { path: "t.ron".into(), text: text.into() }, dir.path(), engine.registry(), &[]).unwrap();
+    let g =
+        graph::load_text(SourceFile { path: "t.ron".into(), text: text.into() }, dir.path(), engine.registry(), &[])
+            .unwrap();
     let r = engine.run(&g, &RunOptions::default()).unwrap();
     assert!(r.failed());
     let failed: Vec<_> = r.nodes.iter().filter(|n| matches!(n.status, Status::Failed(_))).collect();

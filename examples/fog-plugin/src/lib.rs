@@ -5,7 +5,9 @@
 use std::sync::Arc;
 
 use regionink_core::stage::{input, outputs, require_finite};
-use regionink_core::{Context, ImageData, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Registry, Stage, StageError, Value, ValueKind};
+use regionink_core::{
+    Context, ImageData, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Registry, Stage, StageError, Value, ValueKind,
+};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of `fog_shade`.
@@ -92,7 +94,10 @@ impl Stage for FogShade {
                 rgba.extend_from_slice(&[c[0], c[1], c[2], 255]);
             }
         }
-        Ok(outputs([("image", Value::Image(Arc::new(regionink_core::Image { width: w, height: h, data: ImageData::Rgba8(rgba) })))]))
+        Ok(outputs([(
+            "image",
+            Value::Image(Arc::new(regionink_core::Image { width: w, height: h, data: ImageData::Rgba8(rgba) })),
+        )]))
     }
 }
 

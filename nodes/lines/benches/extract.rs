@@ -10,10 +10,9 @@ use std::time::Instant;
 use regionink_core::{Context, Scene};
 use regionink_lines::{ExtractLinesParams, extract_with_stats};
 use regionink_scene::camera::{CameraParams, orbit};
-use regionink_scene::mesh_util::subdivide;
 use regionink_scene::load_mesh::{UpAxis, load_scene};
+use regionink_scene::mesh_util::subdivide;
 use regionink_scene::render;
-
 
 fn best<T>(runs: usize, mut f: impl FnMut() -> T) -> (f64, T) {
     let mut best = f64::INFINITY;

@@ -29,12 +29,16 @@ fn drawing() -> (Lines, Buffers) {
     for i in 0..14 {
         let y = (i as f64 + 0.5) * h / 14.0;
         let phase = rnd() * 6.0;
-        polylines.push(polyline((0..=384).map(|k| DVec2::new(k as f64 * 5.0, y + 12.0 * (k as f64 * 0.03 + phase).sin())).collect()));
+        polylines.push(polyline(
+            (0..=384).map(|k| DVec2::new(k as f64 * 5.0, y + 12.0 * (k as f64 * 0.03 + phase).sin())).collect(),
+        ));
     }
     for i in 0..19 {
         let x = (i as f64 + 0.5) * w / 19.0;
         let phase = rnd() * 6.0;
-        polylines.push(polyline((0..=216).map(|k| DVec2::new(x + 15.0 * (k as f64 * 0.04 + phase).sin(), k as f64 * 5.0)).collect()));
+        polylines.push(polyline(
+            (0..=216).map(|k| DVec2::new(x + 15.0 * (k as f64 * 0.04 + phase).sin(), k as f64 * 5.0)).collect(),
+        ));
     }
     for _ in 0..450 {
         let p = DVec2::new(rnd() * w, rnd() * h);
@@ -55,7 +59,15 @@ fn drawing() -> (Lines, Buffers) {
             }
         }
     }
-    let buffers = Buffers { width: bw, height: bh, scale: 2.0, depth, depth_range: [1.0, 2.0], normal: vec![[0.0; 3]; n], object };
+    let buffers = Buffers {
+        width: bw,
+        height: bh,
+        scale: 2.0,
+        depth,
+        depth_range: [1.0, 2.0],
+        normal: vec![[0.0; 3]; n],
+        object,
+    };
     (lines, buffers)
 }
 

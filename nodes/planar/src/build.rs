@@ -146,7 +146,13 @@ fn on_frame(p: DVec2, w: f64, h: f64) -> bool {
 fn to_frame(p: DVec2, w: f64, h: f64, eps: f64) -> DVec2 {
     let f = |c: f64, hi: f64| {
         let c = c.clamp(0.0, hi);
-        let c = if c <= eps { 0.0 } else if hi - c <= eps { hi } else { c };
+        let c = if c <= eps {
+            0.0
+        } else if hi - c <= eps {
+            hi
+        } else {
+            c
+        };
         c + 0.0 // -0.0 becomes 0.0
     };
     DVec2::new(f(p.x, w), f(p.y, h))
@@ -549,9 +555,9 @@ fn extract(cdt: &Cdt, width: u32, height: u32) -> Topology {
                     if degree[to.fix().index()] != 2 {
                         break;
                     }
-                    let next = to.out_edges().find(|n| {
-                        n.fix() != e.rev().fix() && cdt.is_constraint_edge(n.fix().as_undirected())
-                    });
+                    let next = to
+                        .out_edges()
+                        .find(|n| n.fix() != e.rev().fix() && cdt.is_constraint_edge(n.fix().as_undirected()));
                     match next {
                         Some(n) if is_line(n) && !visited[n.fix().as_undirected().index()] => e = n,
                         _ => break,

@@ -51,7 +51,8 @@ pub fn picture(map: &PlanarMap, which: Picture, seed: u64) -> Result<Vec<u8>, St
         Picture::Topology => {
             let mut pixmap = Pixmap::new(map.width, map.height).ok_or("cannot allocate the picture")?;
             pixmap.fill(tiny_skia::Color::WHITE);
-            let stroke = Stroke { width: 2.0, line_cap: LineCap::Round, line_join: LineJoin::Round, ..Default::default() };
+            let stroke =
+                Stroke { width: 2.0, line_cap: LineCap::Round, line_join: LineJoin::Round, ..Default::default() };
             for c in &map.curves {
                 let pts = map.curve_points(c);
                 let mut pb = PathBuilder::new();
@@ -91,7 +92,8 @@ pub fn svg(map: &PlanarMap, which: Picture, seed: u64) -> String {
             for t in &map.triangles {
                 let Some(d) = per_region.get_mut(t.region as usize) else { continue };
                 let p = t.v.map(|i| map.vertices[i as usize]);
-                let _ = write!(d, "M{:.3} {:.3}L{:.3} {:.3}L{:.3} {:.3}Z", p[0].x, p[0].y, p[1].x, p[1].y, p[2].x, p[2].y);
+                let _ =
+                    write!(d, "M{:.3} {:.3}L{:.3} {:.3}L{:.3} {:.3}Z", p[0].x, p[0].y, p[1].x, p[1].y, p[2].x, p[2].y);
             }
             for (r, d) in per_region.iter().enumerate() {
                 let c = hex(colour(seed, r as u32));
@@ -104,8 +106,7 @@ pub fn svg(map: &PlanarMap, which: Picture, seed: u64) -> String {
         Picture::Topology => {
             let _ = writeln!(s, "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>");
             for (i, c) in map.curves.iter().enumerate() {
-                let pts: Vec<String> =
-                    map.curve_points(c).iter().map(|p| format!("{:.3},{:.3}", p.x, p.y)).collect();
+                let pts: Vec<String> = map.curve_points(c).iter().map(|p| format!("{:.3},{:.3}", p.x, p.y)).collect();
                 let tag = if c.closed { "polygon" } else { "polyline" };
                 let _ = writeln!(
                     s,

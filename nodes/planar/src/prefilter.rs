@@ -67,7 +67,13 @@ pub fn initial_z(variables: usize, seed: u64) -> Vec<f32> {
 }
 
 /// Which curves one pass deletes, with the per-rule counts added to `stats`.
-fn pass(curves: &[Curve], areas: &[f64], neighbours: &[Vec<u32>], p: &PrefilterParams, stats: &mut PrefilterStats) -> Vec<bool> {
+fn pass(
+    curves: &[Curve],
+    areas: &[f64],
+    neighbours: &[Vec<u32>],
+    p: &PrefilterParams,
+    stats: &mut PrefilterStats,
+) -> Vec<bool> {
     let mut delete = vec![false; curves.len()];
     let min_len = p.alpha.sqrt();
     for (i, c) in curves.iter().enumerate() {
@@ -173,7 +179,11 @@ pub fn prefilter(
     }
     let mut out = finish(topo, buffers)?;
     // Keep what the original build did to its input (the rebuilds did nothing).
-    out.stats = regionink_core::planar::BuildStats { unclaimed_pixels: out.stats.unclaimed_pixels, dangling_ends: out.stats.dangling_ends, ..build_stats };
+    out.stats = regionink_core::planar::BuildStats {
+        unclaimed_pixels: out.stats.unclaimed_pixels,
+        dangling_ends: out.stats.dangling_ends,
+        ..build_stats
+    };
     out.z = initial_z(out.variables.len(), p.seed);
     out.prefilter = Some(stats);
     Ok(out)

@@ -5,8 +5,8 @@ use std::sync::Arc;
 
 use regionink_core::stage::{input, outputs};
 use regionink_core::{
-    Buffers, Context, ImageData, Inputs, Lines, Outputs, ParamDoc, ParamIssue, PlanarMap, PortSpec, Stage,
-    StageError, Value, ValueKind,
+    Buffers, Context, ImageData, Inputs, Lines, Outputs, ParamDoc, ParamIssue, PlanarMap, PortSpec, Stage, StageError,
+    Value, ValueKind,
 };
 use serde::{Deserialize, Serialize};
 
@@ -153,7 +153,10 @@ impl Stage for PrefilterStage {
     }
     fn param_docs(&self) -> Vec<ParamDoc> {
         vec![
-            ParamDoc::opt("alpha", "scale in px: interior curves below sqrt(alpha) px and islands below alpha px^2 go (default 35, the paper's)"),
+            ParamDoc::opt(
+                "alpha",
+                "scale in px: interior curves below sqrt(alpha) px and islands below alpha px^2 go (default 35, the paper's)",
+            ),
             ParamDoc::opt("seed", "seed of the initial z (default 0)"),
             ParamDoc::opt(
                 "sliver_area",
@@ -264,7 +267,11 @@ impl Stage for WritePlanarSvgStage {
         ]
     }
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
-        if p.path.trim().is_empty() { vec![ParamIssue::new("path", "must name the SVG file to write")] } else { Vec::new() }
+        if p.path.trim().is_empty() {
+            vec![ParamIssue::new("path", "must name the SVG file to write")]
+        } else {
+            Vec::new()
+        }
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::new("map", ValueKind::PlanarMap, "the planar map")]

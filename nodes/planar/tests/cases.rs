@@ -164,7 +164,8 @@ fn near_parallel_crossings_and_zero_length_segments() {
     let m = map_of(&[[(30.0, 30.0), (30.0, 30.0)], [(10.0, 10.0), (10.0 + 1e-300, 10.0)]]);
     assert_eq!(counts(&m), (1, 0, 0));
     // Non-finite coordinates are dropped, not a panic.
-    let m = map_of(&[[(f64::NAN, 3.0), (20.0, 30.0)], [(f64::INFINITY, 3.0), (20.0, 30.0)], [(0.0, 50.0), (200.0, 50.0)]]);
+    let m =
+        map_of(&[[(f64::NAN, 3.0), (20.0, 30.0)], [(f64::INFINITY, 3.0), (20.0, 30.0)], [(0.0, 50.0), (200.0, 50.0)]]);
     assert_eq!(counts(&m), (2, 1, 1));
     assert_eq!(m.stats.non_finite_segments, 2);
 }
@@ -275,7 +276,11 @@ fn regions_agree_with_raster_connected_components() {
                 for x in 0..rw {
                     let p = DVec2::new(x as f64 + 0.5, y as f64 + 0.5);
                     let d = b - a;
-                    let t = if d.length_squared() > 0.0 { ((p - a).dot(d) / d.length_squared()).clamp(0.0, 1.0) } else { 0.0 };
+                    let t = if d.length_squared() > 0.0 {
+                        ((p - a).dot(d) / d.length_squared()).clamp(0.0, 1.0)
+                    } else {
+                        0.0
+                    };
                     if (a + d * t).distance(p) <= 0.75 {
                         wall[y * rw + x] = true;
                     }
@@ -307,10 +312,18 @@ fn regions_agree_with_raster_connected_components() {
                         stack.push(j);
                     }
                 };
-                if x > 0 { push(i - 1); }
-                if x + 1 < rw { push(i + 1); }
-                if y > 0 { push(i - rw); }
-                if y + 1 < rh { push(i + rw); }
+                if x > 0 {
+                    push(i - 1);
+                }
+                if x + 1 < rw {
+                    push(i + 1);
+                }
+                if y > 0 {
+                    push(i - rw);
+                }
+                if y + 1 < rh {
+                    push(i + rw);
+                }
             }
             hit[region.unwrap() as usize] = true;
             ncomp += 1;

@@ -27,23 +27,24 @@ fn soup() -> impl Strategy<Value = Vec<[(f64, f64); 2]>> {
             _ => [(x0, y0), (x1, y1)],
         }
     });
-    prop::collection::vec(seg, 0..40).prop_flat_map(|segs| {
-        // Repeat some segments (duplicates, reversed duplicates, near-duplicates).
-        let n = segs.len();
-        (Just(segs), prop::collection::vec((0..n.max(1), 0u8..3), 0..6))
-    })
-    .prop_map(|(mut segs, dups)| {
-        for (i, how) in dups {
-            if let Some(&s) = segs.get(i) {
-                segs.push(match how {
-                    0 => s,
-                    1 => [s[1], s[0]],
-                    _ => [(s[0].0 + 1e-7, s[0].1), (s[1].0, s[1].1 - 3e-4)],
-                });
+    prop::collection::vec(seg, 0..40)
+        .prop_flat_map(|segs| {
+            // Repeat some segments (duplicates, reversed duplicates, near-duplicates).
+            let n = segs.len();
+            (Just(segs), prop::collection::vec((0..n.max(1), 0u8..3), 0..6))
+        })
+        .prop_map(|(mut segs, dups)| {
+            for (i, how) in dups {
+                if let Some(&s) = segs.get(i) {
+                    segs.push(match how {
+                        0 => s,
+                        1 => [s[1], s[0]],
+                        _ => [(s[0].0 + 1e-7, s[0].1), (s[1].0, s[1].1 - 3e-4)],
+                    });
+                }
             }
-        }
-        segs
-    })
+            segs
+        })
 }
 
 #[test]

@@ -14,8 +14,9 @@ use regionink_planar::{PrefilterParams, planar_map, prefilter};
 use regionink_scene::camera::{CameraParams, orbit};
 
 fn drawing(scene: &Scene) -> (Buffers, Lines) {
-    let cam = orbit(scene, &CameraParams { azimuth: 30.0, elevation: 20.0, width: 1920, height: 1080, ..Default::default() })
-        .expect("camera");
+    let cam =
+        orbit(scene, &CameraParams { azimuth: 30.0, elevation: 20.0, width: 1920, height: 1080, ..Default::default() })
+            .expect("camera");
     let b = regionink_scene::render(&ctx(), scene, &cam, 2.0).expect("render");
     let lines = regionink_lines::extract(&ctx(), scene, &cam, &b, &Default::default()).expect("lines");
     (b, lines)
@@ -30,7 +31,8 @@ fn debug_dir() -> PathBuf {
 fn write_pictures(name: &str, map: &PlanarMap) {
     for (which, tag) in [(Picture::Regions, "regions"), (Picture::Topology, "topology")] {
         let rgba = picture(map, which, 1).unwrap();
-        let pm = tiny_skia::Pixmap::from_vec(rgba, tiny_skia::IntSize::from_wh(map.width, map.height).unwrap()).unwrap();
+        let pm =
+            tiny_skia::Pixmap::from_vec(rgba, tiny_skia::IntSize::from_wh(map.width, map.height).unwrap()).unwrap();
         pm.save_png(debug_dir().join(format!("{name}-{tag}.png"))).unwrap();
         std::fs::write(debug_dir().join(format!("{name}-{tag}.svg")), svg(map, which, 1)).unwrap();
     }

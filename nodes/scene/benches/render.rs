@@ -8,10 +8,9 @@ use std::time::Instant;
 use regionink_core::{Context, Scene};
 use regionink_scene::camera::{CameraParams, orbit};
 use regionink_scene::load_mesh::{UpAxis, load_scene};
-use regionink_scene::procedural::{ProceduralParams, build};
 use regionink_scene::mesh_util::subdivide;
+use regionink_scene::procedural::{ProceduralParams, build};
 use regionink_scene::render;
-
 
 fn time(label: &str, scene: &Scene, runs: usize) {
     let ctx = Context::detached("bench", Path::new("."));

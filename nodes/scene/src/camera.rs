@@ -15,7 +15,9 @@ use std::sync::Arc;
 
 use glam::DVec3;
 use regionink_core::stage::{input, outputs, require_finite, require_positive};
-use regionink_core::{Camera, Context, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Scene, Stage, StageError, Value, ValueKind};
+use regionink_core::{
+    Camera, Context, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Scene, Stage, StageError, Value, ValueKind,
+};
 use serde::{Deserialize, Serialize};
 
 /// How the camera is placed.
@@ -104,7 +106,10 @@ impl Stage for CameraStage {
             ParamDoc::opt("azimuth", "Orbit: degrees around +Y; 0 puts the camera on +Z, 90 on +X (default 30)"),
             ParamDoc::opt("elevation", "Orbit: degrees above the horizontal plane, -90..=90 (default 20)"),
             ParamDoc::opt("fov", "Orbit/LookAt: vertical field of view in degrees, 0 < fov < 180 (default 40)"),
-            ParamDoc::opt("margin", "Orbit: framing margin, > 0; 1 makes the bounding sphere touch the image (default 1.05)"),
+            ParamDoc::opt(
+                "margin",
+                "Orbit: framing margin, > 0; 1 makes the bounding sphere touch the image (default 1.05)",
+            ),
             ParamDoc::opt("eye", "LookAt: eye position in world space (default (0, 0, 5))"),
             ParamDoc::opt("target", "LookAt: point looked at (default (0, 0, 0))"),
             ParamDoc::opt("up", "LookAt: approximate up direction (default (0, 1, 0))"),
@@ -118,7 +123,8 @@ impl Stage for CameraStage {
         let mut issues = Vec::new();
         require_finite(&mut issues, "azimuth", p.azimuth);
         if !(p.elevation.is_finite() && (-90.0..=90.0).contains(&p.elevation)) {
-            issues.push(ParamIssue::new("elevation", format!("must be between -90 and 90 degrees, got {}", p.elevation)));
+            issues
+                .push(ParamIssue::new("elevation", format!("must be between -90 and 90 degrees, got {}", p.elevation)));
         }
         if !(p.fov.is_finite() && p.fov > 0.0 && p.fov < 180.0) {
             issues.push(ParamIssue::new("fov", format!("must be strictly between 0 and 180 degrees, got {}", p.fov)));
@@ -135,7 +141,10 @@ impl Stage for CameraStage {
                 if eye == target {
                     issues.push(ParamIssue::new("target", "must differ from eye"));
                 } else if Camera::look_at(eye, target, up, 40.0, 1, 1).is_none() {
-                    issues.push(ParamIssue::new("up", "must not be zero or parallel to the view direction (target - eye)"));
+                    issues.push(ParamIssue::new(
+                        "up",
+                        "must not be zero or parallel to the view direction (target - eye)",
+                    ));
                 }
             }
         }
@@ -148,7 +157,8 @@ impl Stage for CameraStage {
     }
 
     fn inputs(&self, p: &Self::Params) -> Vec<PortSpec> {
-        let port = PortSpec::new("scene", ValueKind::Scene, "the scene to frame (Orbit) or whose cameras to use (Gltf)");
+        let port =
+            PortSpec::new("scene", ValueKind::Scene, "the scene to frame (Orbit) or whose cameras to use (Gltf)");
         vec![if p.mode == CameraMode::LookAt { port.optional() } else { port }]
     }
 
@@ -160,16 +170,19 @@ impl Stage for CameraStage {
         let scene = match p.mode {
             CameraMode::LookAt => inputs.get("scene").and_then(Value::as_scene),
             _ => Some(
-                input(inputs, "scene")?
-                    .as_scene()
-                    .ok_or_else(|| StageError::new("input `scene` is not a Scene"))?,
+                input(inputs, "scene")?.as_scene().ok_or_else(|| StageError::new("input `scene` is not a Scene"))?,
             ),
         };
         let camera = match p.mode {
             CameraMode::Orbit => orbit(scene.map(Arc::as_ref).unwrap_or(&Scene::default()), p)?,
             CameraMode::LookAt => {
                 let cam = Camera::look_at(p.eye.into(), p.target.into(), p.up.into(), p.fov, p.width, p.height)
-                    .ok_or_else(|| StageError::param("up", "eye, target and up do not define a view (eye == target or up parallel)"))?;
+                    .ok_or_else(|| {
+                        StageError::param(
+                            "up",
+                            "eye, target and up do not define a view (eye == target or up parallel)",
+                        )
+                    })?;
                 if let Some(scene) = scene
                     && let Some((lo, hi)) = scene.bounds()
                 {
@@ -188,9 +201,7 @@ impl Stage for CameraStage {
 
 /// The orbit camera of SPEC 1 for `scene`.
 pub fn orbit(scene: &Scene, p: &CameraParams) -> Result<Camera, StageError> {
-    let (lo, hi) = scene
-        .bounds()
-        .ok_or_else(|| StageError::new("cannot orbit an empty scene: it has no triangles"))?;
+    let (lo, hi) = scene.bounds().ok_or_else(|| StageError::new("cannot orbit an empty scene: it has no triangles"))?;
     let (lo, hi) = (lo.as_dvec3(), hi.as_dvec3());
     let centre = (lo + hi) / 2.0;
     let mut r = (hi - lo).length() / 2.0;
@@ -234,7 +245,10 @@ pub fn from_file(scene: &Scene, p: &CameraParams) -> Result<Camera, StageError> 
         )
     })?;
     if !(yfov.is_finite() && yfov > 0.0 && yfov < 180.0) {
-        return Err(StageError::param("gltf_camera", format!("camera {} has an invalid yfov of {yfov} degrees", p.gltf_camera)));
+        return Err(StageError::param(
+            "gltf_camera",
+            format!("camera {} has an invalid yfov of {yfov} degrees", p.gltf_camera),
+        ));
     }
     Ok(Camera { eye: c.eye, forward: c.forward, up: c.up, vfov_deg: yfov, width: p.width, height: p.height })
 }
@@ -284,10 +298,18 @@ mod tests {
     #[test]
     fn validation_names_parameters() {
         let s = CameraStage;
-        let bad = CameraParams { elevation: 91.0, fov: f64::NAN, margin: -1.0, width: 0, eye: [f64::INFINITY, 0.0, 0.0], ..Default::default() };
+        let bad = CameraParams {
+            elevation: 91.0,
+            fov: f64::NAN,
+            margin: -1.0,
+            width: 0,
+            eye: [f64::INFINITY, 0.0, 0.0],
+            ..Default::default()
+        };
         let names: Vec<String> = s.validate(&bad).into_iter().map(|i| i.param).collect();
         assert_eq!(names, ["elevation", "fov", "margin", "eye", "width"]);
-        let la = CameraParams { mode: CameraMode::LookAt, eye: [0.0, 5.0, 0.0], target: [0.0; 3], ..Default::default() };
+        let la =
+            CameraParams { mode: CameraMode::LookAt, eye: [0.0, 5.0, 0.0], target: [0.0; 3], ..Default::default() };
         assert_eq!(s.validate(&la)[0].param, "up");
         assert!(s.validate(&CameraParams::default()).is_empty());
         assert!(s.inputs(&la)[0].optional && !s.inputs(&CameraParams::default())[0].optional);

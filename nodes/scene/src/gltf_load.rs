@@ -60,7 +60,10 @@ pub(crate) fn load_gltf(ctx: &Context, path: &Path, bytes: &[u8]) -> Result<Scen
     let mut visits = 0usize;
     while let Some((node, parent, depth)) = stack.pop() {
         if depth > node_count {
-            return Err(StageError::file(path, format!("the node hierarchy has a cycle (through node {})", node.index())));
+            return Err(StageError::file(
+                path,
+                format!("the node hierarchy has a cycle (through node {})", node.index()),
+            ));
         }
         visits += 1;
         if visits.is_multiple_of(64) {
@@ -97,13 +100,19 @@ fn check_glb_header(path: &Path, bytes: &[u8]) -> Result<(), StageError> {
     }
     let word = |i: usize| bytes.get(i..i + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
     let (Some(version), Some(length)) = (word(4), word(8)) else {
-        return Err(StageError::file(path, format!("truncated GLB: {} bytes, shorter than the 12-byte header", bytes.len())));
+        return Err(StageError::file(
+            path,
+            format!("truncated GLB: {} bytes, shorter than the 12-byte header", bytes.len()),
+        ));
     };
     if version != 2 {
         return Err(StageError::file(path, format!("GLB version {version} is not supported (only glTF 2.0)")));
     }
     if (length as usize) < 20 {
-        return Err(StageError::file(path, format!("invalid GLB: header length {length} is too small for a JSON chunk")));
+        return Err(StageError::file(
+            path,
+            format!("invalid GLB: header length {length} is too small for a JSON chunk"),
+        ));
     }
     if length as usize > bytes.len() {
         return Err(StageError::file(
@@ -115,7 +124,12 @@ fn check_glb_header(path: &Path, bytes: &[u8]) -> Result<(), StageError> {
 }
 
 /// The bytes of every buffer, in document order, each checked against its `byteLength`.
-fn resolve_buffers(ctx: &Context, path: &Path, doc: &gltf::Document, blob: Option<&[u8]>) -> Result<Vec<Vec<u8>>, StageError> {
+fn resolve_buffers(
+    ctx: &Context,
+    path: &Path,
+    doc: &gltf::Document,
+    blob: Option<&[u8]>,
+) -> Result<Vec<Vec<u8>>, StageError> {
     let folder = path.parent().map(Path::to_path_buf).unwrap_or_default();
     let mut out = Vec::new();
     for buffer in doc.buffers() {
@@ -147,7 +161,11 @@ fn resolve_buffers(ctx: &Context, path: &Path, doc: &gltf::Document, blob: Optio
         if data.len() < buffer.length() {
             return Err(StageError::file(
                 path,
-                format!("buffer {i} declares byteLength {} but {source} has only {} bytes", buffer.length(), data.len()),
+                format!(
+                    "buffer {i} declares byteLength {} but {source} has only {} bytes",
+                    buffer.length(),
+                    data.len()
+                ),
             ));
         }
         out.push(data);
@@ -336,9 +354,27 @@ fn accessor_ranges(path: &Path, accessor: &gltf::Accessor, buffers: &[Vec<u8>]) 
                 gltf::accessor::sparse::IndexType::U32 => DataType::U32,
             };
             let isize = component_size(itype);
-            let ir = checked_range(path, &format!("{what} sparse indices"), &idx.view(), idx.offset(), isize, isize, n, buffers)?;
+            let ir = checked_range(
+                path,
+                &format!("{what} sparse indices"),
+                &idx.view(),
+                idx.offset(),
+                isize,
+                isize,
+                n,
+                buffers,
+            )?;
             let vals = sparse.values();
-            let vr = checked_range(path, &format!("{what} sparse values"), &vals.view(), vals.offset(), elem, elem, n, buffers)?;
+            let vr = checked_range(
+                path,
+                &format!("{what} sparse values"),
+                &vals.view(),
+                vals.offset(),
+                elem,
+                elem,
+                n,
+                buffers,
+            )?;
             Some((ir, itype, vr))
         }
         None => None,
@@ -376,7 +412,12 @@ fn component(buffers: &[Vec<u8>], r: &Range, t: DataType, normalized: bool, i: u
 }
 
 /// Reads an accessor as rows of `n` f64 components (sparse substitutions applied).
-fn read_rows(path: &Path, accessor: &gltf::Accessor, buffers: &[Vec<u8>], n: usize) -> Result<Vec<[f64; 3]>, StageError> {
+fn read_rows(
+    path: &Path,
+    accessor: &gltf::Accessor,
+    buffers: &[Vec<u8>],
+    n: usize,
+) -> Result<Vec<[f64; 3]>, StageError> {
     let ranges = accessor_ranges(path, accessor, buffers)?;
     let t = accessor.data_type();
     let norm = accessor.normalized();
@@ -497,7 +538,8 @@ impl Walker<'_> {
         let eye = world.transform_point3(DVec3::ZERO);
         let forward = (*world * DVec4::new(0.0, 0.0, -1.0, 0.0)).truncate().try_normalize();
         let up = (*world * DVec4::new(0.0, 1.0, 0.0, 0.0)).truncate();
-        let name = node.name().or(camera.name()).map_or_else(|| format!("camera{}", self.cameras.len()), str::to_string);
+        let name =
+            node.name().or(camera.name()).map_or_else(|| format!("camera{}", self.cameras.len()), str::to_string);
         let Some(forward) = forward else {
             ctx.warn(format!("{}: camera node `{name}` has a degenerate transform; skipped", self.path.display()));
             return;

@@ -13,7 +13,9 @@ use std::path::Path;
 use std::sync::Arc;
 
 use regionink_core::stage::outputs;
-use regionink_core::{Context, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Scene, Stage, StageError, Value, ValueKind};
+use regionink_core::{
+    Context, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Scene, Stage, StageError, Value, ValueKind,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::mesh_util::{sanitize, z_up_to_y_up, z_up_to_y_up_d};
@@ -115,9 +117,8 @@ pub fn format_of(path: &Path) -> Option<Format> {
 
 /// Loads the model at `path` (already resolved) through `ctx`: the whole of `load_mesh`.
 pub fn load_scene(ctx: &Context, path: &Path, up: UpAxis) -> Result<Scene, StageError> {
-    let format = format_of(path).ok_or_else(|| {
-        StageError::file(path, "unknown model format (by extension); expected .obj, .gltf or .glb")
-    })?;
+    let format = format_of(path)
+        .ok_or_else(|| StageError::file(path, "unknown model format (by extension); expected .obj, .gltf or .glb"))?;
     let bytes = ctx.read_file(path)?;
     if bytes.is_empty() {
         return Err(StageError::file(path, "the file is empty"));

@@ -108,7 +108,8 @@ pub fn check_mesh(object: &MeshObject) -> MeshCheck {
         volume += p(t[0]).dot(p(t[1]).cross(p(t[2]))) / 6.0;
     }
     let closed_oriented = directed.iter().all(|(&(a, b), &c)| c == 1 && directed.get(&(b, a)) == Some(&1));
-    let mut keys: Vec<[u32; 3]> = object.positions.iter().map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()]).collect();
+    let mut keys: Vec<[u32; 3]> =
+        object.positions.iter().map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()]).collect();
     keys.sort_unstable();
     let duplicate_positions = keys.windows(2).any(|w| w[0] == w[1]);
     MeshCheck { closed_oriented, volume, duplicate_positions }

@@ -33,7 +33,8 @@ pub(crate) fn load_obj(ctx: &Context, path: &Path, bytes: &[u8]) -> Result<Scene
         let mesh = model.mesh;
         let positions: Vec<Vec3> = mesh.positions.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])).collect();
         let triangles: Vec<[u32; 3]> = mesh.indices.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-        let name = if model.name.is_empty() || model.name == "unnamed_object" { format!("object{i}") } else { model.name };
+        let name =
+            if model.name.is_empty() || model.name == "unnamed_object" { format!("object{i}") } else { model.name };
         objects.push(MeshObject { name, positions, triangles });
     }
     Ok(Scene { objects, cameras: Vec::new() })
@@ -85,7 +86,9 @@ mod tests {
 
     #[test]
     fn reduce_cuts_corners_and_drops_other_lines() {
-        let r = reduce("# c\nmtllib a.mtl\nv 1 2 3 0.5 0.5 0.5\nvt 0 0\nvn 0 0 1\nusemtl x\nf 1/1/1 2//1 3/2\nl 1 2\no box\n");
+        let r = reduce(
+            "# c\nmtllib a.mtl\nv 1 2 3 0.5 0.5 0.5\nvt 0 0\nvn 0 0 1\nusemtl x\nf 1/1/1 2//1 3/2\nl 1 2\no box\n",
+        );
         assert_eq!(r, "v 1 2 3\nf 1 2 3\no box\n");
     }
 

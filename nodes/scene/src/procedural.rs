@@ -18,7 +18,9 @@ use std::sync::Arc;
 
 use glam::{DVec3, Vec3};
 use regionink_core::stage::outputs;
-use regionink_core::{Context, Inputs, MeshObject, Outputs, ParamDoc, ParamIssue, PortSpec, Scene, Stage, StageError, Value, ValueKind};
+use regionink_core::{
+    Context, Inputs, MeshObject, Outputs, ParamDoc, ParamIssue, PortSpec, Scene, Stage, StageError, Value, ValueKind,
+};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of `procedural`.
@@ -72,7 +74,8 @@ impl Stage for Procedural {
             issues.push(ParamIssue::new("detail", format!("must be 1..=8, got {}", p.detail)));
         }
         if p.bolts > HOLES.len() as u32 {
-            issues.push(ParamIssue::new("bolts", format!("must be 0..={} (one per hole), got {}", HOLES.len(), p.bolts)));
+            issues
+                .push(ParamIssue::new("bolts", format!("must be 0..={} (one per hole), got {}", HOLES.len(), p.bolts)));
         }
         issues
     }

@@ -25,7 +25,10 @@ use std::sync::Arc;
 use glam::DVec3;
 use rayon::prelude::*;
 use regionink_core::stage::{input, outputs};
-use regionink_core::{Buffers, Camera, Context, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Scene, Stage, StageError, Value, ValueKind};
+use regionink_core::{
+    Buffers, Camera, Context, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Scene, Stage, StageError, Value,
+    ValueKind,
+};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of `render_buffers`.
@@ -96,8 +99,10 @@ impl Stage for RenderBuffers {
     }
 
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
-        let scene = input(inputs, "scene")?.as_scene().ok_or_else(|| StageError::new("input `scene` is not a Scene"))?;
-        let camera = input(inputs, "camera")?.as_camera().ok_or_else(|| StageError::new("input `camera` is not a Camera"))?;
+        let scene =
+            input(inputs, "scene")?.as_scene().ok_or_else(|| StageError::new("input `scene` is not a Scene"))?;
+        let camera =
+            input(inputs, "camera")?.as_camera().ok_or_else(|| StageError::new("input `camera` is not a Camera"))?;
         let buffers = render(ctx, scene, camera, p.depth_scale)?;
         if buffers.object.iter().all(|&o| o == 0) {
             ctx.warn("nothing is visible: every buffer pixel is background");
@@ -373,7 +378,12 @@ pub fn render(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32) -> Resu
     let s = f64::from(scale);
     let bw = (f64::from(camera.width) * s).round();
     let bh = (f64::from(camera.height) * s).round();
-    if !(bw >= 1.0 && bh >= 1.0 && bw <= MAX_BUFFER_SIDE as f64 && bh <= MAX_BUFFER_SIDE as f64 && bw * bh <= MAX_BUFFER_PIXELS as f64) {
+    if !(bw >= 1.0
+        && bh >= 1.0
+        && bw <= MAX_BUFFER_SIDE as f64
+        && bh <= MAX_BUFFER_SIDE as f64
+        && bw * bh <= MAX_BUFFER_PIXELS as f64)
+    {
         return Err(StageError::param(
             "depth_scale",
             format!(
@@ -572,7 +582,12 @@ mod tests {
         Scene {
             objects: vec![MeshObject {
                 name: "q".into(),
-                positions: vec![Vec3::new(-1.0, -1.0, z), Vec3::new(1.0, -1.0, z), Vec3::new(1.0, 1.0, z), Vec3::new(-1.0, 1.0, z)],
+                positions: vec![
+                    Vec3::new(-1.0, -1.0, z),
+                    Vec3::new(1.0, -1.0, z),
+                    Vec3::new(1.0, 1.0, z),
+                    Vec3::new(-1.0, 1.0, z),
+                ],
                 triangles: vec![[0, 1, 2], [0, 2, 3]],
             }],
             cameras: vec![],
@@ -608,7 +623,12 @@ mod tests {
         let scene = Scene {
             objects: vec![MeshObject {
                 name: "tilt".into(),
-                positions: vec![Vec3::new(-4.0, -4.0, 2.0), Vec3::new(4.0, -4.0, 2.0), Vec3::new(4.0, 4.0, -6.0), Vec3::new(-4.0, 4.0, -6.0)],
+                positions: vec![
+                    Vec3::new(-4.0, -4.0, 2.0),
+                    Vec3::new(4.0, -4.0, 2.0),
+                    Vec3::new(4.0, 4.0, -6.0),
+                    Vec3::new(-4.0, 4.0, -6.0),
+                ],
                 // Wound clockwise from the eye: the normal must still come out facing it.
                 triangles: vec![[0, 2, 1], [0, 3, 2]],
             }],
@@ -642,7 +662,12 @@ mod tests {
         let scene = Scene {
             objects: vec![MeshObject {
                 name: "floor".into(),
-                positions: vec![Vec3::new(-10.0, -1.0, -10.0), Vec3::new(10.0, -1.0, -10.0), Vec3::new(10.0, -1.0, 10.0), Vec3::new(-10.0, -1.0, 10.0)],
+                positions: vec![
+                    Vec3::new(-10.0, -1.0, -10.0),
+                    Vec3::new(10.0, -1.0, -10.0),
+                    Vec3::new(10.0, -1.0, 10.0),
+                    Vec3::new(-10.0, -1.0, 10.0),
+                ],
                 triangles: vec![[0, 2, 1], [0, 3, 2]],
             }],
             cameras: vec![],
@@ -676,7 +701,12 @@ mod tests {
         let scene = Scene {
             objects: vec![MeshObject {
                 name: "bad".into(),
-                positions: vec![Vec3::new(f32::NAN, 0.0, 0.0), Vec3::splat(f32::INFINITY), Vec3::ZERO, Vec3::splat(1e30)],
+                positions: vec![
+                    Vec3::new(f32::NAN, 0.0, 0.0),
+                    Vec3::splat(f32::INFINITY),
+                    Vec3::ZERO,
+                    Vec3::splat(1e30),
+                ],
                 triangles: vec![[0, 1, 2], [2, 3, 7], [2, 2, 2], [1, 2, 3]],
             }],
             cameras: vec![],

@@ -114,7 +114,8 @@ fn base64(bytes: &[u8]) -> String {
     const A: &[u8] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
     let mut s = String::new();
     for c in bytes.chunks(3) {
-        let n = (u32::from(c[0]) << 16) | (u32::from(*c.get(1).unwrap_or(&0)) << 8) | u32::from(*c.get(2).unwrap_or(&0));
+        let n =
+            (u32::from(c[0]) << 16) | (u32::from(*c.get(1).unwrap_or(&0)) << 8) | u32::from(*c.get(2).unwrap_or(&0));
         for k in 0..4 {
             if k <= c.len() {
                 s.push(A[((n >> (18 - 6 * k)) & 63) as usize] as char);
@@ -131,7 +132,8 @@ fn gltf_with_missing_or_short_buffers_is_an_error() {
     let d = tempfile::tempdir().unwrap();
     let bin = tri_bin();
     // The .bin is missing.
-    let msg = expect_err(&write(d.path(), "nobin.gltf", tri_json(r#""uri":"gone.bin","#, 44, 3, 4).as_bytes()), "gone.bin");
+    let msg =
+        expect_err(&write(d.path(), "nobin.gltf", tri_json(r#""uri":"gone.bin","#, 44, 3, 4).as_bytes()), "gone.bin");
     assert!(msg.contains("buffer 0"), "{msg}");
     // The .bin is shorter than its byteLength.
     write(d.path(), "short.bin", &bin[..20]);
@@ -142,7 +144,10 @@ fn gltf_with_missing_or_short_buffers_is_an_error() {
     // The accessor claims more vertices than its view holds.
     write(d.path(), "tri.bin", &bin);
     expect_err(&write(d.path(), "count.gltf", tri_json(r#""uri":"tri.bin","#, 44, 4000, 4).as_bytes()), "accessor 0");
-    expect_err(&write(d.path(), "huge.gltf", tri_json(r#""uri":"tri.bin","#, 44, usize::MAX / 2, 4).as_bytes()), "accessor 0");
+    expect_err(
+        &write(d.path(), "huge.gltf", tri_json(r#""uri":"tri.bin","#, 44, usize::MAX / 2, 4).as_bytes()),
+        "accessor 0",
+    );
     // A GLB whose buffer points at a binary chunk it does not have.
     let mut no_chunk = glb(&tri_json("", 44, 3, 4), &[]);
     no_chunk.truncate(no_chunk.len() - 8);
@@ -188,7 +193,9 @@ fn every_truncation_of_a_glb_is_an_error_never_a_panic() {
 fn obj_index_errors_and_nan_coordinates() {
     let d = tempfile::tempdir().unwrap();
     let verts = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\n";
-    for (name, face) in [("big.obj", "f 1 2 99"), ("zero.obj", "f 0 1 2"), ("neg.obj", "f -1 -2 -99"), ("word.obj", "f 1 2 x")] {
+    for (name, face) in
+        [("big.obj", "f 1 2 99"), ("zero.obj", "f 0 1 2"), ("neg.obj", "f -1 -2 -99"), ("word.obj", "f 1 2 x")]
+    {
         expect_err(&write(d.path(), name, format!("{verts}{face}\n").as_bytes()), "invalid OBJ");
     }
     // Valid relative (negative) indices load.
@@ -199,7 +206,11 @@ fn obj_index_errors_and_nan_coordinates() {
     let (s, w) = try_load(&p);
     assert_eq!(s.unwrap().triangle_count(), 1);
     assert_eq!(w.len(), 1, "{w:?}");
-    assert!(w[0].contains("nan.obj") && w[0].contains("1 with a NaN/infinite vertex") && w[0].contains("1 degenerate"), "{}", w[0]);
+    assert!(
+        w[0].contains("nan.obj") && w[0].contains("1 with a NaN/infinite vertex") && w[0].contains("1 degenerate"),
+        "{}",
+        w[0]
+    );
     // Only NaN or infinite triangles: nothing left, an error naming the file.
     expect_err(&write(d.path(), "allnan.obj", b"v nan 0 0\nv 1 0 0\nv 0 inf 0\nf 1 2 3\n"), "no triangles");
     // No faces at all, and binary garbage.

@@ -57,7 +57,8 @@ fn external_buffers_are_recorded_dependencies() {
     let Some(dir) = models_dir() else { return };
     let c = ctx(&dir);
     load_scene(&c, &dir.join("Suzanne/Suzanne.gltf"), UpAxis::Y).unwrap();
-    let reads: Vec<String> = c.records().reads.iter().map(|r| r.path.file_name().unwrap().to_string_lossy().into_owned()).collect();
+    let reads: Vec<String> =
+        c.records().reads.iter().map(|r| r.path.file_name().unwrap().to_string_lossy().into_owned()).collect();
     // The .bin is read through the context; the PNG textures are never read.
     assert_eq!(reads, ["Suzanne.gltf", "Suzanne.bin"]);
 }
@@ -72,7 +73,11 @@ fn file_cameras_are_in_world_space() {
     assert_eq!(duck.cameras.len(), 1);
     let c = &duck.cameras[0];
     assert!((c.yfov_deg.unwrap().to_radians() - 0.66).abs() < 0.005, "{:?}", c.yfov_deg);
-    assert!((c.forward.length() - 1.0).abs() < 1e-9 && (c.up.length() - 1.0).abs() < 1e-9 && c.up.dot(c.forward).abs() < 1e-9);
+    assert!(
+        (c.forward.length() - 1.0).abs() < 1e-9
+            && (c.up.length() - 1.0).abs() < 1e-9
+            && c.up.dot(c.forward).abs() < 1e-9
+    );
     // The Duck's camera looks at the duck (through the root node's matrix).
     let (lo, hi) = duck.bounds().unwrap();
     let centre = (lo.as_dvec3() + hi.as_dvec3()) / 2.0;
@@ -109,7 +114,9 @@ fn orbit_matches_freestyle_camera_json() {
 #[test]
 fn box_orbit_eye_is_the_camera_json_eye() {
     let Some(scene) = load("Box/Box.glb") else { return };
-    let cam = orbit(&scene, &CameraParams { azimuth: 30.0, elevation: 20.0, fov: 40.0, margin: 1.05, ..Default::default() }).unwrap();
+    let cam =
+        orbit(&scene, &CameraParams { azimuth: 30.0, elevation: 20.0, fov: 40.0, margin: 1.05, ..Default::default() })
+            .unwrap();
     let want = DVec3::new(1.2491774559020996, 0.9093268513679504, 2.1636388301849365);
     assert!((cam.eye - want).length() < 1e-6, "{} vs {want}", cam.eye);
     let (lo, hi) = scene.bounds().unwrap();

@@ -75,10 +75,13 @@ fn procedural_through_the_stages() {
     let scene = build(&ProceduralParams::default());
     insta::assert_yaml_snapshot!("procedural_scene", scene_summary(&scene));
     insta::assert_yaml_snapshot!("procedural_buffers", buffer_summary(&b));
-    insta::assert_yaml_snapshot!("procedural_camera", serde_json::json!({
-        "eye": common::v4(camera.eye.to_array()), "forward": common::v4(camera.forward.to_array()),
-        "up": common::v4(camera.up.to_array()), "vfov_deg": camera.vfov_deg, "width": camera.width, "height": camera.height,
-    }));
+    insta::assert_yaml_snapshot!(
+        "procedural_camera",
+        serde_json::json!({
+            "eye": common::v4(camera.eye.to_array()), "forward": common::v4(camera.forward.to_array()),
+            "up": common::v4(camera.up.to_array()), "vfov_deg": camera.vfov_deg, "width": camera.width, "height": camera.height,
+        })
+    );
 }
 
 #[test]
@@ -119,7 +122,13 @@ fn camera_inside_the_boss_bore_and_at_the_pole() {
 #[test]
 fn real_models_render() {
     let Some(dir) = models_dir() else { return };
-    for rel in ["Box/Box.glb", "Fox/Fox.glb", "GlassBrokenWindow/GlassBrokenWindow.glb", "spot/spot.obj", "Suzanne/Suzanne.gltf"] {
+    for rel in [
+        "Box/Box.glb",
+        "Fox/Fox.glb",
+        "GlassBrokenWindow/GlassBrokenWindow.glb",
+        "spot/spot.obj",
+        "Suzanne/Suzanne.gltf",
+    ] {
         let c = ctx(&dir);
         let scene = load_scene(&c, &dir.join(rel), UpAxis::Y).unwrap();
         let camera = orbit(&scene, &CameraParams::default()).unwrap();

@@ -18,7 +18,6 @@ pub fn ctx() -> Context {
 #[allow(unused_imports)]
 pub use regionink_scene::reference::{REFERENCE_MODELS as MODELS, models_dir};
 
-
 /// The orbit camera of SPEC 1 at the Freestyle references' view, of a given image size.
 pub fn orbit_camera(scene: &Scene, azimuth: f64, elevation: f64, width: u32, height: u32) -> Camera {
     orbit(scene, &CameraParams { azimuth, elevation, width, height, ..Default::default() }).expect("orbit camera")

@@ -148,7 +148,9 @@ pub fn check_map(map: &PlanarMap, label_samples: usize) {
         for [a, b] in c.segments() {
             let (pa, pb) = (map.vertices[a as usize], map.vertices[b as usize]);
             len += pa.distance(pb);
-            let tris = edge_tris.get(&(a.min(b), a.max(b))).unwrap_or_else(|| panic!("curve {ci}: edge not in the triangulation"));
+            let tris = edge_tris
+                .get(&(a.min(b), a.max(b)))
+                .unwrap_or_else(|| panic!("curve {ci}: edge not in the triangulation"));
             assert_eq!(tris.len(), 2, "curve {ci}: a curve edge has two triangles");
             for &t in tris {
                 let tri = map.triangles[t as usize];
@@ -156,7 +158,12 @@ pub fn check_map(map: &PlanarMap, label_samples: usize) {
                 let pc = map.vertices[third as usize];
                 let side = (pb - pa).perp_dot(pc - pa);
                 let expect = if side > 0.0 { c.left } else { c.right };
-                assert_eq!(tri.region, expect, "curve {ci}: triangle on the {} side", if side > 0.0 { "left" } else { "right" });
+                assert_eq!(
+                    tri.region,
+                    expect,
+                    "curve {ci}: triangle on the {} side",
+                    if side > 0.0 { "left" } else { "right" }
+                );
                 // A point just beside the edge, inside that triangle, is located in that region.
                 let m = (pa + pb) / 2.0;
                 let q = m + (pc - m) * 1e-3;

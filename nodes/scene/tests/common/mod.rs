@@ -10,7 +10,6 @@ use serde_json::{Value, json};
 #[allow(unused_imports)]
 pub use regionink_scene::reference::{freestyle_dir, models_dir};
 
-
 pub fn ctx(dir: &Path) -> Context {
     Context::detached("test", dir)
 }
