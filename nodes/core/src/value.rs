@@ -201,10 +201,10 @@ impl Value {
                     "zeros": last.zeros,
                     "ones": last.ones,
                     "below_tau": last.below_tau,
-                    "total": round4(last.total),
-                    "region": round4(last.region),
-                    "perceptual": round4(last.perceptual),
-                    "density": round4(last.density),
+                    "total": significant4(last.total),
+                    "region": significant4(last.region),
+                    "perceptual": significant4(last.perceptual),
+                    "density": significant4(last.density),
                 })
             }
             Self::Simplified(s) => json!({
@@ -214,7 +214,7 @@ impl Value {
                 "original_regions": s.original_regions,
                 "original_curves": s.original_curves,
                 "background_regions": s.map.background_count(),
-                "tau": s.tau,
+                "tau": (f64::from(s.tau) * 1e6).round() / 1e6,
             }),
             Self::Data(d) => match d.as_ref() {
                 serde_json::Value::Object(m) => json!({ "keys": m.len() }),
@@ -269,6 +269,15 @@ impl Value {
     pub fn image(width: u32, height: u32, data: ImageData) -> Self {
         Self::Image(Arc::new(Image { width, height, data }))
     }
+}
+
+/// `x` to 4 significant digits (the terms of the objective span many decades).
+fn significant4(x: f64) -> f64 {
+    if x == 0.0 || !x.is_finite() {
+        return x;
+    }
+    let scale = 10f64.powi(3 - x.abs().log10().floor() as i32);
+    (x * scale).round() / scale
 }
 
 fn round4(x: f64) -> f64 {

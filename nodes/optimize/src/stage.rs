@@ -71,6 +71,12 @@ impl Stage for OptimizeStage {
             ),
             ParamDoc::opt("region_gradient", "Path (exact subgradient) | Direct (adjacent pairs only) (default Path)"),
             ParamDoc::opt("stroke_width", "px; width of the strokes P and D see (default 1)"),
+            ParamDoc::opt(
+                "decide",
+                "extension: from decide_from x rounds on, the intermittent thresholds move to 0.5 and what they set \
+                 stays set, so lines sharing a dense cluster end at 0 or 1 (default true; false is SPEC 5 exactly)",
+            ),
+            ParamDoc::opt("decide_from", "fraction of the rounds before the thresholds start moving (default 0.5)"),
         ]
     }
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
@@ -83,6 +89,7 @@ impl Stage for OptimizeStage {
         in_range(&mut issues, "b", p.b, -10.0, 10.0);
         in_range(&mut issues, "learning_rate", p.learning_rate, 0.0, 1e6);
         in_range(&mut issues, "stroke_width", p.stroke_width, 0.05, 100.0);
+        in_range(&mut issues, "decide_from", p.decide_from, 0.0, 1.0);
         if p.rounds > 100_000 {
             issues.push(ParamIssue::new("rounds", format!("must be at most 100000, got {}", p.rounds)));
         }

@@ -60,6 +60,15 @@ fn the_procedural_scene_simplifies_consistently_and_deterministically() {
     // The object's silhouette survives: some region of the result is not background.
     assert!(s.regions.iter().any(|r| !r.background));
 
+    // Reviewed snapshot of what the report shows for these two nodes.
+    let summaries = serde_json::json!({
+        "prefilter": regionink_core::Value::PlanarMap(map.clone().into()).summary(),
+        "optimize": regionink_core::Value::Priorities(a.clone().into()).summary(),
+        "threshold": regionink_core::Value::Simplified(s.clone().into()).summary(),
+        "first_round": a.history.first().map(|r| (r.round, r.zeros, r.ones, r.below_tau)),
+    });
+    insta::assert_json_snapshot!("procedural_summaries", summaries);
+
     let b = optimize(&map, &p, &mut |_| Ok(())).unwrap();
     assert_eq!(a, b, "same seed, same priorities");
     let t = threshold(&map, &b, &buffers, 0.1, 0).unwrap();
