@@ -81,8 +81,8 @@ def main():
             settings.append(("alpha_sweep.ron", f"alpha {a}", [], f"optimize_{a}_threshold", f"prefilter_{a}", f"optimize_{a}"))
         for node, v in [("optimize_v05", "0.5"), ("optimize_v1", "1"), ("optimize_v2", "2")]:
             settings.append(("v_sweep.ron", f"v {v}", [], f"{node}_threshold", "prefilter", node))
-    print("| model | setting | planar map curves / regions | before: curves / regions | after: curves / regions | curves cut | regions cut | optimize s |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| model | setting | planar map curves / regions | before: curves / regions | after: curves / regions | curves cut vs map (vs before) | regions cut vs map (vs before) |")
+    print("|---|---|---|---|---|---|---|")
     cache = {}
     for name, rel in MODELS:
         if wanted and name not in wanted:
@@ -97,9 +97,8 @@ def main():
             c0, r0 = counts(nodes, "planar_map")
             c1, r1 = counts(nodes, before)
             c2, r2 = counts(nodes, after)
-            secs = nodes[opt].get("seconds", 0.0)
-            print(f"| {name} | {label} | {c0} / {r0} | {c1} / {r1} | {c2} / {r2} | {ratio(c1, c2)} | {ratio(r1, r2)} | {secs:.1f} |",
-                  flush=True)
+            print(f"| {name} | {label} | {c0} / {r0} | {c1} / {r1} | {c2} / {r2} | {ratio(c0, c2)} ({ratio(c1, c2)}) "
+                  f"| {ratio(r0, r2)} ({ratio(r1, r2)}) |", flush=True)
 
 
 if __name__ == "__main__":

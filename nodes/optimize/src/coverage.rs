@@ -233,6 +233,45 @@ pub fn composite(cov: &Coverage, opacity: impl Fn(usize) -> f32 + Sync) -> Compo
     out
 }
 
+/// The four density buffers' composites (opacity `z[stroke] * orient[theta]`) in one pass over
+/// the entries; the same values as four calls of [`composite`].
+pub fn composite_oriented(cov: &Coverage, z: &[f32]) -> [Composite; 4] {
+    let n = cov.pixels.len();
+    let mut out: [Composite; 4] =
+        std::array::from_fn(|_| Composite { value: vec![0.0; n], nonzero: vec![0.0; n], zeros: vec![0; n] });
+    let chunks: Vec<Vec<[(f32, u32); 4]>> = (0..n.div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|chunk| {
+            (chunk * CHUNK..((chunk + 1) * CHUNK).min(n))
+                .map(|k| {
+                    let mut acc = [(1.0f32, 0u32); 4];
+                    for e in cov.entries_of(k) {
+                        let (a, c, o) = (z[cov.stroke[e] as usize], cov.cover[e], &cov.orient[e]);
+                        for t in 0..4 {
+                            let f = 1.0 - a * o[t] * c;
+                            if f <= 0.0 {
+                                acc[t].1 += 1;
+                            } else {
+                                acc[t].0 *= f;
+                            }
+                        }
+                    }
+                    acc
+                })
+                .collect()
+        })
+        .collect();
+    for (k, acc) in chunks.into_iter().flatten().enumerate() {
+        for t in 0..4 {
+            let (prod, zeros) = acc[t];
+            out[t].nonzero[k] = prod;
+            out[t].zeros[k] = zeros;
+            out[t].value[k] = if zeros > 0 { 0.0 } else { prod };
+        }
+    }
+    out
+}
+
 /// Accumulates into `grad[stroke]` the derivative of a loss whose derivative with respect to
 /// `I` at covered pixel `k` is `upstream[k]`, through opacities `a_e = opacity(e)` whose
 /// derivative with respect to the stroke's priority is `slope(e)`.
@@ -335,6 +374,20 @@ mod tests {
         assert_eq!(cov.window.x0 % 32, 0);
         assert_eq!(cov.window.y0 % 32, 0);
         assert!(cov.window.x0 + cov.window.width <= 200 && cov.window.y0 + cov.window.height <= 100);
+    }
+
+    #[test]
+    fn the_oriented_composites_are_four_composites() {
+        let paths = [line((5.0, 5.5), (30.0, 5.5)), line((10.5, 0.0), (10.5, 20.0)), line((5.0, 5.0), (30.0, 16.0))];
+        let cov = Coverage::rasterise(&paths, (40, 24), 1.0, 2, 1);
+        let z = [0.3f32, 1.0, 0.7];
+        let four = composite_oriented(&cov, &z);
+        for t in 0..4 {
+            let one = composite(&cov, |e| z[cov.stroke[e] as usize] * cov.orient[e][t]);
+            assert_eq!(one.value, four[t].value);
+            assert_eq!(one.nonzero, four[t].nonzero);
+            assert_eq!(one.zeros, four[t].zeros);
+        }
     }
 
     #[test]

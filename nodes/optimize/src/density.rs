@@ -16,7 +16,7 @@
 
 use rayon::prelude::*;
 
-use crate::coverage::{Coverage, composite, composite_backward};
+use crate::coverage::{Coverage, composite_backward, composite_oriented};
 
 /// The ReLU's threshold: 1, plus a slack that absorbs the discretisation ripple of a lone line
 /// (whose blurred peak is 1 up to rounding), so that a lone line of width v costs nothing.
@@ -81,9 +81,9 @@ impl Density {
     pub fn evaluate(&self, cov: &Coverage, z: &[f32], mut grad: Option<&mut [f64]>) -> f64 {
         let mut total = 0.0;
         let inv_s2 = 1.0 / (self.s * self.s) as f32;
-        for theta in 0..4 {
+        let composites = composite_oriented(cov, z);
+        for (theta, comp) in composites.iter().enumerate() {
             let opacity = |e: usize| z[cov.stroke[e] as usize] * cov.orient[e][theta];
-            let comp = composite(cov, &opacity);
             let mut ink = vec![0.0f32; self.width * self.height];
             for (k, &b) in self.block.iter().enumerate() {
                 ink[b as usize] += (1.0 - comp.value[k]) * inv_s2;
@@ -107,7 +107,7 @@ impl Density {
             let d_ink = self.blur(&dt);
             let upstream: Vec<f32> = self.block.iter().map(|&b| -d_ink[b as usize] * inv_s2).collect();
             let slope = |e: usize| cov.orient[e][theta];
-            composite_backward(cov, &comp, &opacity, &slope, &upstream, grad);
+            composite_backward(cov, comp, &opacity, &slope, &upstream, grad);
         }
         total
     }

@@ -114,6 +114,36 @@ impl RegionCost {
         Self { adjacency, area, depth, cost, mean_area }
     }
 
+    /// Per region, how many regions with a higher index lie in its component of the graph of
+    /// mergeable adjacencies (finite `lengths`).
+    fn reachable_above(&self, lengths: &[f64]) -> Vec<u32> {
+        let n = self.regions();
+        let mut parent: Vec<u32> = (0..n as u32).collect();
+        fn find(parent: &mut [u32], mut a: u32) -> u32 {
+            while parent[a as usize] != a {
+                parent[a as usize] = parent[parent[a as usize] as usize];
+                a = parent[a as usize];
+            }
+            a
+        }
+        for (i, list) in self.adjacency.iter().enumerate() {
+            for &(j, v) in list {
+                if lengths[v as usize].is_finite() {
+                    let (a, b) = (find(&mut parent, i as u32), find(&mut parent, j));
+                    parent[a.max(b) as usize] = a.min(b);
+                }
+            }
+        }
+        let mut seen = vec![0u32; n];
+        let mut above = vec![0u32; n];
+        for i in (0..n).rev() {
+            let root = find(&mut parent, i as u32) as usize;
+            above[i] = seen[root];
+            seen[root] += 1;
+        }
+        above
+    }
+
     /// Number of regions.
     pub fn regions(&self) -> usize {
         self.area.len()
@@ -126,6 +156,8 @@ impl RegionCost {
         let want = grad.is_some();
         // -ln(1 - z) per variable; infinite (no merge) at z = 1.
         let lengths: Vec<f64> = z.iter().map(|&z| -(1.0 - f64::from(z).clamp(0.0, 1.0)).ln()).collect();
+        // Per source, the regions above it it can reach: its search stops once all are settled.
+        let above = self.reachable_above(&lengths);
         let chunks: Vec<(f64, Vec<(u32, f64)>)> = (0..n.div_ceil(SOURCES_PER_CHUNK))
             .into_par_iter()
             .map(|chunk| {
@@ -142,12 +174,21 @@ impl RegionCost {
                     dist[source] = 0.0;
                     parent[source] = (u32::MAX, u32::MAX);
                     heap.push(Entry(0.0, source as u32));
+                    let mut remaining = above[source];
                     while let Some(Entry(d, u)) = heap.pop() {
                         let u = u as usize;
                         if d > dist[u] {
                             continue;
                         }
                         order.push(u as u32);
+                        if u > source {
+                            remaining -= 1;
+                            if remaining == 0 {
+                                break;
+                            }
+                        } else if remaining == 0 {
+                            break;
+                        }
                         for &(w, v) in &self.adjacency[u] {
                             let len = lengths[v as usize];
                             if len == f64::INFINITY {
