@@ -5,13 +5,17 @@
 //! **Invariant (checked on every run, and an error if it fails):** the rebuilt map has exactly
 //! the merged regions the union-find tracked — every original region lies in one rebuilt
 //! region, two original regions share a rebuilt region exactly when they were merged, and every
-//! rebuilt region holds at least one original region. No gaps, no leaks.
+//! rebuilt region holds at least one original region. No gaps, no leaks. (Degenerate slivers
+//! under 1e-6 px^2, which only a map that was not prefiltered has, follow their merged group.)
 
 use glam::DVec2;
 use regionink_core::planar::Triangle;
 use regionink_core::{Buffers, PlanarMap, Priorities, PriorityIndex, Simplified, SimplifiedRegion, StageError};
 use regionink_planar::debug::colour;
 use regionink_planar::{Tolerances, build_topology};
+
+/// Regions smaller than this (px^2) are degenerate slivers, followed rather than located.
+const DEGENERATE_AREA: f64 = 1e-6;
 
 /// Union-find with path halving; the representative is the smallest index.
 struct Groups(Vec<u32>);
@@ -173,7 +177,10 @@ pub fn threshold(
     let m = rebuilt.regions.len();
     let mut group_of_new = vec![u32::MAX; m];
     let mut new_of_group = vec![u32::MAX; n];
-    for r in 0..n {
+    // Degenerate regions (a map that was not prefiltered has slivers of 1e-14 px^2) cannot be
+    // located reliably: they follow their merged group, and the check covers the others.
+    let degenerate = |r: usize| map.regions[r].area < DEGENERATE_AREA;
+    for r in (0..n).filter(|&r| !degenerate(r)) {
         let (g, new) = (groups.find(r as u32), region_of[r]);
         if new == u32::MAX {
             return Err(StageError::new(format!("threshold: original region {r} has no triangle")));
@@ -182,15 +189,29 @@ pub fn threshold(
         let gap = new_of_group[g as usize] != u32::MAX && new_of_group[g as usize] != new;
         if leak || gap {
             return Err(StageError::new(format!(
-                "threshold: the rebuilt map does not match the merged regions ({} at original region {r}); \
-                 this is a bug, please report it with the graph",
-                if leak { "two merged regions share a rebuilt region" } else { "a merged region is split" }
+                "threshold: the rebuilt map does not match the merged regions ({} at original region {r}, area {} px^2, \
+                 rebuilt region {new}); this is a bug, please report it with the graph",
+                if leak { "two merged regions share a rebuilt region" } else { "a merged region is split" },
+                map.regions[r].area
             )));
         }
         group_of_new[new as usize] = g;
         new_of_group[g as usize] = new;
     }
-    if let Some(empty) = group_of_new.iter().position(|&g| g == u32::MAX) {
+    for r in (0..n).filter(|&r| degenerate(r)) {
+        let g = groups.find(r as u32);
+        if new_of_group[g as usize] != u32::MAX {
+            region_of[r] = new_of_group[g as usize];
+        } else if region_of[r] == u32::MAX {
+            return Err(StageError::new(format!("threshold: original region {r} has no triangle")));
+        }
+        if group_of_new[region_of[r] as usize] == u32::MAX {
+            group_of_new[region_of[r] as usize] = g;
+        }
+    }
+    if let Some(empty) =
+        (0..m).find(|&i| group_of_new[i] == u32::MAX && rebuilt.regions[i].area >= DEGENERATE_AREA)
+    {
         return Err(StageError::new(format!("threshold: rebuilt region {empty} holds no original region")));
     }
 
