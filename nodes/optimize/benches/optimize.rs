@@ -88,6 +88,33 @@ fn procedural() -> (Lines, Buffers) {
     (lines, buffers)
 }
 
+fn model(file: &str) -> Option<(Lines, Buffers)> {
+    use regionink_scene::camera::{CameraParams, orbit};
+    let path = regionink_scene::reference::models_dir()?.join(file);
+    let ctx = Context::detached("bench", Path::new("."));
+    let scene = regionink_scene::load_mesh::load_scene(&ctx, &path, regionink_scene::UpAxis::Y).ok()?;
+    let camera = orbit(&scene, &CameraParams { azimuth: 30.0, elevation: 20.0, fov: 40.0, ..Default::default() }).ok()?;
+    let buffers = regionink_scene::render(&ctx, &scene, &camera, 2.0).ok()?;
+    let lines = regionink_lines::extract(&ctx, &scene, &camera, &buffers, &Default::default()).ok()?;
+    Some((lines, buffers))
+}
+
+/// Root-mean-square of each weighted term's gradient at `z`: the balance SPEC 5 asks about.
+fn balance(objective: &Objective, z: &[f32]) -> String {
+    let [w1, w2, w3] = objective.weights;
+    let rms = |term: Term, w: f64| {
+        let mut g = vec![0.0; z.len()];
+        objective.term(term, z, Some(&mut g));
+        (g.iter().map(|g| (w * g).powi(2)).sum::<f64>() / z.len().max(1) as f64).sqrt()
+    };
+    format!(
+        "w1 R {:.2e}, w2 P {:.2e}, w3 D {:.2e}",
+        rms(Term::Region, w1),
+        rms(Term::Perceptual, w2),
+        rms(Term::Density, w3)
+    )
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -138,6 +165,13 @@ fn bench(label: &str, lines: &Lines, buffers: &Buffers) {
     let s = threshold(&pre, &priorities, buffers, 0.1, 0).expect("threshold");
     let t_threshold = t.elapsed().as_secs_f64();
     let steps = p.rounds * p.steps;
+    let ones = vec![1.0f32; z.len()];
+    println!(
+        "  rms gradient per variable: at the initial z {}; at z = 1 {}; at the result {}",
+        balance(&objective, &z),
+        balance(&objective, &ones),
+        balance(&objective, &priorities.z)
+    );
     let pairs = pre.variables.iter().filter(|v| !v.is_interior()).count();
     println!("  {pairs} region-pair variables, {} interior-curve variables", pre.variables.len() - pairs);
     println!(
@@ -166,5 +200,8 @@ fn main() {
     bench("car-scale synthetic drawing", &lines, &buffers);
     let (lines, buffers) = procedural();
     bench("procedural scene", &lines, &buffers);
+    if let Some((lines, buffers)) = model("GlassVaseFlowers/GlassVaseFlowers.glb") {
+        bench("GlassVaseFlowers (../shared/models)", &lines, &buffers);
+    }
     println!("peak RSS (VmHWM): {}", peak_rss());
 }
