@@ -18,16 +18,33 @@
 //! The gradient is then the frame's too over the drawing and 64 px around it.
 //!
 //! The reference's normalised pyramid is computed once. Every operator is separable, stored per axis as lists of
-//! taps (with their regular interior computed as a stencil) and applied to rows and to whole rows at a time; the
-//! gradient runs through their transposes, and through the normalisation (the `|.|` inside it included, with
-//! `sign(0) = 0`) by hand. Each level's band is made, normalised and differentiated in one pass over row blocks
-//! that recompute the few rows at their seams, so it is never stored. Storage is `f32`, sums `f64`; rows are
-//! shared among rayon's threads and every sum is taken in a fixed order, so the results are the same bits
-//! whatever the thread count. Cost: linear in the pixels, the coarser levels adding a third; on the 2-core
-//! development machine (baseline x86-64 code) a 1920x1080 window takes about 10 ms for value and gradient, 5 ms
-//! for the value. Memory: the reference's normalised pyramid and 2/3 of an image of scratch (kept for the next
-//! call), a few rows per thread.
+//! taps (with their regular interior computed as a stencil) and applied to rows and to whole spans of rows at a
+//! time; the gradient runs through their transposes, and through the normalisation (the `|.|` inside it included,
+//! with `sign(0) = 0`) by hand. Each level's band is made, normalised and differentiated in one pass over row
+//! blocks that recompute the few rows at their seams (and take `U^T` of their output on the way), so it is never
+//! stored. Storage is `f32`, sums `f64`, taken row by row, then over fixed blocks of rows whatever the blocks the
+//! rows are computed in, so the results are the same bits whatever the thread count.
+//!
+//! White paper costs nothing. Where the image and the reference are exactly 1 over an operator's whole support,
+//! every low-pass value is exactly 1, every band value exactly 0, and so is every normalised difference and every
+//! value of the gradient (`new` checks that the taps turn 1 into exactly 1). A call computes only the columns,
+//! row by row, that may hold something else, and writes everything else as white paper gives it: the same bits
+//! as computing every pixel. Those columns come from the reference alone, once and through every operator's taps
+//! pixel by pixel, for an image that is 1 outside the chunks (8 columns of a row) where the reference is not (a
+//! scan of the image checks it: in the pipeline strokes only fade), else from the 16x16 tiles where the image or
+//! the reference is not 1. Runs of columns closer than 96 px are computed as one. This holds while every value
+//! computed is finite: a reference with a normalised value past 1e15, a level's sum of squared differences past
+//! 1e30, or an infinite scale of a level's gradient, and every pixel is computed. Level 0's output is written by
+//! its band pass on its band's columns and where `U^T` reads, the rest by the last adjoint pass.
+//!
+//! Cost: linear in the pixels drawn on, the coarser levels adding some; the last adjoint pass and the scan of the
+//! image are linear in the window. On the 2-core development machine (baseline x86-64 code, shared), a 1920x1080
+//! window with 1000 strokes over its middle 60% (6% of its pixels not white): about 7.5 ms for value and gradient,
+//! 3.4 ms for the value (medians; computing every pixel took 11.5 and 5.5 ms), and 90 ms to construct. Memory:
+//! the reference's normalised pyramid, an image of scratch (kept for the next call), the columns of each row of
+//! each level (tens of kilobytes), a few rows per thread.
 
+use std::borrow::Cow;
 use std::cell::RefCell;
 use std::fmt;
 use std::ops::{Deref, DerefMut, Range};
@@ -61,6 +78,20 @@ const DN_FILTERS: [&[(usize, usize, f32)]; LEVELS] = [
     &[(2, 1, 0.2598), (2, 3, 0.2552)],
     &[(2, 1, 0.2215), (2, 3, 0.0717)],
 ];
+/// Side, in pixels of its level, of the square tiles of the activity maps built for each call.
+const TILE: usize = 16;
+/// Columns of the chunks of a row in the maps built once (a divisor of `TILE`).
+const CHUNK: usize = 8;
+/// Runs of active tiles or chunks along a row closer than this many pixels are computed as one (fewer, longer
+/// spans: each costs more than computing a few dozen pixels).
+const MIN_GAP: usize = 96;
+const _: () = assert!(TILE.is_multiple_of(CHUNK) && TILE >= 8);
+/// The largest magnitude of a value of the reference's normalised bands for which the activity maps are used...
+const BOUNDED: f32 = 1e15;
+/// ... and of a level's sum of squared differences for which their results are kept: below both, every value of the
+/// gradient with respect to a band is below 1e32 in magnitude, so that `0 * F2^T g` is 0 as the maps assume
+/// (past them the call is computed again with every tile).
+const SUM_BOUND: f64 = 1e30;
 /// Output pixels of one parallel task.
 const TASK_PIXELS: usize = 16 * 1024;
 /// Output pixels of one parallel task that first filters the rows it needs into a buffer of its own (more pixels
@@ -68,6 +99,12 @@ const TASK_PIXELS: usize = 16 * 1024;
 const TASK_PIXELS_ROWS_FIRST: usize = 64 * 1024;
 /// Pixels of one task of the normalisation pass, which recomputes a few rows at its seams.
 const TASK_PIXELS_BAND: usize = 96 * 1024;
+/// Planes of fewer pixels are computed by one thread (sharing them would cost more than it saves).
+const SMALL: usize = 64 * 1024;
+/// The least number of items of a parallel loop over a plane of `pixels` pixels to give one thread.
+fn min_len(pixels: usize) -> usize {
+    if pixels < SMALL { usize::MAX } else { 1 }
+}
 /// Most taps of one output of any operator here (the pyramid's have at most 5, the normalisation's too).
 const MAX_TAPS: usize = 8;
 const _: () = {
@@ -93,7 +130,13 @@ struct Buffer {
 
 impl Buffer {
     fn new(len: usize) -> Self {
-        let spare = SPARE.try_with(|s| s.try_borrow_mut().ok().and_then(|mut s| s.pop())).ok().flatten();
+        // The smallest spare long enough, else the longest (it grows).
+        let pick = |s: &mut Vec<Vec<f32>>| {
+            let fits = (0..s.len()).filter(|&i| s[i].len() >= len).min_by_key(|&i| s[i].len());
+            let k = fits.or_else(|| (0..s.len()).max_by_key(|&i| s[i].len()))?;
+            Some(s.swap_remove(k))
+        };
+        let spare = SPARE.try_with(|s| s.try_borrow_mut().ok().and_then(|mut s| pick(&mut s))).ok().flatten();
         let mut values = spare.unwrap_or_default();
         if values.len() < len {
             values.resize(len, 0.0);
@@ -158,6 +201,9 @@ struct Taps {
     weights: Vec<f32>,
     /// The outputs whose taps follow the pyramid's regular pattern, computed without the lists.
     regular: Regular,
+    /// Per output `i`, the smallest source of outputs `i..` and one past the largest of outputs `..=i`.
+    first_source: Vec<u32>,
+    last_source: Vec<u32>,
 }
 
 /// The interior of a pyramid operator, away from the boundary rules.
@@ -207,7 +253,17 @@ impl Taps {
                 weights.push(w);
             }
         }
-        let mut taps = Self { per_output, sources, weights, regular: Regular::None };
+        let (mut first_source, mut last_source): (Vec<u32>, Vec<u32>) = sources
+            .chunks_exact(per_output)
+            .map(|s| (s.iter().copied().min().unwrap_or(0), s.iter().copied().max().unwrap_or(0) + 1))
+            .unzip();
+        for i in (1..first_source.len()).rev() {
+            first_source[i - 1] = first_source[i - 1].min(first_source[i]);
+        }
+        for i in 1..last_source.len() {
+            last_source[i] = last_source[i].max(last_source[i - 1]);
+        }
+        let mut taps = Self { per_output, sources, weights, regular: Regular::None, first_source, last_source };
         taps.regular = taps.find_regular();
         taps
     }
@@ -303,29 +359,61 @@ impl Taps {
         Self::from_lists(&lists)
     }
 
-    /// The first and one past the last source of outputs `range`.
+    /// The first and one past the last source of outputs `range` (or of a few more outputs, where the sources do
+    /// not grow with the outputs); `(0, 0)` for none.
     fn source_span(&self, range: Range<usize>) -> (usize, usize) {
-        let r = range.start * self.per_output..range.end * self.per_output;
-        let s = &self.sources[r];
-        let lo = s.iter().copied().min().unwrap_or(0) as usize;
-        let hi = s.iter().copied().max().map_or(lo, |h| h as usize + 1);
-        (lo, hi)
+        if range.is_empty() {
+            return (0, 0);
+        }
+        (self.first_source[range.start] as usize, self.last_source[range.end - 1] as usize)
     }
 
     /// `out[i] = sum_k weight * input[source]` along one row.
     fn apply(&self, input: &[f32], out: &mut [f32]) {
         let n = out.len();
+        self.apply_in(input, out, 0..n);
+    }
+
+    /// `apply` for the outputs `cols` only (`out` is the whole row; the rest of it is left alone), each computed
+    /// as `apply` computes it.
+    fn apply_in(&self, input: &[f32], out: &mut [f32], cols: Range<usize>) {
+        let (a, b) = (cols.start, cols.end.min(out.len()));
+        if a >= b {
+            return;
+        }
         match self.regular {
-            Regular::None => self.gather(input, out, 0),
+            Regular::None => self.gather(input, &mut out[a..b], a),
             Regular::Decimate { start, end, w } => {
-                self.gather(input, &mut out[..start], 0);
-                decimate(&input[2 * start - 2..2 * end + 1], w, &mut out[start..end]);
-                self.gather(input, &mut out[end..n], end);
+                let (ra, rb) = (a.max(start), b.min(end));
+                if ra >= rb {
+                    return self.gather(input, &mut out[a..b], a);
+                }
+                self.gather(input, &mut out[a..ra], a);
+                decimate(&input[2 * ra - 2..2 * rb + 1], w, &mut out[ra..rb]);
+                self.gather(input, &mut out[rb..b], rb);
             }
             Regular::Expand { start, end, even, odd } => {
-                self.gather(input, &mut out[..2 * start], 0);
-                expand(&input[start - 1..end + 1], even, odd, &mut out[2 * start..2 * end]);
-                self.gather(input, &mut out[2 * end..n], 2 * end);
+                let (mut ra, mut rb) = (a.max(2 * start), b.min(2 * end));
+                if ra >= rb {
+                    return self.gather(input, &mut out[a..b], a);
+                }
+                self.gather(input, &mut out[a..ra], a);
+                self.gather(input, &mut out[rb..b], rb);
+                // Outputs `2q` and `2q + 1` come in pairs; a lone odd one at the start, a lone even one at the end.
+                if ra % 2 == 1 {
+                    let q = ra / 2;
+                    out[ra] = odd[0] * input[q] + odd[1] * input[q + 1];
+                    ra += 1;
+                }
+                if rb % 2 == 1 && ra < rb {
+                    rb -= 1;
+                    let q = rb / 2;
+                    out[rb] = even[0] * input[q - 1] + even[1] * input[q] + even[2] * input[q + 1];
+                }
+                if ra < rb {
+                    let (qa, qb) = (ra / 2, rb / 2);
+                    expand(&input[qa - 1..qb + 1], even, odd, &mut out[ra..rb]);
+                }
             }
         }
     }
@@ -350,24 +438,65 @@ impl Taps {
         }
     }
 
-    /// Row `i` of the operator applied along columns: `out = sum_k weight * rows[source - first]`, whole rows at a
-    /// time; `rows` holds rows `first..` of width `width`.
-    fn combine_rows(&self, i: usize, rows: &[f32], first: usize, width: usize, out: &mut [f32]) {
+    /// Row `i` of the operator applied along columns, for the columns `cols` only: `out[x] = op(sum_k weight *
+    /// rows[source - first][x], extra[x], out[x])` for `x` in `cols` (the sum in tap order), whole spans of rows at
+    /// a time; `rows` holds rows `first..` of width `width`, `out` and `extra` are whole rows (the rest of `out` is
+    /// left alone).
+    #[allow(clippy::too_many_arguments)]
+    fn combine_rows_map(
+        &self,
+        i: usize,
+        rows: &[f32],
+        first: usize,
+        width: usize,
+        cols: Range<usize>,
+        extra: Option<&[f32]>,
+        out: &mut [f32],
+        op: impl Fn(f32, f32, f32) -> f32 + Copy,
+    ) {
         let (s, w) = self.of(i);
+        let (x0, len) = (cols.start, cols.len());
         let mut taps = RowTaps::new();
-        let mut extra = Vec::new();
         for (&s, &w) in s.iter().zip(w) {
             if w != 0.0 {
-                let row = &rows[(s as usize - first) * width..][..width];
-                if taps.len < MAX_TAPS { taps.push(row, w) } else { extra.push((row, w)) }
+                taps.push(&rows[(s as usize - first) * width + x0..][..len], w);
             }
         }
-        weighted_sum::<false>(taps.as_slice(), out);
-        for (row, w) in extra {
-            for (o, &v) in out.iter_mut().zip(row) {
-                *o += w * v;
+        weighted_sum_map::<false>(taps.as_slice(), extra.map(|e| &e[cols.clone()]), &mut out[cols], op);
+    }
+
+    /// `combine_rows_map` on each of `spans`.
+    #[allow(clippy::too_many_arguments)]
+    fn combine_rows_spans(
+        &self,
+        i: usize,
+        rows: &[f32],
+        first: usize,
+        width: usize,
+        spans: &[Range<usize>],
+        extra: Option<&[f32]>,
+        out: &mut [f32],
+        op: impl Fn(f32, f32, f32) -> f32 + Copy,
+    ) {
+        let (s, w) = self.of(i);
+        let mut taps = RowTaps::new();
+        for (&s, &w) in s.iter().zip(w) {
+            if w != 0.0 {
+                taps.push(&rows[(s as usize - first) * width..][..width], w);
             }
         }
+        for cols in spans {
+            let mut sub = RowTaps::new();
+            for &(row, w) in taps.as_slice() {
+                sub.push(&row[cols.clone()], w);
+            }
+            weighted_sum_map::<false>(sub.as_slice(), extra.map(|e| &e[cols.clone()]), &mut out[cols.clone()], op);
+        }
+    }
+
+    /// `combine_rows_map` writing the sums themselves.
+    fn combine_rows_in(&self, i: usize, rows: &[f32], first: usize, width: usize, cols: Range<usize>, out: &mut [f32]) {
+        self.combine_rows_map(i, rows, first, width, cols, None, out, |acc, _, _| acc);
     }
 }
 
@@ -400,33 +529,64 @@ fn expand(src: &[f32], even: [f32; 3], odd: [f32; 2], out: &mut [f32]) {
     }
 }
 
-/// `out[x] = sum_k w_k * f(rows_k[x])` over `taps` (row, w), `f` the absolute value if `ABS`, in tap order.
-fn weighted_sum<const ABS: bool>(taps: &[(&[f32], f32)], out: &mut [f32]) {
-    fn fused<const N: usize, const ABS: bool>(taps: &[(&[f32], f32)], out: &mut [f32]) {
-        let rows: [&[f32]; N] = std::array::from_fn(|k| &taps[k].0[..out.len()]);
+/// `out[x] = op(sum_k w_k * f(rows_k[x]), extra[x], out[x])` over `taps` (row, w), `f` the absolute value if
+/// `ABS`, the sum in tap order (`extra` 0 if `None`). With `op` the sum itself, the weighted sum of the rows.
+fn weighted_sum_map<const ABS: bool>(
+    taps: &[(&[f32], f32)],
+    extra: Option<&[f32]>,
+    out: &mut [f32],
+    op: impl Fn(f32, f32, f32) -> f32 + Copy,
+) {
+    fn fused<const N: usize, const ABS: bool>(
+        taps: &[(&[f32], f32)],
+        extra: Option<&[f32]>,
+        out: &mut [f32],
+        op: impl Fn(f32, f32, f32) -> f32,
+    ) {
+        let n = out.len();
+        let rows: [&[f32]; N] = std::array::from_fn(|k| &taps[k].0[..n]);
         let w: [f32; N] = std::array::from_fn(|k| taps[k].1);
-        for (x, o) in out.iter_mut().enumerate() {
-            let f = |v: f32| if ABS { v.abs() } else { v };
+        let f = |v: f32| if ABS { v.abs() } else { v };
+        let sum = |x: usize| {
             let mut acc = w[0] * f(rows[0][x]);
             for k in 1..N {
                 acc += w[k] * f(rows[k][x]);
             }
-            *o = acc;
+            acc
+        };
+        match extra {
+            Some(e) => {
+                let e = &e[..n];
+                for (x, o) in out.iter_mut().enumerate() {
+                    *o = op(sum(x), e[x], *o);
+                }
+            }
+            None => {
+                for (x, o) in out.iter_mut().enumerate() {
+                    *o = op(sum(x), 0.0, *o);
+                }
+            }
         }
     }
     match taps.len() {
-        0 => out.fill(0.0),
-        1 => fused::<1, ABS>(taps, out),
-        2 => fused::<2, ABS>(taps, out),
-        3 => fused::<3, ABS>(taps, out),
-        4 => fused::<4, ABS>(taps, out),
-        5 => fused::<5, ABS>(taps, out),
+        0 => {
+            for (x, o) in out.iter_mut().enumerate() {
+                *o = op(0.0, extra.map_or(0.0, |e| e[x]), *o);
+            }
+        }
+        1 => fused::<1, ABS>(taps, extra, out, op),
+        2 => fused::<2, ABS>(taps, extra, out, op),
+        3 => fused::<3, ABS>(taps, extra, out, op),
+        4 => fused::<4, ABS>(taps, extra, out, op),
+        5 => fused::<5, ABS>(taps, extra, out, op),
         _ => {
-            fused::<5, ABS>(&taps[..5], out);
-            for &(row, w) in &taps[5..] {
-                for (o, &v) in out.iter_mut().zip(row) {
-                    *o += w * if ABS { v.abs() } else { v };
+            for (x, o) in out.iter_mut().enumerate() {
+                let f = |v: f32| if ABS { v.abs() } else { v };
+                let mut acc = taps[0].1 * f(taps[0].0[x]);
+                for &(row, w) in &taps[1..] {
+                    acc += w * f(row[x]);
                 }
+                *o = op(acc, extra.map_or(0.0, |e| e[x]), *o);
             }
         }
     }
@@ -439,78 +599,563 @@ fn mirror(i: isize, n: usize) -> usize {
     (if p < n { p } else { 2 * n - 1 - p }) as usize
 }
 
-/// `out = (ty x tx) input`, each result row handed to `finish(row index, result, out row)`. `input` has rows of
-/// `in_width`, `out` rows of `out_width`. `rows_first` filters along rows before columns (cheaper when the operator
-/// enlarges the image), else columns first.
+/// Which tiles (`tile` x `tile` pixels) of a `width x height` plane may hold something else than white paper gives
+/// there.
+#[derive(Clone, Debug, PartialEq)]
+struct TileMap {
+    width: usize,
+    height: usize,
+    tile: usize,
+    cols: usize,
+    rows: usize,
+    on: Vec<bool>,
+}
+
+impl TileMap {
+    fn filled(width: usize, height: usize, tile: usize, on: bool) -> Self {
+        let (cols, rows) = (width.div_ceil(tile), height.div_ceil(tile));
+        Self::from_tiles(width, height, tile, vec![on; cols * rows])
+    }
+
+    fn from_tiles(width: usize, height: usize, tile: usize, on: Vec<bool>) -> Self {
+        let (cols, rows) = (width.div_ceil(tile), height.div_ceil(tile));
+        debug_assert_eq!(on.len(), cols * rows);
+        Self { width, height, tile, cols, rows, on }
+    }
+
+    fn at(&self, ty: usize, tx: usize) -> bool {
+        self.on[ty * self.cols + tx]
+    }
+
+    fn union(&self, other: &Self) -> Self {
+        debug_assert_eq!((self.width, self.height, self.tile), (other.width, other.height, other.tile));
+        let on = self.on.iter().zip(&other.on).map(|(&a, &b)| a | b).collect();
+        Self::from_tiles(self.width, self.height, self.tile, on)
+    }
+
+    /// The tiles (of `n`) that pixels `lo..hi` meet.
+    fn tiles(&self, lo: usize, hi: usize, n: usize) -> Range<usize> {
+        if hi <= lo { 0..0 } else { (lo / self.tile).min(n)..((hi - 1) / self.tile + 1).min(n) }
+    }
+
+    /// The tiles (of `tile` pixels) of a `width x height` output whose rows read the rows of tiles `rows(t)` of
+    /// `self` and whose columns read its columns of tiles `cols(c)`, if any of those is active.
+    fn read_through(
+        &self,
+        width: usize,
+        height: usize,
+        tile: usize,
+        rows: impl Fn(usize) -> Range<usize>,
+        cols: impl Fn(usize) -> Range<usize>,
+    ) -> Self {
+        let (out_cols, out_rows) = (width.div_ceil(tile), height.div_ceil(tile));
+        let cols: Vec<Range<usize>> = (0..out_cols).map(cols).collect();
+        let mut on = vec![false; out_rows * out_cols];
+        let mut mid = vec![false; self.cols];
+        for (t, out) in on.chunks_exact_mut(out_cols.max(1)).take(out_rows).enumerate() {
+            mid.fill(false);
+            for s in rows(t) {
+                for (m, &a) in mid.iter_mut().zip(&self.on[s * self.cols..][..self.cols]) {
+                    *m |= a;
+                }
+            }
+            for (o, c) in out.iter_mut().zip(&cols) {
+                *o = mid[c.clone()].iter().fold(false, |a, &m| a | m);
+            }
+        }
+        Self::from_tiles(width, height, tile, on)
+    }
+
+    /// The tiles (of `tile` pixels) of the output (`width x height`) of `ty x tx` that read an active tile of
+    /// `self`.
+    fn through(&self, ty: &Taps, tx: &Taps, width: usize, height: usize, tile: usize) -> Self {
+        let span = |taps: &Taps, i: usize, n: usize, tiles: usize| {
+            let (lo, hi) = taps.source_span(i * tile..((i + 1) * tile).min(n));
+            self.tiles(lo, hi, tiles)
+        };
+        self.read_through(width, height, tile, |t| span(ty, t, height, self.rows), |c| span(tx, c, width, self.cols))
+    }
+
+    /// The tiles whose pixels, grown by `dy` rows and `dx` columns each side, meet an active tile.
+    fn grown(&self, dy: usize, dx: usize) -> Self {
+        let t = self.tile;
+        let span = |i: usize, d: usize, n: usize, tiles: usize| {
+            self.tiles((i * t).saturating_sub(d), ((i + 1) * t).min(n) + d, tiles)
+        };
+        self.read_through(
+            self.width,
+            self.height,
+            t,
+            |r| span(r, dy, self.height, self.rows),
+            |c| span(c, dx, self.width, self.cols),
+        )
+    }
+}
+
+/// Sorted spans merged where they overlap or touch, in place: the number of merged spans, at the front.
+fn merge_spans(spans: &mut [Range<usize>]) -> usize {
+    let mut k = 0;
+    for i in 0..spans.len() {
+        if k > 0 && spans[i].start <= spans[k - 1].end {
+            spans[k - 1].end = spans[k - 1].end.max(spans[i].end);
+        } else {
+            spans[k] = spans[i].clone();
+            k += 1;
+        }
+    }
+    k
+}
+
+/// The columns to compute along the rows of a plane, from a `TileMap`: for pixel rows `rows`, the runs of active
+/// tiles of the rows of tiles they meet (runs closer than `MIN_GAP` as one), each grown by `grow` columns each side
+/// (within the plane), in order, merged. Kept for windows of up to two rows of tiles (any window of up to
+/// `tile + 1` rows); a wider window gets every column.
+struct Spans {
+    height: usize,
+    tile: usize,
+    spans: Vec<Range<usize>>,
+    /// Per row of tiles `t` and `k < 2`, where the spans of the window of rows of tiles `t..=t + k` lie.
+    windows: Vec<[(u32, u32); 2]>,
+    all: Range<usize>,
+}
+
+impl Spans {
+    fn new(map: &TileMap, grow: usize) -> Self {
+        let t = map.tile;
+        let mut runs: Vec<Range<usize>> = Vec::new();
+        let mut first = Vec::with_capacity(map.rows + 1);
+        first.push(0);
+        for row in map.on.chunks(map.cols.max(1)).take(map.rows) {
+            let start = runs.len();
+            let mut c = 0;
+            while c < row.len() {
+                if row[c] {
+                    let from = c;
+                    while c < row.len() && row[c] {
+                        c += 1;
+                    }
+                    let run = (from * t).saturating_sub(grow)..(c * t + grow).min(map.width);
+                    match runs[start..].last_mut() {
+                        Some(last) if run.start < last.end + MIN_GAP => last.end = run.end,
+                        _ => runs.push(run),
+                    }
+                } else {
+                    c += 1;
+                }
+            }
+            first.push(runs.len());
+        }
+        let mut spans = Vec::with_capacity(runs.len() * 3);
+        let windows = (0..map.rows)
+            .map(|r| {
+                std::array::from_fn(|k| {
+                    let start = spans.len();
+                    spans.extend_from_slice(&runs[first[r]..first[(r + k + 1).min(map.rows)]]);
+                    if k > 0 {
+                        spans[start..].sort_unstable_by_key(|r| r.start);
+                    }
+                    let merged = merge_spans(&mut spans[start..]);
+                    spans.truncate(start + merged);
+                    (start as u32, spans.len() as u32)
+                })
+            })
+            .collect();
+        Self { height: map.height, tile: t, spans, windows, all: 0..map.width }
+    }
+
+    fn get(&self, rows: Range<usize>) -> &[Range<usize>] {
+        let end = rows.end.min(self.height);
+        if rows.start >= end {
+            return &[];
+        }
+        let (t0, t1) = (rows.start / self.tile, (end - 1) / self.tile);
+        match self.windows.get(t0).and_then(|w| w.get(t1 - t0)) {
+            Some(&(a, b)) => &self.spans[a as usize..b as usize],
+            None => std::slice::from_ref(&self.all),
+        }
+    }
+}
+
+/// The tiles of `image` holding a value other than 1 (those of `known` are taken as holding one), and with `free`
+/// (columns of the rows of `known`'s tiles), whether the image is 1 there too.
+fn scan(image: &[f32], known: &TileMap, free: Option<&RowSpans>) -> (TileMap, bool) {
+    const ONE: u32 = 0x3f80_0000;
+    let (width, height, tile) = (known.width, known.height, known.tile);
+    let mut on = known.on.clone();
+    let outside = on
+        .par_chunks_mut(known.cols.max(1))
+        .enumerate()
+        .map(|(t, flags)| {
+            let rows = t * tile..((t + 1) * tile).min(height);
+            let mut outside = false;
+            for (c, f) in flags.iter_mut().enumerate() {
+                if *f {
+                    continue;
+                }
+                let cols = c * tile..((c + 1) * tile).min(width);
+                let mut other = [0u32; TILE];
+                for y in rows.clone() {
+                    let row = &image[y * width..][cols.clone()];
+                    match <&[f32; TILE]>::try_from(row) {
+                        Ok(part) => {
+                            for k in 0..TILE {
+                                other[k] |= part[k].to_bits() ^ ONE;
+                            }
+                        }
+                        Err(_) => {
+                            for (o, &v) in other.iter_mut().zip(row) {
+                                *o |= v.to_bits() ^ ONE;
+                            }
+                        }
+                    }
+                }
+                if other.iter().fold(0, |a, &o| a | o) != 0 {
+                    *f = true;
+                    outside = true;
+                }
+            }
+            if let Some(free) = free {
+                let mut other = [0u32; CHUNK];
+                for y in rows {
+                    for r in free.row(y) {
+                        let part = &image[y * width..][r.clone()];
+                        let chunks = part.chunks_exact(CHUNK);
+                        for &v in chunks.remainder() {
+                            other[0] |= v.to_bits() ^ ONE;
+                        }
+                        for c in chunks {
+                            for (o, &v) in other.iter_mut().zip(c) {
+                                *o |= v.to_bits() ^ ONE;
+                            }
+                        }
+                    }
+                }
+                outside |= other.iter().fold(0, |a, &o| a | o) != 0;
+            }
+            outside
+        })
+        .reduce(|| false, |a, b| a | b);
+    (TileMap::from_tiles(width, height, tile, on), free.is_some() && !outside)
+}
+
+/// The chunks of the rows of `image` on the tiles of `tiles` holding a value other than 1.
+fn row_mask(image: &[f32], tiles: &TileMap) -> RowMask {
+    let (width, tile) = (tiles.width, tiles.tile);
+    let mut mask = RowMask::empty(width, tiles.height);
+    let words = mask.words;
+    for (y, bits) in mask.bits.chunks_exact_mut(words.max(1)).enumerate().take(tiles.height) {
+        for (k, chunk) in image[y * width..][..width].chunks(CHUNK).enumerate() {
+            if tiles.at(y / tile, k * CHUNK / tile) && chunk.iter().any(|&v| v != 1.0) {
+                bits[k / 64] |= 1 << (k % 64);
+            }
+        }
+    }
+    mask
+}
+
+/// Which chunks of `CHUNK` columns of each row of a `width x height` plane may hold something else than white paper
+/// gives there (a bit per chunk).
+#[derive(Clone, Debug)]
+struct RowMask {
+    width: usize,
+    height: usize,
+    words: usize,
+    bits: Vec<u64>,
+}
+
+impl RowMask {
+    fn empty(width: usize, height: usize) -> Self {
+        let words = width.div_ceil(CHUNK).div_ceil(64);
+        Self { width, height, words, bits: vec![0; words * height] }
+    }
+
+    /// Into `out`: the columns of row `y` outside its active chunks, in order.
+    fn spans_inverse(&self, y: usize, out: &mut Vec<Range<usize>>) {
+        let bits = &self.bits[y * self.words..][..self.words];
+        let chunks = self.width.div_ceil(CHUNK);
+        let mut i = 0;
+        while i < chunks {
+            // The next inactive chunk, then the next active one.
+            let free = !bits[i / 64] >> (i % 64);
+            if free == 0 {
+                i = (i / 64 + 1) * 64;
+                continue;
+            }
+            i += free.trailing_zeros() as usize;
+            if i >= chunks {
+                break;
+            }
+            let from = i;
+            loop {
+                let run = (!bits[i / 64] >> (i % 64)).trailing_ones() as usize;
+                i += run;
+                if run == 0 || i % 64 != 0 || i >= chunks {
+                    break;
+                }
+            }
+            out.push(from * CHUNK..(i.min(chunks) * CHUNK).min(self.width));
+        }
+    }
+
+    /// Into `out`: the runs of active chunks of rows `rows` (of any of them), each grown by `grow` columns each
+    /// side (within the plane), runs closer than `MIN_GAP` as one; `acc` is scratch of `words` words.
+    fn spans(&self, rows: Range<usize>, grow: usize, acc: &mut [u64], out: &mut Vec<Range<usize>>) {
+        acc.fill(0);
+        for y in rows.start..rows.end.min(self.height) {
+            for (a, &v) in acc.iter_mut().zip(&self.bits[y * self.words..][..self.words]) {
+                *a |= v;
+            }
+        }
+        let chunks = self.width.div_ceil(CHUNK);
+        let mut i = 0;
+        while i < chunks {
+            // The next active chunk, then the next inactive one, a word at a time.
+            let word = acc[i / 64] >> (i % 64);
+            if word == 0 {
+                i = (i / 64 + 1) * 64;
+                continue;
+            }
+            i += word.trailing_zeros() as usize;
+            let from = i;
+            loop {
+                let ones = (acc[i / 64] >> (i % 64)).trailing_ones() as usize;
+                i += ones;
+                if ones == 0 || i % 64 != 0 || i >= chunks {
+                    break;
+                }
+            }
+            let i_end = i.min(chunks);
+            let run = (from * CHUNK).saturating_sub(grow)..(i_end * CHUNK + grow).min(self.width);
+            match out.last_mut() {
+                Some(last) if run.start < last.end + MIN_GAP => last.end = run.end,
+                _ => out.push(run),
+            }
+        }
+    }
+}
+
+/// `spans` (in order, disjoint) in pieces, each with whether it lies in `within` (in order, disjoint).
+fn split_spans(spans: &[Range<usize>], within: &[Range<usize>], mut f: impl FnMut(Range<usize>, bool)) {
+    let mut k = 0;
+    for s in spans {
+        let mut x = s.start;
+        while x < s.end {
+            while within.get(k).is_some_and(|o| o.end <= x) {
+                k += 1;
+            }
+            let (piece, inside) = match within.get(k) {
+                Some(o) if o.start <= x => (x..o.end.min(s.end), true),
+                Some(o) => (x..o.start.min(s.end), false),
+                None => (x..s.end, false),
+            };
+            x = piece.end;
+            f(piece, inside);
+        }
+    }
+}
+
+/// The columns `0..width` outside `spans` (in order, disjoint), in runs.
+fn gaps(spans: &[Range<usize>], width: usize, mut f: impl FnMut(Range<usize>)) {
+    let mut x = 0;
+    for s in spans {
+        if s.start > x {
+            f(x..s.start);
+        }
+        x = x.max(s.end);
+    }
+    if x < width {
+        f(x..width);
+    }
+}
+
+/// Per row of a plane, the columns to compute.
+#[derive(Clone, PartialEq)]
+struct RowSpans {
+    spans: Vec<Range<usize>>,
+    index: Vec<(u32, u32)>,
+}
+
+impl RowSpans {
+    fn empty() -> Self {
+        Self { spans: Vec::new(), index: Vec::new() }
+    }
+
+    fn row(&self, y: usize) -> &[Range<usize>] {
+        match self.index.get(y) {
+            Some(&(a, b)) => &self.spans[a as usize..b as usize],
+            None => &[],
+        }
+    }
+
+    /// For rows `0..n`, the spans of `mask` over the rows `window(row)`, grown by `grow` columns.
+    fn from_mask(mask: &RowMask, n: usize, window: impl Fn(usize) -> Range<usize>, grow: usize) -> Self {
+        let mut spans = Vec::new();
+        let mut acc = vec![0u64; mask.words];
+        let mut row = Vec::new();
+        let index = (0..n)
+            .map(|y| {
+                row.clear();
+                mask.spans(window(y), grow, &mut acc, &mut row);
+                let start = spans.len() as u32;
+                spans.extend_from_slice(&row);
+                (start, spans.len() as u32)
+            })
+            .collect();
+        Self { spans, index }
+    }
+
+    /// Per row, the columns on the active tiles of `tiles` outside the active chunks of `mask`.
+    fn outside(mask: &RowMask, tiles: &TileMap) -> Self {
+        let mut spans = Vec::new();
+        let mut free = Vec::new();
+        let index = (0..mask.height)
+            .map(|y| {
+                let start = spans.len() as u32;
+                free.clear();
+                mask.spans_inverse(y, &mut free);
+                for r in &free {
+                    // Split along the tiles, keeping the active ones.
+                    let mut x = r.start;
+                    while x < r.end {
+                        let end = ((x / tiles.tile + 1) * tiles.tile).min(r.end);
+                        if tiles.at(y / tiles.tile, x / tiles.tile) {
+                            let joined =
+                                spans.len() as u32 > start && spans.last().is_some_and(|l: &Range<usize>| l.end == x);
+                            match spans.last_mut() {
+                                Some(last) if joined => last.end = end,
+                                _ => spans.push(x..end),
+                            }
+                        }
+                        x = end;
+                    }
+                }
+                (start, spans.len() as u32)
+            })
+            .collect();
+        Self { spans, index }
+    }
+
+    /// For rows `0..n`, the spans of `tiles` over the rows `window(row)`.
+    fn from_tiles(tiles: &Spans, n: usize, window: impl Fn(usize) -> Range<usize>) -> Self {
+        let mut spans = Vec::new();
+        let index = (0..n)
+            .map(|y| {
+                let start = spans.len() as u32;
+                spans.extend_from_slice(tiles.get(window(y)));
+                (start, spans.len() as u32)
+            })
+            .collect();
+        Self { spans, index }
+    }
+}
+
+/// Whether `taps`, along rows (`apply`) and along columns (`combine_rows_in`), turns white paper (all 1) into
+/// exactly 1: what the activity maps assume outside their tiles.
+fn keeps_white(taps: &Taps) -> bool {
+    let n = taps.outputs();
+    let inputs = taps.sources.iter().map(|&s| s as usize + 1).max().unwrap_or(0);
+    let ones = vec![1.0f32; inputs];
+    let mut out = vec![0.0f32; n];
+    taps.apply(&ones, &mut out);
+    let rows_ok = out.iter().all(|&v| v == 1.0);
+    let columns_ok = (0..n).all(|i| {
+        let mut o = [0.0f32];
+        taps.combine_rows_in(i, &ones, 0, 1, 0..1, &mut o);
+        o[0] == 1.0
+    });
+    rows_ok && columns_ok
+}
+
+/// `out = (ty x tx) input` on the columns `active` gives each row, columns first; `finish(result row, out row,
+/// span)` for each span of each row (`result` holds the span). `input` has rows of `in_width`, `out` rows of
+/// `out_width`. With `direct`, `tx` writes into the out row itself and `finish` is not called.
 #[allow(clippy::too_many_arguments)]
-fn separable<F>(
+fn columns_first<F>(
     ty: &Taps,
     tx: &Taps,
     input: &[f32],
     in_width: usize,
     out: &mut [f32],
     out_width: usize,
-    rows_first: bool,
+    active: &RowSpans,
+    direct: bool,
     finish: F,
 ) where
-    F: Fn(usize, &[f32], &mut [f32]) + Sync,
+    F: Fn(&[f32], &mut [f32], Range<usize>) + Sync,
 {
     if out_width == 0 || in_width == 0 {
         return;
     }
-    if rows_first {
-        let rows = (TASK_PIXELS_ROWS_FIRST / out_width).max(1);
-        out.par_chunks_mut(rows * out_width).enumerate().for_each(|(c, chunk)| {
-            let y0 = c * rows;
-            expand_rows(ty, tx, input, in_width, y0..y0 + chunk.len() / out_width, out_width, |y, r| {
-                finish(y, r, &mut chunk[(y - y0) * out_width..][..out_width]);
-            });
-        });
-    } else {
-        let rows = (TASK_PIXELS / out_width).max(1);
-        out.par_chunks_mut(rows * out_width).enumerate().for_each(|(c, chunk)| {
-            let mut column = Buffer::new(in_width);
-            let mut result = Buffer::new(out_width);
-            for (r, out_row) in chunk.chunks_exact_mut(out_width).enumerate() {
-                ty.combine_rows(c * rows + r, input, 0, in_width, &mut column);
-                tx.apply(&column, &mut result);
-                finish(c * rows + r, &result, out_row);
+    let rows = (TASK_PIXELS / out_width).max(1);
+    let min = min_len(out.len());
+    out.par_chunks_mut(rows * out_width).with_min_len(min).enumerate().for_each(|(c, chunk)| {
+        let mut column = Buffer::new(in_width);
+        let mut result = Buffer::new(out_width);
+        for (r, out_row) in chunk.chunks_exact_mut(out_width).enumerate() {
+            let y = c * rows + r;
+            for span in active.row(y) {
+                let (lo, hi) = tx.source_span(span.clone());
+                ty.combine_rows_in(y, input, 0, in_width, lo..hi, &mut column);
+                if direct {
+                    tx.apply_in(&column, out_row, span.clone());
+                } else {
+                    tx.apply_in(&column, &mut result, span.clone());
+                    finish(&result, out_row, span.clone());
+                }
             }
-        });
-    }
+        }
+    });
 }
 
-/// Rows `range` of `(ty x tx) input`, rows filtered first, each handed to `emit(row index, row)`.
-fn expand_rows(
+/// Rows `range` of `(ty x tx) input`, rows filtered first: row `y` on the columns `spans(y)`, through
+/// `emit(row index, filtered rows, first filtered row, spans)` for each row with spans, which combines the
+/// filtered rows (of `out_width`) along columns with `ty`. Filtered row `k` is computed on the columns
+/// `source_spans(k)`, which must hold the spans of the rows of `range` reading it.
+#[allow(clippy::too_many_arguments)]
+fn expand_rows<'s>(
     ty: &Taps,
     tx: &Taps,
     input: &[f32],
     in_width: usize,
     range: Range<usize>,
     out_width: usize,
-    mut emit: impl FnMut(usize, &[f32]),
+    spans: &dyn Fn(usize) -> &'s [Range<usize>],
+    source_spans: &dyn Fn(usize) -> &'s [Range<usize>],
+    mut emit: impl FnMut(usize, &[f32], usize, &[Range<usize>]),
 ) {
+    if range.is_empty() {
+        return;
+    }
     let (lo, hi) = ty.source_span(range.clone());
     let mut filtered = Buffer::new((hi - lo) * out_width);
     for (k, row) in filtered.chunks_exact_mut(out_width).enumerate() {
-        tx.apply(&input[(lo + k) * in_width..][..in_width], row);
+        let source = &input[(lo + k) * in_width..][..in_width];
+        for span in source_spans(lo + k) {
+            tx.apply_in(source, row, span.clone());
+        }
     }
-    let mut result = Buffer::new(out_width);
     for y in range {
-        ty.combine_rows(y, &filtered, lo, out_width, &mut result);
-        emit(y, &result);
+        let s = spans(y);
+        if !s.is_empty() {
+            emit(y, &filtered, lo, s);
+        }
     }
 }
 
-/// `out[x] = sum_k weight * f(src[y + dy, x + dx])` over `taps` (dy, dx, weight), zero outside the image; `f`
-/// the absolute value if `ABS`.
+/// `out[x] = op(sum_k weight * f(src[y + dy, x + dx]), extra[x], out[x])` for `x` in `cols` over `taps` (dy, dx,
+/// weight), zero outside the image; `f` the absolute value if `ABS`. `out` and `extra` are whole rows (the rest of
+/// `out` is left alone).
+#[allow(clippy::too_many_arguments)]
 fn shifted_sum<const ABS: bool>(
     taps: &[(isize, isize, f32)],
     src: &[f32],
     width: usize,
     height: usize,
     y: usize,
+    spans: &[Range<usize>],
+    extra: Option<&[f32]>,
     out: &mut [f32],
+    op: impl Fn(f32, f32, f32) -> f32 + Copy,
 ) {
     let w = width as isize;
     let mut rows: [(&[f32], isize, f32); MAX_TAPS] = [(&[], 0, 0.0); MAX_TAPS];
@@ -531,15 +1176,21 @@ fn shifted_sum<const ABS: bool>(
             _ => acc,
         })
     };
-    for x in (0..x0).chain(x1..w) {
-        out[x as usize] = edge(x);
-    }
-    if x0 < x1 {
-        let mut inner = RowTaps::new();
-        for &(row, dx, weight) in rows {
-            inner.push(&row[(x0 + dx) as usize..(x1 + dx) as usize], weight);
+    for cols in spans {
+        let (a, b) = (cols.start as isize, (cols.end as isize).min(w));
+        for x in (a..b.min(x0)).chain(a.max(x1)..b) {
+            let x = x as usize;
+            out[x] = op(edge(x as isize), extra.map_or(0.0, |e| e[x]), out[x]);
         }
-        weighted_sum::<ABS>(inner.as_slice(), &mut out[x0 as usize..x1 as usize]);
+        let (ia, ib) = (a.max(x0), b.min(x1));
+        if ia < ib {
+            let mut inner = RowTaps::new();
+            for &(row, dx, weight) in rows {
+                inner.push(&row[(ia + dx) as usize..(ib + dx) as usize], weight);
+            }
+            let (ia, ib) = (ia as usize, ib as usize);
+            weighted_sum_map::<ABS>(inner.as_slice(), extra.map(|e| &e[ia..ib]), &mut out[ia..ib], op);
+        }
     }
 }
 
@@ -550,21 +1201,68 @@ fn normalised(band: f32, den: f32) -> (f32, f32) {
     (band * inv, inv)
 }
 
-/// `sum v^2` in `f64`, in a fixed order.
-fn sum_squares(v: &[f32]) -> f64 {
-    let mut lanes = [0.0f64; 8];
-    let chunks = v.chunks_exact(8);
-    let rest = chunks.remainder();
-    for c in chunks {
-        for (l, &x) in lanes.iter_mut().zip(c) {
-            *l += f64::from(x) * f64::from(x);
+/// The sign of `b` as the gradient of `|b|` takes it (`sign(0) = 0`).
+#[inline]
+fn sign(b: f32) -> f32 {
+    if b > 0.0 {
+        1.0
+    } else if b < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+/// `sum v^2` in `f64` along a row of `width` values given in spans (in order, the values outside them 0): lane
+/// `x % 8` for the first `8 * (width / 8)` columns, then the lanes summed, then the last columns one by one. The
+/// same bits as with the whole row (adding 0 changes nothing).
+struct RowSum {
+    lanes: [f64; 8],
+    rest: [f64; 8],
+    rest_len: usize,
+    chunked: usize,
+}
+
+impl RowSum {
+    fn new(width: usize) -> Self {
+        Self { lanes: [0.0; 8], rest: [0.0; 8], rest_len: 0, chunked: width / 8 * 8 }
+    }
+
+    /// The values `v` of columns `x0..x0 + v.len()`.
+    fn add(&mut self, x0: usize, v: &[f32]) {
+        let sq = |x: f32| f64::from(x) * f64::from(x);
+        let lanes_end = self.chunked.clamp(x0, x0 + v.len()) - x0;
+        let (lanes, rest) = v.split_at(lanes_end);
+        let head = ((8 - x0 % 8) % 8).min(lanes.len());
+        let (head, body) = lanes.split_at(head);
+        for (k, &x) in head.iter().enumerate() {
+            self.lanes[(x0 + k) % 8] += sq(x);
+        }
+        let chunks = body.chunks_exact(8);
+        let tail = chunks.remainder();
+        for c in chunks {
+            for (l, &x) in self.lanes.iter_mut().zip(c) {
+                *l += sq(x);
+            }
+        }
+        for (l, &x) in self.lanes.iter_mut().zip(tail) {
+            *l += sq(x);
+        }
+        for &x in rest {
+            if let Some(r) = self.rest.get_mut(self.rest_len) {
+                *r = sq(x);
+                self.rest_len += 1;
+            }
         }
     }
-    let mut sum = lanes.iter().sum::<f64>();
-    for &x in rest {
-        sum += f64::from(x) * f64::from(x);
+
+    fn total(&self) -> f64 {
+        let mut sum = self.lanes.iter().sum::<f64>();
+        for &r in &self.rest[..self.rest_len] {
+            sum += r;
+        }
+        sum
     }
-    sum
 }
 
 /// One pyramid level: its size, its normalisation and the reference's normalised band.
@@ -578,6 +1276,8 @@ struct Level {
     kernel_t: Vec<(isize, isize, f32)>,
     /// How many rows up or down `kernel` reaches.
     reach: usize,
+    /// How many columns left or right `kernel` reaches.
+    reach_x: usize,
     /// The count the level's squared differences are averaged over.
     count: f64,
     /// The reference's normalised band.
@@ -589,13 +1289,175 @@ impl Level {
         self.width * self.height
     }
 
-    /// `sigma + conv2(|band|, F2, 'same')` along row `y` of `band` (`rows` rows, outside which it is 0).
-    fn denominator(&self, band: &[f32], rows: usize, y: usize, out: &mut [f32]) {
-        shifted_sum::<true>(&self.kernel, band, self.width, rows, y, out);
-        for d in out.iter_mut() {
-            *d += self.sigma;
+    /// `sigma + conv2(|band|, F2, 'same')` along row `y` of `band` (`rows` rows, outside which it is 0), on the
+    /// columns `cols`.
+    fn denominator(&self, band: &[f32], rows: usize, y: usize, cols: Range<usize>, out: &mut [f32]) {
+        let sigma = self.sigma;
+        shifted_sum::<true>(&self.kernel, band, self.width, rows, y, &[cols], None, out, |a, _, _| a + sigma);
+    }
+
+    /// Row `y` of `band` (`rows` rows, 0 outside) normalised on the columns `cols`, its denominator as
+    /// `denominator` computes it (in the same pass away from the borders): `d = v - r` (`(v, inv) =
+    /// normalised(band, den)`), and with `GRAD` `q = 2 d inv` and `g = -q v`, into the whole rows `d`, `q`, `g`
+    /// (`q` and `g` unused without `GRAD`); `den` is a whole row of scratch.
+    #[allow(clippy::too_many_arguments)]
+    fn normalise<const GRAD: bool>(
+        &self,
+        band: &[f32],
+        rows: usize,
+        y: usize,
+        spans: &[Range<usize>],
+        rrow: &[f32],
+        d: &mut [f32],
+        q: &mut [f32],
+        g: &mut [f32],
+        den: &mut [f32],
+    ) {
+        let w = self.width;
+        let brow = &band[y * w..][..w];
+        let mut taps: [(&[f32], isize, f32); MAX_TAPS] = [(&[], 0, 0.0); MAX_TAPS];
+        let mut len = 0;
+        for &(dy, dx, weight) in self.kernel.iter().take(MAX_TAPS) {
+            if (0..rows as isize).contains(&(y as isize + dy)) {
+                taps[len] = (&band[(y as isize + dy) as usize * w..][..w], dx, weight);
+                len += 1;
+            }
+        }
+        let taps = &taps[..len];
+        let reach_left = taps.iter().map(|t| -t.1).max().unwrap_or(0).max(0) as usize;
+        let reach_right = taps.iter().map(|t| t.1).max().unwrap_or(0).max(0) as usize;
+        let (x0, x1) = (reach_left.min(w), w.saturating_sub(reach_right).max(reach_left.min(w)));
+        let (q, g) = if GRAD { (q, g) } else { (&mut [][..], &mut [][..]) };
+        fn pick<const GRAD: bool>(v: &mut [f32], r: Range<usize>) -> &mut [f32] {
+            if GRAD { &mut v[r] } else { &mut v[..0] }
+        }
+        // Along the borders, and wherever the taps are too many for the fused pass: the denominator first.
+        let apart = |r: Range<usize>, den: &mut [f32], d: &mut [f32], q: &mut [f32], g: &mut [f32]| {
+            if r.is_empty() {
+                return;
+            }
+            self.denominator(band, rows, y, r.clone(), den);
+            pointwise::<GRAD>(
+                &brow[r.clone()],
+                &den[r.clone()],
+                &rrow[r.clone()],
+                &mut d[r.clone()],
+                pick::<GRAD>(q, r.clone()),
+                pick::<GRAD>(g, r),
+            );
+        };
+        let sigma = self.sigma;
+        for span in spans {
+            let (a, b) = (span.start, span.end.min(w));
+            let (ia, ib) = (a.max(x0), b.min(x1));
+            if ia >= ib || len == 0 || len > 5 {
+                apart(a..b, den, d, q, g);
+                continue;
+            }
+            apart(a..ia, den, d, q, g);
+            apart(ib..b, den, d, q, g);
+            let mut inner = RowTaps::new();
+            for &(row, dx, weight) in taps {
+                inner.push(&row[(ia as isize + dx) as usize..(ib as isize + dx) as usize], weight);
+            }
+            let inner = inner.as_slice();
+            let (bs, rs) = (&brow[ia..ib], &rrow[ia..ib]);
+            let (ds, qs, gs) = (&mut d[ia..ib], pick::<GRAD>(q, ia..ib), pick::<GRAD>(g, ia..ib));
+            match len {
+                1 => fused_normalise::<1, GRAD>(inner, sigma, bs, rs, ds, qs, gs),
+                2 => fused_normalise::<2, GRAD>(inner, sigma, bs, rs, ds, qs, gs),
+                3 => fused_normalise::<3, GRAD>(inner, sigma, bs, rs, ds, qs, gs),
+                4 => fused_normalise::<4, GRAD>(inner, sigma, bs, rs, ds, qs, gs),
+                _ => fused_normalise::<5, GRAD>(inner, sigma, bs, rs, ds, qs, gs),
+            }
         }
     }
+}
+
+/// `d = v - r` with `(v, inv) = normalised(b, den)`, and with `GRAD` `q = 2 d inv`, `g = -q v`.
+fn pointwise<const GRAD: bool>(b: &[f32], den: &[f32], r: &[f32], d: &mut [f32], q: &mut [f32], g: &mut [f32]) {
+    let n = d.len();
+    let (b, den, r) = (&b[..n], &den[..n], &r[..n]);
+    if GRAD {
+        let (q, g) = (&mut q[..n], &mut g[..n]);
+        for x in 0..n {
+            let (v, inv) = normalised(b[x], den[x]);
+            d[x] = v - r[x];
+            q[x] = 2.0 * d[x] * inv;
+            g[x] = -q[x] * v;
+        }
+    } else {
+        for x in 0..n {
+            d[x] = normalised(b[x], den[x]).0 - r[x];
+        }
+    }
+}
+
+/// `pointwise` with `den = sigma + sum_k w_k |taps_k|` (in tap order, as `denominator` computes it) in the same
+/// pass.
+fn fused_normalise<const N: usize, const GRAD: bool>(
+    taps: &[(&[f32], f32)],
+    sigma: f32,
+    b: &[f32],
+    r: &[f32],
+    d: &mut [f32],
+    q: &mut [f32],
+    g: &mut [f32],
+) {
+    let n = d.len();
+    let rows: [&[f32]; N] = std::array::from_fn(|k| &taps[k].0[..n]);
+    let w: [f32; N] = std::array::from_fn(|k| taps[k].1);
+    normalise_block::<N, GRAD>(rows, w, sigma, b, r, d, q, g);
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn normalise_block<const N: usize, const GRAD: bool>(
+    rows: [&[f32]; N],
+    w: [f32; N],
+    sigma: f32,
+    b: &[f32],
+    r: &[f32],
+    d: &mut [f32],
+    q: &mut [f32],
+    g: &mut [f32],
+) {
+    let n = d.len();
+    let rows: [&[f32]; N] = rows.map(|t| &t[..n]);
+    let (b, r) = (&b[..n], &r[..n]);
+    let den = |x: usize| {
+        let mut acc = w[0] * rows[0][x].abs();
+        for k in 1..N {
+            acc += w[k] * rows[k][x].abs();
+        }
+        acc + sigma
+    };
+    if GRAD {
+        let (q, g) = (&mut q[..n], &mut g[..n]);
+        for x in 0..n {
+            let (v, inv) = normalised(b[x], den(x));
+            d[x] = v - r[x];
+            q[x] = 2.0 * d[x] * inv;
+            g[x] = -q[x] * v;
+        }
+    } else {
+        for x in 0..n {
+            d[x] = normalised(b[x], den(x)).0 - r[x];
+        }
+    }
+}
+
+/// How far an output of `up` applied after `down` lies from the inputs it reads (padding taps included).
+fn composite_reach(down: &Taps, up: &Taps) -> usize {
+    let mut reach = 0;
+    for x in 0..up.outputs() {
+        for &s in up.of(x).0 {
+            for &t in down.of(s as usize).0 {
+                reach = reach.max((t as usize).abs_diff(x));
+            }
+        }
+    }
+    reach
 }
 
 /// The operators between level `l` and level `l + 1`, per axis, and their adjoints.
@@ -608,6 +1470,9 @@ struct Step {
     down_y_t: Taps,
     up_x_t: Taps,
     up_y_t: Taps,
+    /// How far (rows, columns) an output of `U D` reaches among its inputs.
+    reach_y: usize,
+    reach_x: usize,
 }
 
 impl Step {
@@ -616,6 +1481,9 @@ impl Step {
         let (down_x, down_y) = (Taps::downsample(width), Taps::downsample(height));
         let (up_x, up_y) = (Taps::upsample(w2, width), Taps::upsample(h2, height));
         Self {
+            reach_y: composite_reach(&down_y, &up_y),
+            reach_x: composite_reach(&down_x, &up_x),
+
             down_x_t: down_x.transpose(width),
             down_y_t: down_y.transpose(height),
             up_x_t: up_x.transpose(w2),
@@ -630,18 +1498,23 @@ impl Step {
 
 /// Per-call buffers, kept between calls.
 struct Scratch {
-    /// Low-pass images `J_l` (index 0 unused: it is the image).
+    /// Low-pass images `J_l` (index 0 unused: it is the image); 1 outside the columns of `seen`.
     low: Vec<Vec<f32>>,
+    /// The columns of each `low` image last computed.
+    seen: Vec<Option<RowSpans>>,
     /// Per level the gradient with respect to the band, then to the low-pass image (index 0 unused: it is the
     /// caller's output).
     grad: Vec<Vec<f32>>,
+    /// Per level `l + 1`, `U^T` of the gradient with respect to band `l` (index 0 unused).
+    up: Vec<Vec<f32>>,
 }
 
 impl Scratch {
     fn new(levels: &[Level]) -> Self {
         let alloc =
-            || levels.iter().enumerate().map(|(l, lv)| vec![0.0f32; if l > 0 { lv.pixels() } else { 0 }]).collect();
-        Self { low: alloc(), grad: alloc() }
+            |v: f32| levels.iter().enumerate().map(|(l, lv)| vec![v; if l > 0 { lv.pixels() } else { 0 }]).collect();
+        let seen = levels.iter().map(|_| None).collect();
+        Self { low: alloc(1.0), seen, grad: alloc(0.0), up: alloc(0.0) }
     }
 }
 
@@ -655,22 +1528,142 @@ enum Band<'a> {
 }
 
 impl Band<'_> {
-    /// Rows `range` (of width `width`) of the band.
-    fn rows(&self, range: Range<usize>, width: usize) -> Buffer {
+    /// Rows `range` (of width `width`) of the band, each row `y` at least on the columns `spans(y)` (the rest is
+    /// whatever the buffer held); `window(k)` must hold the spans of the rows of `range` reading row `k` of the
+    /// coarse image.
+    fn rows<'s>(
+        &self,
+        range: Range<usize>,
+        width: usize,
+        spans: &dyn Fn(usize) -> &'s [Range<usize>],
+        window: &dyn Fn(usize) -> &'s [Range<usize>],
+    ) -> Buffer {
         let mut out = Buffer::new(range.len() * width);
         match *self {
             Band::Low(low) => out.copy_from_slice(&low[range.start * width..range.end * width]),
             Band::Expanded { fine, coarse, coarse_width, step } => {
                 let y0 = range.start;
-                expand_rows(&step.up_y, &step.up_x, coarse, coarse_width, range, width, |y, r| {
+                let (ty, tx) = (&step.up_y, &step.up_x);
+                expand_rows(ty, tx, coarse, coarse_width, range, width, spans, window, |y, f, lo, s| {
                     let row = &mut out[(y - y0) * width..][..width];
-                    for ((o, &j), &u) in row.iter_mut().zip(&fine[y * width..][..width]).zip(r) {
-                        *o = j - u;
-                    }
+                    let fine = Some(&fine[y * width..][..width]);
+                    ty.combine_rows_spans(y, f, lo, width, s, fine, row, |u, j, _| j - u);
                 });
             }
         }
         out
+    }
+}
+
+/// The columns to compute at one level.
+#[derive(Clone)]
+struct LevelSpans {
+    /// Of the band pass's outputs (its `work` tiles).
+    own: RowSpans,
+    /// Of its normalised values: the outputs' within the normalisation's reach.
+    normalised: RowSpans,
+    /// Of its band: the normalised values' within the normalisation's reach.
+    band: RowSpans,
+    /// Per row of the next level, of its rows filtered along rows for the band's expansion: the band's of the
+    /// rows that read it (none at the last level).
+    coarse: RowSpans,
+}
+
+/// Per level, the columns a call computes; everywhere else white paper's values hold.
+#[derive(Clone)]
+struct Activity {
+    /// Index `l >= 1`: where `J_l`, of the image or of the reference, may differ from 1.
+    low: Vec<RowSpans>,
+    /// The band pass: where the normalised difference, and the gradient with respect to the band, may be
+    /// non-zero.
+    work: Vec<LevelSpans>,
+    /// Index `l + 1`: where `U^T dL_l` may be non-zero (index 0 unused).
+    up: Vec<RowSpans>,
+    /// Where `dJ_l` may be non-zero; and per row `k` of level `l + 1`, those of the rows of level `l` reading it
+    /// through `D^T` (the last level's: none).
+    fine: Vec<RowSpans>,
+    fine_readers: Vec<RowSpans>,
+    /// Level 0's columns that `U^T` reads for the columns of `up[1]`.
+    margin: RowSpans,
+}
+
+/// Which pixels of a `width x height` plane may hold something else than white paper gives there, through the
+/// operators' taps exactly (the tiles' maps, pixel by pixel).
+struct Support {
+    width: usize,
+    height: usize,
+    on: Vec<bool>,
+}
+
+impl Support {
+    /// Every pixel of the active chunks of `mask`.
+    fn from_chunks(mask: &RowMask) -> Self {
+        let mut on = vec![false; mask.width * mask.height];
+        for (y, row) in on.chunks_exact_mut(mask.width.max(1)).enumerate().take(mask.height) {
+            let bits = &mask.bits[y * mask.words..][..mask.words];
+            for (k, chunk) in row.chunks_mut(CHUNK).enumerate() {
+                chunk.fill(bits[k / 64] >> (k % 64) & 1 == 1);
+            }
+        }
+        Self { width: mask.width, height: mask.height, on }
+    }
+
+    fn union(&self, other: &Self) -> Self {
+        Self { on: self.on.iter().zip(&other.on).map(|(&a, &b)| a | b).collect(), ..*self }
+    }
+
+    /// The pixels of the output (`width x height`) of `ty x tx` with an active source (padding taps included).
+    fn through(&self, ty: &Taps, tx: &Taps, width: usize, height: usize) -> Self {
+        let mut on = vec![false; width * height];
+        on.par_chunks_mut(width.max(1)).enumerate().take(height).for_each(|(i, out)| {
+            let mut mid = vec![false; self.width];
+            for &s in ty.of(i).0 {
+                for (m, &a) in mid.iter_mut().zip(&self.on[s as usize * self.width..][..self.width]) {
+                    *m |= a;
+                }
+            }
+            // Counts of active inputs before each column: an output reads one iff its span holds some.
+            let mut before = Vec::with_capacity(self.width + 1);
+            before.push(0u32);
+            for &m in &mid {
+                before.push(before[before.len() - 1] + m as u32);
+            }
+            for (x, o) in out.iter_mut().enumerate() {
+                let (lo, hi) = tx.source_span(x..x + 1);
+                *o = before[hi] > before[lo];
+            }
+        });
+        Self { width, height, on }
+    }
+
+    /// Grown by `dy` rows and `dx` columns each side.
+    fn grown(&self, dy: usize, dx: usize) -> Self {
+        let (w, h) = (self.width, self.height);
+        let mut on = vec![false; w * h];
+        for y in 0..h {
+            for s in y.saturating_sub(dy)..(y + dy + 1).min(h) {
+                for x in 0..w {
+                    if self.on[s * w + x] {
+                        on[y * w + x.saturating_sub(dx)..y * w + (x + dx + 1).min(w)].fill(true);
+                    }
+                }
+            }
+        }
+        Self { on, ..*self }
+    }
+
+    /// The chunks holding an active pixel.
+    fn chunks(&self) -> RowMask {
+        let mut mask = RowMask::empty(self.width, self.height);
+        let words = mask.words;
+        for (y, bits) in mask.bits.chunks_exact_mut(words.max(1)).enumerate().take(self.height) {
+            for (k, chunk) in self.on[y * self.width..][..self.width].chunks(CHUNK).enumerate() {
+                if chunk.iter().fold(false, |a, &b| a | b) {
+                    bits[k / 64] |= 1 << (k % 64);
+                }
+            }
+        }
+        mask
     }
 }
 
@@ -682,8 +1675,15 @@ pub struct Nlpd {
     frame_pixels: f64,
     levels: Vec<Level>,
     steps: Vec<Step>,
+    /// The reference's tiles holding a value other than 1, and the columns of their rows outside the chunks
+    /// holding one; `None` if the activity maps are not to be used (every tile is then computed).
+    reference_tiles: Option<(TileMap, RowSpans)>,
+    /// The columns to compute where the image is 1 outside those chunks (the reference's), pixel-exact.
+    reference_activity: Option<Activity>,
     /// Pixels of one task of the normalisation pass (a field so that tests can put seams everywhere).
     band_task_pixels: usize,
+    /// Rows of one task of the normalisation pass (0: from the thread count); the results do not depend on it.
+    band_task_rows: usize,
     pool: Mutex<Vec<Scratch>>,
 }
 
@@ -717,7 +1717,10 @@ impl Nlpd {
             frame_pixels,
             levels: Vec::new(),
             steps: Vec::new(),
+            reference_tiles: None,
+            reference_activity: None,
             band_task_pixels: TASK_PIXELS_BAND,
+            band_task_rows: 0,
             pool: Mutex::new(Vec::new()),
         };
         if pixels == 0 {
@@ -729,6 +1732,7 @@ impl Nlpd {
                 filter.iter().map(|&(r, c, v)| (2 - r as isize, 2 - c as isize, v)).collect();
             let kernel_t = kernel.iter().map(|&(dy, dx, v)| (-dy, -dx, v)).collect();
             let reach = kernel.iter().map(|&(dy, _, _)| dy.unsigned_abs()).max().unwrap_or(0);
+            let reach_x = kernel.iter().map(|&(_, dx, _)| dx.unsigned_abs()).max().unwrap_or(0);
             let count = frame_pixels / 4f64.powi(l as i32);
             let sigma = SIGMAS[l];
             nlpd.levels.push(Level {
@@ -738,6 +1742,7 @@ impl Nlpd {
                 kernel,
                 kernel_t,
                 reach,
+                reach_x,
                 count,
                 reference: Vec::new(),
             });
@@ -757,7 +1762,7 @@ impl Nlpd {
                 let mut den = vec![0.0f32; w];
                 for (r, o) in chunk.chunks_exact_mut(w).enumerate() {
                     let y = c * rows + r;
-                    level.denominator(band, level.height, y, &mut den);
+                    level.denominator(band, level.height, y, 0..w, &mut den);
                     for ((o, &b), &n) in o.iter_mut().zip(&band[y * w..][..w]).zip(den.iter()) {
                         *o = normalised(b, n).0;
                     }
@@ -766,6 +1771,18 @@ impl Nlpd {
             nlpd.levels[l].reference = target;
         }
         nlpd.give_back(scratch);
+        // The maps assume that white paper gives exactly 1 through every operator, and (see SUM_BOUND) a bounded
+        // reference; the activity that the reference alone gives is kept for the calls whose image is white
+        // wherever the reference is.
+        let white = nlpd.steps.iter().all(|s| [&s.down_x, &s.down_y, &s.up_x, &s.up_y].into_iter().all(keeps_white));
+        let bounded = nlpd.levels.iter().all(|lv| lv.reference.iter().all(|r| r.abs() <= BOUNDED));
+        if white && bounded {
+            let (tiles, _) = scan(&reference, &TileMap::filled(width, height, TILE, false), None);
+            let chunks = row_mask(&reference, &tiles);
+            nlpd.reference_activity = Some(nlpd.activity_exact(&chunks));
+            let free = RowSpans::outside(&chunks, &tiles);
+            nlpd.reference_tiles = Some((tiles, free));
+        }
         nlpd
     }
 
@@ -778,13 +1795,213 @@ impl Nlpd {
         self.pool.lock().unwrap_or_else(|e| e.into_inner()).push(scratch);
     }
 
-    /// The low-pass images `J_1..J_5` of `image` into `s`.
-    fn lowpass(&self, image: &[f32], s: &mut Scratch) {
+    /// The columns to compute for `image` (every one if the maps are off), for the value and, if `gradient`, for
+    /// the gradient: the reference's if the image is 1 outside the reference's chunks holding something else,
+    /// else from the tiles.
+    fn activity(&self, image: &[f32], gradient: bool) -> Cow<'_, Activity> {
+        let (tiles, within) = match &self.reference_tiles {
+            Some((tiles, free)) => scan(image, tiles, Some(free)),
+            None => (self.all_tiles(), false),
+        };
+        match &self.reference_activity {
+            Some(act) if within => Cow::Borrowed(act),
+            _ => Cow::Owned(self.activity_tiles(tiles, gradient)),
+        }
+    }
+
+    /// Every tile of level 0.
+    fn all_tiles(&self) -> TileMap {
+        let level0 = &self.levels[0];
+        TileMap::filled(level0.width, level0.height, TILE, true)
+    }
+
+    /// Row windows of the tables of a level's band pass: the outputs' own row, the normalised values' rows within
+    /// the normalisation's reach, the band's within twice; per row of the next level, its rows filtered for the
+    /// band's expansion: those of the rows that read it.
+    fn band_windows(&self, l: usize) -> (usize, usize, impl Fn(usize) -> Range<usize> + '_) {
+        let r = self.levels[l].reach;
+        let coarse_rows = move |k: usize| match self.steps.get(l) {
+            Some(step) => {
+                let (lo, hi) = step.up_y_t.source_span(k..k + 1);
+                lo.saturating_sub(2 * r)..hi + 2 * r
+            }
+            None => 0..0,
+        };
+        (r, self.levels.get(l + 1).map_or(0, |n| n.height), coarse_rows)
+    }
+
+    /// The columns of level 0 that `U^T` reads for the columns `up[1]` (none without them).
+    fn up_sources(&self, up: &[RowSpans]) -> RowSpans {
+        let (Some(step), Some(up)) = (self.steps.first(), up.get(1)) else {
+            return RowSpans::empty();
+        };
+        let h = self.levels[0].height;
+        let mut rows: Vec<Vec<Range<usize>>> = vec![Vec::new(); h];
+        for q in 0..self.levels[1].height {
+            let (lo, hi) = step.up_y_t.source_span(q..q + 1);
+            for span in up.row(q) {
+                let (xs, xe) = step.up_x_t.source_span(span.clone());
+                for row in &mut rows[lo..hi.min(h)] {
+                    row.push(xs..xe);
+                }
+            }
+        }
+        let mut spans = Vec::new();
+        let index = rows
+            .iter_mut()
+            .map(|row| {
+                row.sort_unstable_by_key(|r| r.start);
+                let n = merge_spans(row);
+                let start = spans.len() as u32;
+                spans.extend_from_slice(&row[..n]);
+                (start, spans.len() as u32)
+            })
+            .collect();
+        RowSpans { spans, index }
+    }
+
+    /// The rows of level `l` reading row `k` of level `l + 1` through `D^T`.
+    fn readers(&self, l: usize, k: usize) -> Range<usize> {
+        let (lo, hi) = self.steps[l].down_y.source_span(k..k + 1);
+        lo..hi
+    }
+
+    /// The activity that follows from the tiles where the image or the reference is not white.
+    fn activity_tiles(&self, tiles: TileMap, gradient: bool) -> Activity {
+        let lv = &self.levels;
+        let window = |y: usize, k: usize| y.saturating_sub(k)..y + k + 1;
+        let rows = |t: &TileMap, h: usize| RowSpans::from_tiles(&Spans::new(t, 0), h, |y| window(y, 0));
+        let mut low = vec![tiles];
+        for (l, step) in self.steps.iter().enumerate() {
+            let next = low[l].through(&step.down_y, &step.down_x, lv[l + 1].width, lv[l + 1].height, TILE);
+            low.push(next);
+        }
+        // Outside `work`, levels 0..4: J_l = 1 and U J_{l+1} = U D J_l = 1, the band 0, its normalised value 0
+        // for both images, the gradient with respect to it 0. Level 5: the band is J_5, 1 for both images past the
+        // normalisation's reach, twice (the gradient spreads back through it).
+        let top = &lv[LEVELS - 1];
+        let work: Vec<TileMap> = (0..LEVELS)
+            .map(|l| match self.steps.get(l) {
+                Some(step) => low[l].grown(step.reach_y, step.reach_x),
+                None => low[l].grown(2 * top.reach, 2 * top.reach_x),
+            })
+            .collect();
+        let (mut up, mut fine, mut fine_readers) = (Vec::new(), Vec::new(), Vec::new());
+        if gradient {
+            let mut down = work[LEVELS - 1].clone();
+            fine.push(rows(&down, top.height));
+            fine_readers.push(RowSpans::empty());
+            for (l, step) in self.steps.iter().enumerate().rev() {
+                let (w2, h2) = (lv[l + 1].width, lv[l + 1].height);
+                let up_tiles = work[l].through(&step.up_y_t, &step.up_x_t, w2, h2, TILE);
+                let coarse = down.union(&up_tiles);
+                up.push(rows(&up_tiles, h2));
+                let (w, h) = (lv[l].width, lv[l].height);
+                down = work[l].union(&coarse.through(&step.down_y_t, &step.down_x_t, w, h, TILE));
+                let spans = Spans::new(&down, 0);
+                fine.push(RowSpans::from_tiles(&spans, h, |y| window(y, 0)));
+                fine_readers.push(RowSpans::from_tiles(&spans, h2, |k| self.readers(l, k)));
+            }
+            up.push(RowSpans::empty());
+            up.reverse();
+            fine.reverse();
+            fine_readers.reverse();
+        }
+        let work = work
+            .iter()
+            .enumerate()
+            .map(|(l, t)| {
+                let (h, rx) = (lv[l].height, lv[l].reach_x);
+                let (r, next, coarse_rows) = self.band_windows(l);
+                let (own, normalised, band) = (Spans::new(t, 0), Spans::new(t, rx), Spans::new(t, 2 * rx));
+                LevelSpans {
+                    own: RowSpans::from_tiles(&own, h, |y| window(y, 0)),
+                    normalised: RowSpans::from_tiles(&normalised, h, |y| window(y, r)),
+                    band: RowSpans::from_tiles(&band, h, |y| window(y, 2 * r)),
+                    coarse: RowSpans::from_tiles(&band, next, coarse_rows),
+                }
+            })
+            .collect();
+        let low = low.iter().zip(lv).map(|(t, level)| rows(t, level.height)).collect();
+        let margin = self.up_sources(&up);
+        Activity { low, work, up, fine, fine_readers, margin }
+    }
+
+    /// The activity, pixel-exact, that follows from the chunks where the image or the reference is not white.
+    fn activity_exact(&self, chunks: &RowMask) -> Activity {
+        let lv = &self.levels;
+        let window = |y: usize, k: usize| y.saturating_sub(k)..y + k + 1;
+        let rows = |p: &Support| RowSpans::from_mask(&p.chunks(), p.height, |y| window(y, 0), 0);
+        let mut low = vec![Support::from_chunks(chunks)];
+        for (l, step) in self.steps.iter().enumerate() {
+            let next = low[l].through(&step.down_y, &step.down_x, lv[l + 1].width, lv[l + 1].height);
+            low.push(next);
+        }
+        // As `activity_tiles`; the band of levels 0..4 is 0 unless J_l or U J_{l+1} differs from 1.
+        let top = &lv[LEVELS - 1];
+        let work: Vec<Support> = (0..LEVELS)
+            .map(|l| match self.steps.get(l) {
+                Some(step) => low[l].union(&low[l + 1].through(&step.up_y, &step.up_x, lv[l].width, lv[l].height)),
+                None => low[l].grown(2 * top.reach, 2 * top.reach_x),
+            })
+            .collect();
+        let mut down = work[LEVELS - 1].union(&work[LEVELS - 1]);
+        let (mut up, mut fine, mut fine_readers) = (vec![], vec![rows(&down)], vec![RowSpans::empty()]);
+        for (l, step) in self.steps.iter().enumerate().rev() {
+            let (w2, h2) = (lv[l + 1].width, lv[l + 1].height);
+            let up_pixels = work[l].through(&step.up_y_t, &step.up_x_t, w2, h2);
+            let coarse = down.union(&up_pixels);
+            up.push(rows(&up_pixels));
+            down = work[l].union(&coarse.through(&step.down_y_t, &step.down_x_t, lv[l].width, lv[l].height));
+            let mask = down.chunks();
+            fine.push(RowSpans::from_mask(&mask, lv[l].height, |y| window(y, 0), 0));
+            fine_readers.push(RowSpans::from_mask(&mask, h2, |k| self.readers(l, k), 0));
+        }
+        up.push(RowSpans::empty());
+        up.reverse();
+        fine.reverse();
+        fine_readers.reverse();
+        let work = work
+            .iter()
+            .enumerate()
+            .map(|(l, p)| {
+                let (h, rx) = (lv[l].height, lv[l].reach_x);
+                let (r, next, coarse_rows) = self.band_windows(l);
+                let mask = p.chunks();
+                LevelSpans {
+                    own: RowSpans::from_mask(&mask, h, |y| window(y, 0), 0),
+                    normalised: RowSpans::from_mask(&mask, h, |y| window(y, r), rx),
+                    band: RowSpans::from_mask(&mask, h, |y| window(y, 2 * r), 2 * rx),
+                    coarse: RowSpans::from_mask(&mask, next, coarse_rows, 2 * rx),
+                }
+            })
+            .collect();
+        let low = low.iter().map(rows).collect();
+        let margin = self.up_sources(&up);
+        Activity { low, work, up, fine, fine_readers, margin }
+    }
+
+    /// The low-pass images `J_1..J_5` of `image` into `s`, on the columns of `act` (elsewhere they are 1).
+    fn lowpass(&self, image: &[f32], s: &mut Scratch, act: &Activity) {
         for (l, step) in self.steps.iter().enumerate() {
             let (w, w2) = (self.levels[l].width, self.levels[l + 1].width);
             let (lower, upper) = s.low.split_at_mut(l + 1);
             let fine: &[f32] = if l == 0 { image } else { &lower[l] };
-            separable(&step.down_y, &step.down_x, fine, w, &mut upper[0], w2, false, |_, r, o| o.copy_from_slice(r));
+            let out = &mut upper[0];
+            let spans = &act.low[l + 1];
+            // Columns computed last time and maybe not now go back to white first.
+            let seen = &mut s.seen[l + 1];
+            if seen.as_ref() != Some(spans) {
+                if let Some(seen) = seen.as_ref() {
+                    for (y, row) in out.chunks_exact_mut(w2).enumerate() {
+                        for r in seen.row(y) {
+                            row[r.clone()].fill(1.0);
+                        }
+                    }
+                }
+                *seen = Some(spans.clone());
+            }
+            columns_first(&step.down_y, &step.down_x, fine, w, out, w2, spans, true, |_, _, _| {});
         }
     }
 
@@ -797,104 +2014,207 @@ impl Nlpd {
         Band::Expanded { fine, coarse: &s.low[l + 1], coarse_width: self.levels[l + 1].width, step: &self.steps[l] }
     }
 
-    /// The whole pyramid of `image`: its bands, level by level.
+    /// The whole pyramid of `image`: its bands, level by level (every tile computed).
     fn pyramid(&self, image: &[f32], s: &mut Scratch) -> Vec<Vec<f32>> {
-        self.lowpass(image, s);
+        let all = self.activity_tiles(self.all_tiles(), false);
+        self.lowpass(image, s, &all);
         (0..LEVELS)
             .map(|l| {
                 let level = &self.levels[l];
-                self.band(l, image, s).rows(0..level.height, level.width).to_vec()
+                let whole = 0..level.width;
+                let whole = std::slice::from_ref(&whole);
+                self.band(l, image, s).rows(0..level.height, level.width, &|_| whole, &|_| whole).to_vec()
             })
             .collect()
     }
 
     /// Level `l`: the sum of squared differences of the normalised bands, and with `grad`, the unscaled gradient
-    /// with respect to the band, `q + sign(band) * F2^T g` (`q = 2 d / den`, `g = -q Y`, `d = Y - Y_reference`).
-    /// Rows are shared among tasks, each computing the few rows around its own that the normalisation reads.
-    fn band_pass(&self, l: usize, band: Band<'_>, grad: Option<&mut [f32]>) -> f64 {
+    /// with respect to the band, `q + sign(band) * F2^T g` (`q = 2 d / den`, `g = -q Y`, `d = Y - Y_reference`),
+    /// computed on the columns of `spans` (0 elsewhere: `grad.out` is written whole), and `U^T` of it on the columns
+    /// of `grad.up`. Rows are shared among tasks, each computing the few rows around its own that the
+    /// normalisation reads; the sum is taken row by row, then over the rows of `band_task_pixels` tasks, then over
+    /// those.
+    fn band_pass(
+        &self,
+        l: usize,
+        band: Band<'_>,
+        grad: Option<GradOut<'_>>,
+        spans: &LevelSpans,
+        lazy: Option<&RowSpans>,
+    ) -> f64 {
         let level = &self.levels[l];
         let (w, h, reach) = (level.width, level.height, level.reach);
-        let rows = (self.band_task_pixels / w).max(1);
-        let task = |c: usize, out: Option<&mut [f32]>| -> f64 {
+        // Rows of a task: an even count (a task's outputs of U^T are rows `y0 / 2..y1 / 2`).
+        let rows = match self.band_task_rows {
+            0 => h.div_ceil(6 * rayon::current_num_threads()).max(32),
+            n => n,
+        }
+        .next_multiple_of(2);
+        // The columns of each row to compute: the outputs on the row's tiles; the normalised values where the
+        // outputs of the rows within `reach` read them; the band where those read it.
+        let own = |y: usize| spans.own.row(y);
+        let normalised_cols = |y: usize| spans.normalised.row(y);
+        let band_cols = |y: usize| spans.band.row(y);
+        let band_window = |k: usize| spans.coarse.row(k);
+        let up = grad.as_ref().and_then(|g| g.up.as_ref().map(|u| (u.1, u.2)));
+        // Whether U^T row `q` reads rows of task `q / (rows / 2)` only (computed by the task).
+        let inside = |q: usize, (_, step): (&RowSpans, &Step)| {
+            let (lo, hi) = step.up_y_t.source_span(q..q + 1);
+            let y0 = q / (rows / 2) * rows;
+            lo >= y0 && hi <= (y0 + rows).min(h)
+        };
+        let task = |c: usize, out: Option<&mut [f32]>, ut: Option<&mut [f32]>, sums: &mut [f64]| {
             let (y0, y1) = (c * rows, ((c + 1) * rows).min(h));
             // Normalised rows needed: the task's own, and for the gradient `reach` more each side for F2^T;
             // band rows: `reach` more again for the denominators.
             let halo = if out.is_some() { reach } else { 0 };
             let (n0, n1) = (y0.saturating_sub(halo), (y1 + halo).min(h));
             let (b0, b1) = (n0.saturating_sub(reach), (n1 + reach).min(h));
-            let local = band.rows(b0..b1, w);
-            let mut den = Buffer::new(w);
-            let mut d = Buffer::new(w);
-            let mut sum = 0.0;
-            match out {
-                None => {
-                    for y in y0..y1 {
-                        level.denominator(&local, b1 - b0, y - b0, &mut den);
-                        let lrow = &local[(y - b0) * w..][..w];
-                        for (((d, &b), &n), &r) in
-                            d.iter_mut().zip(lrow).zip(den.iter()).zip(&level.reference[y * w..][..w])
-                        {
-                            *d = normalised(b, n).0 - r;
+            sums.fill(0.0);
+            if (b0..b1).all(|y| band_cols(y).is_empty()) {
+                if let Some(out) = out {
+                    for (y, row) in (y0..y1).zip(out.chunks_exact_mut(w)) {
+                        match lazy {
+                            Some(margin) => margin.row(y).iter().for_each(|r| row[r.clone()].fill(0.0)),
+                            None => row.fill(0.0),
                         }
-                        sum += sum_squares(&d);
                     }
                 }
-                Some(out) => {
-                    let mut g = Buffer::new((n1 - n0) * w);
-                    for y in n0..n1 {
-                        level.denominator(&local, b1 - b0, y - b0, &mut den);
-                        let lrow = &local[(y - b0) * w..][..w];
-                        let rrow = &level.reference[y * w..][..w];
-                        let grow = &mut g[(y - n0) * w..][..w];
-                        if (y0..y1).contains(&y) {
-                            let qrow = &mut out[(y - y0) * w..][..w];
-                            for (((((d, q), g), &b), &n), &r) in
-                                d.iter_mut().zip(qrow).zip(grow).zip(lrow).zip(den.iter()).zip(rrow)
-                            {
-                                let (v, inv) = normalised(b, n);
-                                *d = v - r;
-                                *q = 2.0 * *d * inv;
-                                *g = -*q * v;
-                            }
-                            sum += sum_squares(&d);
-                        } else {
-                            for (((g, &b), &n), &r) in grow.iter_mut().zip(lrow).zip(den.iter()).zip(rrow) {
-                                let (v, inv) = normalised(b, n);
-                                *g = -(2.0 * (v - r) * inv) * v;
-                            }
-                        }
+                if let Some(ut) = ut {
+                    ut.fill(0.0);
+                }
+                return;
+            }
+            let local = band.rows(b0..b1, w, &band_cols, &band_window);
+            let (band, rows_b) = (&local[..], b1 - b0);
+            let mut den = Buffer::new(w);
+            let mut d = Buffer::new(w);
+            let Some(out) = out else {
+                for y in y0..y1 {
+                    let spans = own(y);
+                    if spans.is_empty() {
+                        continue;
                     }
-                    let mut spread = den;
-                    for y in y0..y1 {
-                        shifted_sum::<false>(&level.kernel_t, &g, w, n1 - n0, y - n0, &mut spread);
-                        let lrow = &local[(y - b0) * w..][..w];
-                        for ((o, &b), &a) in out[(y - y0) * w..][..w].iter_mut().zip(lrow).zip(spread.iter()) {
-                            let sign = if b > 0.0 {
-                                1.0
-                            } else if b < 0.0 {
-                                -1.0
-                            } else {
-                                0.0
-                            };
-                            *o += sign * a;
+                    let rrow = &level.reference[y * w..][..w];
+                    let mut row_sum = RowSum::new(w);
+                    level.normalise::<false>(band, rows_b, y - b0, spans, rrow, &mut d, &mut [], &mut [], &mut den);
+                    for s in spans {
+                        row_sum.add(s.start, &d[s.clone()]);
+                    }
+                    sums[y - y0] = row_sum.total();
+                }
+                return;
+            };
+            let mut g = Buffer::new((n1 - n0) * w);
+            let mut spare = Buffer::new(w);
+            for y in n0..n1 {
+                let spans = normalised_cols(y);
+                if spans.is_empty() {
+                    continue;
+                }
+                let rrow = &level.reference[y * w..][..w];
+                let grow = &mut g[(y - n0) * w..][..w];
+                // A row of the task's own takes `q` into its output (outside its own columns, overwritten below);
+                // a row around them into a spare row.
+                let mine = (y0..y1).contains(&y);
+                let qrow = if mine { &mut out[(y - y0) * w..][..w] } else { &mut spare[..] };
+                level.normalise::<true>(band, rows_b, y - b0, spans, rrow, &mut d, qrow, grow, &mut den);
+                if mine {
+                    let mut row_sum = RowSum::new(w);
+                    for s in own(y) {
+                        row_sum.add(s.start, &d[s.clone()]);
+                    }
+                    sums[y - y0] = row_sum.total();
+                }
+            }
+            for y in y0..y1 {
+                let orow = &mut out[(y - y0) * w..][..w];
+                let lrow = &local[(y - b0) * w..][..w];
+                let (g, n) = (&g, n1 - n0);
+                shifted_sum::<false>(&level.kernel_t, g, w, n, y - n0, own(y), Some(lrow), orow, |a, b, o| {
+                    o + sign(b) * a
+                });
+                // 0 elsewhere, or where U^T reads it only (the rest is left to `rows_first`).
+                match lazy {
+                    Some(margin) => split_spans(margin.row(y), own(y), |r, mine| {
+                        if !mine {
+                            orow[r].fill(0.0);
                         }
+                    }),
+                    None => gaps(own(y), w, |r| orow[r].fill(0.0)),
+                }
+            }
+            if let (Some(ut), Some(up)) = (ut, up) {
+                let w2 = self.levels[l + 1].width;
+                for (k, row) in ut.chunks_exact_mut(w2).enumerate() {
+                    let q = y0 / 2 + k;
+                    if inside(q, up) {
+                        up_transposed(up.1, q, out, y0, w, up.0.row(q), &mut den, row);
                     }
                 }
             }
-            sum
         };
-        let partials: Vec<f64> = match grad {
-            None => (0..h.div_ceil(rows)).into_par_iter().map(|c| task(c, None)).collect(),
-            Some(grad) => grad.par_chunks_mut(rows * w).enumerate().map(|(c, out)| task(c, Some(out))).collect(),
-        };
+        let sum_rows = (self.band_task_pixels / w).max(1);
+        let mut sums = vec![0.0f64; h];
+        match grad {
+            None => sums
+                .par_chunks_mut(rows)
+                .with_min_len(min_len(w * h))
+                .enumerate()
+                .for_each(|(c, s)| task(c, None, None, s)),
+            Some(GradOut { out, up: None }) => out
+                .par_chunks_mut(rows * w)
+                .zip(sums.par_chunks_mut(rows))
+                .with_min_len(min_len(w * h))
+                .enumerate()
+                .for_each(|(c, (out, s))| task(c, Some(out), None, s)),
+            Some(GradOut { out, up: Some((ut, spans_up, step)) }) => {
+                let w2 = self.levels[l + 1].width;
+                out.par_chunks_mut(rows * w)
+                    .zip(ut.par_chunks_mut(rows / 2 * w2))
+                    .zip(sums.par_chunks_mut(rows))
+                    .with_min_len(min_len(w * h))
+                    .enumerate()
+                    .for_each(|(c, ((out, ut), s))| task(c, Some(out), Some(ut), s));
+                // The rows of U^T that read two tasks' rows.
+                let mut column = Buffer::new(w);
+                for (q, row) in ut.chunks_exact_mut(w2).enumerate() {
+                    if !inside(q, (spans_up, step)) {
+                        up_transposed(step, q, out, 0, w, spans_up.row(q), &mut column, row);
+                    }
+                }
+            }
+        }
+        // The sums of the tasks of `sum_rows` rows, in order, then their sum.
+        let partials: Vec<f64> = sums.chunks(sum_rows).map(|s| s.iter().fold(0.0, |a, &v| a + v)).collect();
         partials.iter().sum()
     }
 
     /// The distance of `image` (`pixels` values), and its gradient into `grad` (same length) if asked.
-    fn evaluate(&self, image: &[f32], mut grad: Option<&mut [f32]>) -> f64 {
+    fn evaluate(&self, image: &[f32], grad: Option<&mut [f32]>) -> f64 {
+        // On a thread of the pool (its parallel loops then start there, not each from outside).
+        rayon::scope(|_| self.evaluate_here(image, grad))
+    }
+
+    fn evaluate_here(&self, image: &[f32], grad: Option<&mut [f32]>) -> f64 {
+        let act = self.activity(image, grad.is_some());
+        let mut grad = grad;
+        match self.evaluate_on(image, grad.as_deref_mut(), &act, self.reference_tiles.is_some()) {
+            Some(distance) => distance,
+            None => {
+                let dense = self.activity_tiles(self.all_tiles(), grad.is_some());
+                self.evaluate_on(image, grad, &dense, false).unwrap_or(f64::NAN)
+            }
+        }
+    }
+
+    /// `evaluate` on the columns of `act`; with `check`, `None` (and no gradient) if a level's sum is past
+    /// `SUM_BOUND` or not finite.
+    fn evaluate_on(&self, image: &[f32], mut grad: Option<&mut [f32]>, act: &Activity, check: bool) -> Option<f64> {
         let mut s = self.take_scratch();
-        self.lowpass(image, &mut s);
+        self.lowpass(image, &mut s, act);
         let mut gs = std::mem::take(&mut s.grad);
+        let mut ut = std::mem::take(&mut s.up);
         let mut sums = [0.0f64; LEVELS];
         for (l, sum) in sums.iter_mut().enumerate() {
             let out = match grad.as_deref_mut() {
@@ -902,7 +2222,18 @@ impl Nlpd {
                 Some(_) => Some(&mut gs[l][..]),
                 None => None,
             };
-            *sum = self.band_pass(l, self.band(l, image, &s), out);
+            let grad_out = out.map(|out| GradOut {
+                out,
+                up: self.steps.get(l).map(|step| (&mut ut[l + 1][..], &act.up[l + 1], step)),
+            });
+            let lazy = (l == 0 && grad_out.is_some()).then_some(&act.margin);
+            *sum = self.band_pass(l, self.band(l, image, &s), grad_out, &act.work[l], lazy);
+        }
+        if check && !sums.iter().all(|&sum| sum <= SUM_BOUND) {
+            s.grad = gs;
+            s.up = ut;
+            self.give_back(s);
+            return None;
         }
         let distance =
             sums.iter().zip(&self.levels).map(|(&sum, lv)| (sum / lv.count).sqrt()).sum::<f64>() / LEVELS as f64;
@@ -911,6 +2242,21 @@ impl Nlpd {
             let scale = |l: usize| {
                 let sum = sums[l];
                 if sum > 0.0 { (1.0 / (2.0 * LEVELS as f64 * (sum * self.levels[l].count).sqrt())) as f32 } else { 0.0 }
+            };
+            // Outside its columns, `U^T dL_l` is 0 and `dJ_{l+1} - c U^T dL_l` is `dJ_{l+1}`, and outside `fine`,
+            // `dJ_l` is 0, provided `c * 0 = 0`: not for an infinite `c`, every column is then computed.
+            let dense;
+            let dense_adjoint = !(0..LEVELS).all(|l| scale(l).is_finite());
+            // Level 0's output: its band pass's own columns, and 0 where U^T reads; the rest is 0.
+            let own0 = &act.work[0].own;
+            let act = if dense_adjoint {
+                for (y, row) in grad.chunks_exact_mut(self.levels[0].width).enumerate() {
+                    gaps(own0.row(y), row.len(), |r| row[r].fill(0.0));
+                }
+                dense = self.activity_tiles(self.all_tiles(), true);
+                &dense
+            } else {
+                act
             };
             let top = scale(LEVELS - 1);
             gs[LEVELS - 1].iter_mut().for_each(|g| *g *= top);
@@ -921,22 +2267,123 @@ impl Nlpd {
                 let coarse = &mut upper[0];
                 // `fine` holds dL_l / c; L_l = J_l - U J_{l+1} and J_{l+1} = D J_l, so
                 // dJ_l = dL_l + D^T (dJ_{l+1} - U^T dL_l).
-                separable(&step.up_y_t, &step.up_x_t, fine, w, coarse, w2, false, |_, r, o| {
-                    for (o, &u) in o.iter_mut().zip(r) {
-                        *o -= c * u;
-                    }
-                });
-                separable(&step.down_y_t, &step.down_x_t, coarse, w2, fine, w, true, |_, r, o| {
-                    for (o, &d) in o.iter_mut().zip(r) {
-                        *o = c * *o + d;
-                    }
-                });
+                if dense_adjoint {
+                    columns_first(
+                        &step.up_y_t,
+                        &step.up_x_t,
+                        fine,
+                        w,
+                        coarse,
+                        w2,
+                        &act.up[l + 1],
+                        false,
+                        |r, o, span| {
+                            for (o, &u) in o[span.clone()].iter_mut().zip(&r[span]) {
+                                *o -= c * u;
+                            }
+                        },
+                    );
+                } else {
+                    let (ut, spans) = (&ut[l + 1], &act.up[l + 1]);
+                    let rows = (TASK_PIXELS / w2).max(1);
+                    let min = min_len(coarse.len());
+                    coarse
+                        .par_chunks_mut(rows * w2)
+                        .zip(ut.par_chunks(rows * w2))
+                        .with_min_len(min)
+                        .enumerate()
+                        .for_each(|(k, (o, u))| {
+                            for (r, (o, u)) in o.chunks_exact_mut(w2).zip(u.chunks_exact(w2)).enumerate() {
+                                for span in spans.row(k * rows + r) {
+                                    for (o, &u) in o[span.clone()].iter_mut().zip(&u[span.clone()]) {
+                                        *o -= c * u;
+                                    }
+                                }
+                            }
+                        });
+                }
+                let written = (l == 0 && !dense_adjoint).then_some(own0);
+                rows_first(step, coarse, w2, fine, w, &act.fine[l], &act.fine_readers[l], written, c);
             }
         }
         s.grad = gs;
+        s.up = ut;
         self.give_back(s);
-        distance
+        Some(distance)
     }
+}
+
+/// Row `q` of `U^T fine` (`fine` holding rows `first..` of width `w`) on the columns `spans`, into `out` (a whole
+/// row); `column` is a whole row of scratch of the fine width.
+#[allow(clippy::too_many_arguments)]
+fn up_transposed(
+    step: &Step,
+    q: usize,
+    fine: &[f32],
+    first: usize,
+    w: usize,
+    spans: &[Range<usize>],
+    column: &mut [f32],
+    out: &mut [f32],
+) {
+    for span in spans {
+        let (lo, hi) = step.up_x_t.source_span(span.clone());
+        step.up_y_t.combine_rows_in(q, fine, first, w, lo..hi, column);
+        step.up_x_t.apply_in(column, out, span.clone());
+    }
+}
+
+/// Where the band pass of a level writes the gradient with respect to the band: `out`, and for levels 0..4,
+/// `U^T out` on the columns of the spans, the operators of the step.
+struct GradOut<'a> {
+    out: &'a mut [f32],
+    up: Option<(&'a mut [f32], &'a RowSpans, &'a Step)>,
+}
+
+/// `fine = c fine + D^T coarse` on the columns of `active` (`readers`: per row of `coarse`, those of the rows
+/// reading it), rows filtered first. With `written`, `fine` holds values on those columns only (0 elsewhere, not
+/// read), and is written whole.
+#[allow(clippy::too_many_arguments)]
+fn rows_first(
+    step: &Step,
+    coarse: &[f32],
+    w2: usize,
+    fine: &mut [f32],
+    w: usize,
+    active: &RowSpans,
+    readers: &RowSpans,
+    written: Option<&RowSpans>,
+    c: f32,
+) {
+    if w == 0 || w2 == 0 {
+        return;
+    }
+    let rows = (TASK_PIXELS_ROWS_FIRST / w).max(1);
+    let (ty, tx) = (&step.down_y_t, &step.down_x_t);
+    let min = min_len(fine.len());
+    fine.par_chunks_mut(rows * w).with_min_len(min).enumerate().for_each(|(k, chunk)| {
+        let y0 = k * rows;
+        let range = y0..y0 + chunk.len() / w;
+        if written.is_some() {
+            for (y, o) in range.clone().zip(chunk.chunks_exact_mut(w)) {
+                gaps(active.row(y), w, |r| o[r].fill(0.0));
+            }
+        }
+        let (mut inside, mut outside) = (Vec::new(), Vec::new());
+        expand_rows(ty, tx, coarse, w2, range, w, &|y| active.row(y), &|k| readers.row(k), |y, f, lo, s| {
+            let o = &mut chunk[(y - y0) * w..][..w];
+            match written {
+                None => ty.combine_rows_spans(y, f, lo, w, s, None, o, |d, _, o| c * o + d),
+                Some(written) => {
+                    inside.clear();
+                    outside.clear();
+                    split_spans(s, written.row(y), |r, mine| if mine { inside.push(r) } else { outside.push(r) });
+                    ty.combine_rows_spans(y, f, lo, w, &inside, None, o, |d, _, o| c * o + d);
+                    ty.combine_rows_spans(y, f, lo, w, &outside, None, o, |d, _, _| c * 0.0 + d);
+                }
+            }
+        });
+    });
 }
 
 /// `image` cut or padded with white to `pixels` values.
@@ -1343,6 +2790,161 @@ mod tests {
             assert_eq!(seamed.distance(&image).to_bits(), vs.to_bits());
             if rows == 2 {
                 check_gradient(&seamed, &reference, &image, &gs, 30, &mut rng).unwrap();
+            }
+        }
+    }
+
+    /// Whether two gradients hold the same bits (any NaN as any NaN).
+    fn same_bits(a: &[f32], b: &[f32]) -> bool {
+        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan()))
+    }
+
+    fn same_value(a: f64, b: f64) -> bool {
+        a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan())
+    }
+
+    /// `nlpd` with every pixel computed.
+    fn dense(w: usize, h: usize, reference: &[f32], frame: f64) -> Nlpd {
+        let mut nlpd = Nlpd::new(w, h, reference, frame);
+        nlpd.reference_tiles = None;
+        nlpd.reference_activity = None;
+        nlpd
+    }
+
+    /// Segments (from, to, thickness) in `region` (x0, y0, x1, y1), drawn with darkness `depth(k)` (1 black).
+    type Segment = ((f32, f32), (f32, f32), f32);
+
+    fn segments(rng: &mut Rng, region: (f32, f32, f32, f32), count: usize) -> Vec<Segment> {
+        let (x0, y0, x1, y1) = region;
+        let mut at = || (x0 + rng.next() * (x1 - x0), y0 + rng.next() * (y1 - y0));
+        (0..count).map(|_| (at(), at(), 1.0)).map(|(a, b, t)| (a, b, t + (a.0 - b.0).abs() % 1.0)).collect()
+    }
+
+    fn draw(w: usize, h: usize, segments: &[Segment], depth: impl Fn(usize) -> f32) -> Vec<f32> {
+        let mut image = vec![1.0f32; w * h];
+        for (k, &(a, b, thickness)) in segments.iter().enumerate() {
+            stroke(&mut image, w, a, b, thickness, 1.0 - depth(k));
+        }
+        image
+    }
+
+    #[test]
+    fn skipping_white_paper_changes_no_bit() {
+        let mut rng = Rng(29);
+        let (w, h) = (331, 229);
+        let strokes = segments(&mut rng, (120.0, 80.0, 230.0, 150.0), 24);
+        let reference = draw(w, h, &strokes, |_| 1.0);
+        let faded = draw(w, h, &strokes, |k| 0.15 + 0.85 * ((k * 7) % 10) as f32 / 10.0);
+        let mut outside = faded.clone();
+        stroke(&mut outside, w, (20.0, 200.0), (60.0, 215.0), 1.5, 0.4);
+        // Along a stroke of the reference, a few pixels off it: in its tiles, maybe not in its chunks.
+        let mut beside = faded.clone();
+        let ((ax, ay), (bx, by), _) = strokes[0];
+        stroke(&mut beside, w, (ax + 5.0, ay + 6.0), (bx + 5.0, by + 6.0), 1.0, 0.7);
+        let mut spoilt = faded.clone();
+        spoilt[150 * w + 170] = f32::NAN;
+        let mut huge = faded.clone();
+        huge[100 * w + 150] = 1e30;
+        let white = vec![1.0f32; w * h];
+        let frame = (w * h) as f64 * 1.7;
+        let masked = Nlpd::new(w, h, &reference, frame);
+        let every = dense(w, h, &reference, frame);
+        assert!(masked.reference_activity.is_some());
+        assert!(matches!(masked.activity(&faded, true), Cow::Borrowed(_)));
+        assert!(matches!(masked.activity(&outside, true), Cow::Owned(_)));
+        // In turn on one instance (its buffers hold what the one before computed), and again.
+        let images = [&faded, &outside, &beside, &white, &reference, &spoilt, &huge, &faded, &beside, &faded];
+        for (k, image) in images.into_iter().enumerate() {
+            let (vm, gm) = gradient(&masked, image);
+            let (vd, gd) = gradient(&every, image);
+            assert!(same_value(vm, vd), "image {k}: {vm} vs {vd}");
+            assert!(same_bits(&gm, &gd), "image {k}");
+            assert!(same_value(masked.distance(image), every.distance(image)), "image {k}");
+            assert!(same_value(masked.distance(image), vd), "image {k}");
+        }
+        let (vd, gd) = gradient(&every, &faded);
+        assert!(vd > 0.0 && gd.iter().any(|&g| g != 0.0));
+        // Whatever the rows of a task and the threads.
+        for rows in [2, 6, 64] {
+            let mut seamed = Nlpd::new(w, h, &reference, frame);
+            seamed.band_task_rows = rows;
+            for image in [&faded, &outside] {
+                let (vs, gs) = gradient(&seamed, image);
+                let (vd, gd) = gradient(&every, image);
+                assert!(same_value(vs, vd) && same_bits(&gs, &gd), "{rows} rows a task");
+            }
+        }
+        for threads in [1, 3] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a thread pool");
+            let (vt, gt) = pool.install(|| gradient(&masked, &faded));
+            assert!(same_value(vt, vd) && same_bits(&gt, &gd), "{threads} threads");
+        }
+    }
+
+    #[test]
+    fn an_infinite_scale_changes_no_bit() {
+        // The reference but for one pixel amid black, the least above 0: a sum so small that its level's scale is
+        // infinite, and the gradient not finite; every column is then computed.
+        let (w, h) = (160, 120);
+        let mut reference = vec![1.0f32; w * h];
+        for y in 50..80 {
+            reference[y * w + 60..y * w + 90].fill(0.0);
+        }
+        let mut tiny = reference.clone();
+        tiny[65 * w + 75] = f32::from_bits(1);
+        let (masked, every) = (Nlpd::new(w, h, &reference, (w * h) as f64), dense(w, h, &reference, (w * h) as f64));
+        let (vm, gm) = gradient(&masked, &tiny);
+        let (vd, gd) = gradient(&every, &tiny);
+        assert!(vd > 0.0 && gd.iter().any(|g| !g.is_finite()));
+        assert!(same_value(vm, vd) && same_bits(&gm, &gd));
+    }
+
+    #[test]
+    fn skipping_white_paper_follows_the_matlab_reference() {
+        let mut rng = Rng(31);
+        let (w, h) = (150, 97);
+        let strokes = segments(&mut rng, (50.0, 30.0, 100.0, 70.0), 8);
+        let reference = draw(w, h, &strokes, |_| 1.0);
+        let image = draw(w, h, &strokes, |k| 0.2 + 0.1 * k as f32);
+        let nlpd = Nlpd::new(w, h, &reference, (w * h) as f64);
+        assert!(matches!(nlpd.activity(&image, true), Cow::Borrowed(_)));
+        let (v, g) = gradient(&nlpd, &image);
+        let wide = |v: &[f32]| v.iter().map(|&x| f64::from(x)).collect::<Vec<f64>>();
+        let slow = matlab::distance(
+            &matlab::nlp(&wide(&image), w, h).0,
+            &matlab::nlp(&wide(&reference), w, h).0,
+            (w * h) as f64,
+        );
+        assert!(((v - slow) / slow).abs() < 1e-5, "{v} vs {slow}");
+        // On white paper most steps cross the kink of |band| (0 there): whichever do not must agree.
+        check_gradient(&nlpd, &reference, &image, &g, 40, &mut rng).unwrap();
+    }
+
+    #[test]
+    fn spans_of_an_operator_give_its_values() {
+        let mut rng = Rng(37);
+        for n in [1usize, 2, 5, 8, 17, 40, 41] {
+            let m = n.div_ceil(2);
+            for taps in [
+                Taps::downsample(n),
+                Taps::upsample(m, n),
+                Taps::downsample(n).transpose(n),
+                Taps::upsample(m, n).transpose(m),
+            ] {
+                let inputs = taps.sources.iter().map(|&s| s as usize + 1).max().unwrap_or(0);
+                let input: Vec<f32> = (0..inputs).map(|_| rng.next() - 0.5).collect();
+                let mut whole = vec![0.0; taps.outputs()];
+                taps.apply(&input, &mut whole);
+                for _ in 0..20 {
+                    let a = rng.below(taps.outputs() + 1);
+                    let b = a + rng.below(taps.outputs() + 1 - a);
+                    let mut part = vec![f32::NAN; taps.outputs()];
+                    taps.apply_in(&input, &mut part, a..b);
+                    assert!(same_bits(&part[a..b], &whole[a..b]), "n = {n}, {a}..{b}");
+                    assert!(part[..a].iter().chain(&part[b..]).all(|v| v.is_nan()), "n = {n}, {a}..{b}");
+                    let (lo, hi) = taps.source_span(a..b);
+                    assert!((a..b).all(|i| taps.of(i).0.iter().all(|&s| (lo..hi).contains(&(s as usize)))));
+                }
             }
         }
     }
