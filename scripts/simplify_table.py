@@ -15,6 +15,7 @@ vertices counted as one, SPEC 6).
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -22,17 +23,9 @@ import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MODELS_DIR = os.path.join(ROOT, "..", "shared", "models")
-MODELS = [
-    ("Box", "Box/Box.glb"),
-    ("Duck", "Duck/Duck.glb"),
-    ("Fox", "Fox/Fox.glb"),
-    ("GlassBrokenWindow", "GlassBrokenWindow/GlassBrokenWindow.glb"),
-    ("GlassVaseFlowers", "GlassVaseFlowers/GlassVaseFlowers.glb"),
-    ("Suzanne", "Suzanne/Suzanne.gltf"),
-    ("plane_holes", "plane_holes/plane_holes.obj"),
-    ("scorpion", "scorpion/scorpion_low_resolution.obj"),
-    ("spot", "spot/spot.obj"),
-]
+# The one list of reference models lives in nodes/scene/src/reference.rs.
+with open(os.path.join(ROOT, "nodes", "scene", "src", "reference.rs")) as _f:
+    MODELS = re.findall(r'\(\s*"([^"]+)",\s*"([^"]+)"\s*\)', _f.read().split("REFERENCE_MODELS", 1)[1].split("];", 1)[0])
 BIN = os.path.join(ROOT, "target", "release", "regionink")
 
 

@@ -42,13 +42,17 @@ fn simplify_graph_reduces_a_model_and_reports_the_counts() {
     assert!(count(after, "regions") * 2 < count(before, "regions"), "{before} -> {after}");
     // The vases and flowers stay: merged regions that are not background remain.
     assert!(count(after, "regions") > count(after, "background_regions") + 10, "{after}");
-    for file in ["regions-before.png", "regions-after.png", "lines-after.png", "priorities.png", "loss.png", "loss.svg"] {
+    for file in ["regions-before.png", "regions-after.png", "lines-after.png", "priorities.png", "loss.png", "loss.svg"]
+    {
         assert!(dir.path().join("out/simplify").join(file).is_file(), "{file}");
     }
     let picture = |f: &str| std::fs::read(dir.path().join("out/simplify").join(f)).unwrap();
     let (priorities, regions) = (picture("priorities.png"), picture("regions-after.png"));
     let again = run(&["--set", "optimize.rounds=40"]);
-    assert!(priorities == picture("priorities.png") && regions == picture("regions-after.png"), "same seed, same bytes");
+    assert!(
+        priorities == picture("priorities.png") && regions == picture("regions-after.png"),
+        "same seed, same bytes"
+    );
     assert_eq!(summary(&report, "optimize"), summary(&again, "optimize"));
     assert_eq!(summary(&report, "threshold"), summary(&again, "threshold"));
 }

@@ -8,7 +8,7 @@ use glam::DVec2;
 use regionink_core::{PlanarMap, PriorityIndex};
 use serde::{Deserialize, Serialize};
 
-use crate::coverage::{Coverage, StrokePath, composite, composite_backward};
+use crate::coverage::{Composite, Coverage, StrokePath, composite, composite_backward};
 use crate::density::Density;
 use crate::perceptual::{Nlpd, Perceptual};
 use crate::region::{PairCost, RegionCost, RegionGradient};
@@ -160,8 +160,12 @@ impl Objective {
 
     /// The drawing inside the window with stroke opacity `opacity(entry)`.
     fn render_window(cov: &Coverage, opacity: impl Fn(usize) -> f32 + Sync) -> Vec<f32> {
+        Self::window_image(cov, &composite(cov, opacity))
+    }
+
+    /// White paper with a composite's covered pixels.
+    fn window_image(cov: &Coverage, comp: &Composite) -> Vec<f32> {
         let mut image = vec![1.0f32; cov.window.pixels()];
-        let comp = composite(cov, opacity);
         for (k, &p) in cov.pixels.iter().enumerate() {
             image[p as usize] = comp.value[k];
         }
@@ -202,10 +206,7 @@ impl Objective {
                 let cov = &self.coverage;
                 let opacity = |e: usize| zs[cov.stroke[e] as usize];
                 let comp = composite(cov, &opacity);
-                let mut image = vec![1.0f32; cov.window.pixels()];
-                for (k, &p) in cov.pixels.iter().enumerate() {
-                    image[p as usize] = comp.value[k];
-                }
+                let image = Self::window_image(cov, &comp);
                 let Some(grad) = grad else { return metric.distance(&image) };
                 let mut g_image = vec![0.0f32; image.len()];
                 let value = metric.distance_and_gradient(&image, &mut g_image);

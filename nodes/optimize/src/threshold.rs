@@ -209,9 +209,7 @@ pub fn threshold(
             group_of_new[region_of[r] as usize] = g;
         }
     }
-    if let Some(empty) =
-        (0..m).find(|&i| group_of_new[i] == u32::MAX && rebuilt.regions[i].area >= DEGENERATE_AREA)
-    {
+    if let Some(empty) = (0..m).find(|&i| group_of_new[i] == u32::MAX && rebuilt.regions[i].area >= DEGENERATE_AREA) {
         return Err(StageError::new(format!("threshold: rebuilt region {empty} holds no original region")));
     }
 

@@ -7,7 +7,8 @@
 //!   percentiles.
 //! - [`prefilter`]: short interior curves, small islands and (extension) sub-pixel slivers
 //!   removed until nothing changes; the initial z.
-//! - [`debug`]: figure 6a / 6b pictures; [`stage`]: the stages.
+//! - [`debug`]: figure 6a / 6b pictures; [`stage`]: the stages; [`synthetic`]: the benchmarks'
+//!   busy drawing.
 //!
 //! **Invariant:** no panic on any input; no file I/O except the SVG sink's, through its
 //! `Context`; single-threaded and deterministic.
@@ -20,6 +21,7 @@ pub mod debug;
 pub mod prefilter;
 pub mod raster;
 pub mod stage;
+pub mod synthetic;
 
 pub use build::{Tolerances, Topology, build_topology, segments_of};
 pub use prefilter::{PrefilterParams, initial_z, prefilter};
