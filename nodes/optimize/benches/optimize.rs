@@ -97,9 +97,16 @@ fn bench(label: &str, lines: &Lines, buffers: &Buffers) {
         per_step(&objective, Term::Perceptual, &z),
         per_step(&objective, Term::Density, &z),
     );
-    let t = Instant::now();
-    let priorities = run(&pre, &objective, &p, &mut |_| Ok(())).expect("optimize");
-    let t_run = t.elapsed().as_secs_f64();
+    // The whole run, median of 3 (the machine's timings wander by 10%).
+    let mut runs = Vec::new();
+    let mut priorities = None;
+    for _ in 0..3 {
+        let t = Instant::now();
+        priorities = Some(run(&pre, &objective, &p, &mut |_| Ok(())).expect("optimize"));
+        runs.push(t.elapsed().as_secs_f64());
+    }
+    let priorities = priorities.expect("three runs");
+    let (t_fastest, t_run) = (runs.iter().copied().fold(f64::INFINITY, f64::min), median(runs));
     let t = Instant::now();
     let s = threshold(&pre, &priorities, buffers, 0.1, 0).expect("threshold");
     let t_threshold = t.elapsed().as_secs_f64();
@@ -116,7 +123,7 @@ fn bench(label: &str, lines: &Lines, buffers: &Buffers) {
     println!(
         "{label}: {} curves / {} regions / {} variables -> {} curves / {} regions; window {} x {}, {} coverage entries\n  \
          planar_map + prefilter {:.2} s; setup {:.0} ms; per step (value + gradient, initial z): R {r:.2} ms, P {pp:.2} ms, \
-         D {d:.2} ms; {steps} steps {:.2} s ({:.1} ms/step); threshold {:.0} ms; {} threads",
+         D {d:.2} ms; {steps} steps {:.2} s ({:.1} ms/step; median of 3, fastest {t_fastest:.2} s); threshold {:.0} ms; {} threads",
         pre.curves.len(),
         pre.regions.len(),
         pre.variables.len(),

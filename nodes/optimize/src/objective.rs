@@ -4,6 +4,8 @@
 //! coverage lists, the density kernel, the region graph with its pair costs, the reference
 //! drawing's pyramid. Each evaluation then composites through the coverage lists.
 
+use std::sync::Mutex;
+
 use glam::DVec2;
 use regionink_core::{PlanarMap, PriorityIndex};
 use serde::{Deserialize, Serialize};
@@ -110,6 +112,9 @@ pub struct Objective {
     settings: ObjectiveSettings,
     /// The weights in effect.
     pub weights: [f64; 3],
+    /// Window-sized buffers kept between evaluations (page-faulting 2 x 8 MB afresh each step
+    /// costs more than some terms): the image, white outside the covered pixels, and its gradient.
+    window_buffers: Mutex<Vec<(Vec<f32>, Vec<f32>)>>,
 }
 
 /// Margin of the working window around the strokes (px): covers the perceptual pyramid's
@@ -150,7 +155,17 @@ impl Objective {
             Box::new(Nlpd::new(coverage.window.width as usize, coverage.window.height as usize, &reference, frame))
                 as Box<dyn Perceptual>
         });
-        Self { coverage, stroke_priority, priorities, region, density, perceptual, settings, weights }
+        Self {
+            coverage,
+            stroke_priority,
+            priorities,
+            region,
+            density,
+            perceptual,
+            settings,
+            weights,
+            window_buffers: Mutex::default(),
+        }
     }
 
     /// Number of priorities (the length of z).
@@ -206,14 +221,30 @@ impl Objective {
                 let cov = &self.coverage;
                 let opacity = |e: usize| zs[cov.stroke[e] as usize];
                 let comp = composite(cov, &opacity);
-                let image = Self::window_image(cov, &comp);
-                let Some(grad) = grad else { return metric.distance(&image) };
-                let mut g_image = vec![0.0f32; image.len()];
-                let value = metric.distance_and_gradient(&image, &mut g_image);
-                let upstream: Vec<f32> = cov.pixels.iter().map(|&p| g_image[p as usize]).collect();
-                let mut per_stroke = vec![0.0; cov.strokes];
-                composite_backward(cov, &comp, &opacity, &|_| 1.0, &upstream, &mut per_stroke);
-                self.to_priorities(&per_stroke, 1.0, grad);
+                let pooled = self.window_buffers.lock().ok().and_then(|mut pool| pool.pop());
+                let (mut image, mut g_image) =
+                    pooled.unwrap_or_else(|| (vec![1.0f32; cov.window.pixels()], vec![0.0f32; cov.window.pixels()]));
+                for (k, &p) in cov.pixels.iter().enumerate() {
+                    image[p as usize] = comp.value[k];
+                }
+                let value = match grad {
+                    None => metric.distance(&image),
+                    Some(grad) => {
+                        let value = metric.distance_and_gradient(&image, &mut g_image);
+                        let upstream: Vec<f32> = cov.pixels.iter().map(|&p| g_image[p as usize]).collect();
+                        let mut per_stroke = vec![0.0; cov.strokes];
+                        composite_backward(cov, &comp, &opacity, &|_| 1.0, &upstream, &mut per_stroke);
+                        self.to_priorities(&per_stroke, 1.0, grad);
+                        value
+                    }
+                };
+                // Back to white paper, for the next evaluation.
+                for &p in &cov.pixels {
+                    image[p as usize] = 1.0;
+                }
+                if let Ok(mut pool) = self.window_buffers.lock() {
+                    pool.push((image, g_image));
+                }
                 value
             }
         }
@@ -230,21 +261,22 @@ impl Objective {
                 terms.density = if w3 != 0.0 { self.term(Term::Density, z, None) } else { 0.0 };
             }
             Some(grad) => {
-                grad.iter_mut().for_each(|g| *g = 0.0);
-                let mut part = vec![0.0; grad.len()];
-                for (term, w, slot) in [
-                    (Term::Region, w1, &mut terms.region),
-                    (Term::Perceptual, w2, &mut terms.perceptual),
-                    (Term::Density, w3, &mut terms.density),
-                ] {
-                    if w == 0.0 {
-                        continue;
-                    }
-                    part.iter_mut().for_each(|g| *g = 0.0);
-                    *slot = self.term(term, z, Some(&mut part));
-                    for (g, p) in grad.iter_mut().zip(&part) {
-                        *g += w * p;
-                    }
+                // R (graph search) runs beside P and D (image passes, with serial stretches the
+                // search fills). Each term's own sums are fixed in order, so the result does not
+                // depend on scheduling.
+                let n = grad.len();
+                let weighted = |term: Term, w: f64| {
+                    let mut part = vec![0.0; n];
+                    let value = if w == 0.0 { 0.0 } else { self.term(term, z, Some(&mut part)) };
+                    (value, part)
+                };
+                let ((region, g_region), ((perceptual, g_perceptual), (density, g_density))) = rayon::join(
+                    || weighted(Term::Region, w1),
+                    || (weighted(Term::Perceptual, w2), weighted(Term::Density, w3)),
+                );
+                (terms.region, terms.perceptual, terms.density) = (region, perceptual, density);
+                for (v, g) in grad.iter_mut().enumerate() {
+                    *g = w1 * g_region[v] + w2 * g_perceptual[v] + w3 * g_density[v];
                 }
             }
         }
