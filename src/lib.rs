@@ -21,5 +21,6 @@ pub fn builtin_registry() -> regionink_core::Registry {
     regionink_lines::register(&mut registry);
     regionink_planar::register(&mut registry);
     regionink_optimize::register(&mut registry);
+    regionink_stylize::register(&mut registry);
     registry
 }

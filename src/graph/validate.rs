@@ -100,9 +100,16 @@ impl Graph {
         self.nodes.iter().position(|n| n.name == name)
     }
 
-    /// Indices of the sink nodes.
+    /// Indices of the nodes `run` evaluates by default: the sinks, and every node whose outputs
+    /// no other node reads (a `composite` that writes its PNG, a picture left for `--target`).
     pub fn sinks(&self) -> Vec<usize> {
-        (0..self.nodes.len()).filter(|&i| self.nodes[i].is_sink()).collect()
+        let mut read = vec![false; self.nodes.len()];
+        for n in &self.nodes {
+            for inp in &n.inputs {
+                read[inp.source] = true;
+            }
+        }
+        (0..self.nodes.len()).filter(|&i| self.nodes[i].is_sink() || !read[i]).collect()
     }
 
     /// `targets` and all their ancestors, in topological order.

@@ -26,6 +26,7 @@ pub mod registry;
 pub mod scene;
 pub mod simplify;
 pub mod stage;
+pub mod styled;
 pub mod value;
 
 pub mod buffers;
@@ -41,12 +42,13 @@ pub use registry::Registry;
 pub use scene::{MeshObject, Scene, SceneCamera};
 pub use simplify::{Priorities, PriorityIndex, RoundRecord, Simplified, SimplifiedRegion};
 pub use stage::{DynStage, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Stage};
+pub use styled::{Fill, Stroke, Styled};
 pub use value::{Value, ValueKind};
 
 /// The version of the value types' serialised layout. It is part of every cache key, so a
 /// build whose `Value` layout changed never decodes an older build's cache records: bump it
 /// whenever a value type in this crate changes shape.
-pub const VALUE_SCHEMA: u32 = 4;
+pub const VALUE_SCHEMA: u32 = 5;
 
 /// A 32-byte content hash (blake3), used for cache keys and file contents.
 pub type Hash = [u8; 32];

@@ -9,7 +9,7 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, json};
 
-use crate::{Buffers, Camera, Image, ImageData, LineKind, Lines, PlanarMap, Priorities, Scene, Simplified};
+use crate::{Buffers, Camera, Image, ImageData, LineKind, Lines, PlanarMap, Priorities, Scene, Simplified, Styled};
 
 /// The type of a port or value.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -30,13 +30,15 @@ pub enum ValueKind {
     Priorities,
     /// A thresholded drawing: kept curves and merged regions ([`Simplified`]).
     Simplified,
+    /// A stylized drawing: fills and strokes as vectors ([`Styled`]).
+    Styled,
     /// Free-form structured data (JSON), e.g. from a plugin.
     Data,
 }
 
 impl ValueKind {
     /// Every kind, for listings.
-    pub const ALL: [ValueKind; 9] = [
+    pub const ALL: [ValueKind; 10] = [
         Self::Scene,
         Self::Camera,
         Self::Buffers,
@@ -45,6 +47,7 @@ impl ValueKind {
         Self::PlanarMap,
         Self::Priorities,
         Self::Simplified,
+        Self::Styled,
         Self::Data,
     ];
 
@@ -59,6 +62,7 @@ impl ValueKind {
             Self::PlanarMap => "PlanarMap",
             Self::Priorities => "Priorities",
             Self::Simplified => "Simplified",
+            Self::Styled => "Styled",
             Self::Data => "Data",
         }
     }
@@ -94,6 +98,8 @@ pub enum Value {
     Priorities(Arc<Priorities>),
     /// See [`ValueKind::Simplified`].
     Simplified(Arc<Simplified>),
+    /// See [`ValueKind::Styled`].
+    Styled(Arc<Styled>),
     /// See [`ValueKind::Data`]. Serialised as JSON text, so non-self-describing formats
     /// (the disk cache's postcard) can carry it.
     Data(#[serde(with = "json_text")] Arc<serde_json::Value>),
@@ -126,6 +132,7 @@ impl Value {
             Self::PlanarMap(_) => ValueKind::PlanarMap,
             Self::Priorities(_) => ValueKind::Priorities,
             Self::Simplified(_) => ValueKind::Simplified,
+            Self::Styled(_) => ValueKind::Styled,
             Self::Data(_) => ValueKind::Data,
         }
     }
@@ -216,6 +223,16 @@ impl Value {
                 "background_regions": s.map.background_count(),
                 "tau": (f64::from(s.tau) * 1e6).round() / 1e6,
             }),
+            Self::Styled(s) => json!({
+                "width": s.width,
+                "height": s.height,
+                "fills": s.fills.len(),
+                "fill_rings": s.fills.iter().map(|f| f.rings.len()).sum::<usize>(),
+                "strokes": s.strokes.len(),
+                "passes": s.strokes.iter().map(|k| k.pass + 1).max().unwrap_or(0),
+                "chained_curves": s.strokes.iter().filter(|k| k.pass == 0).map(|k| k.curves.len()).sum::<usize>(),
+                "points": s.points(),
+            }),
             Self::Data(d) => match d.as_ref() {
                 serde_json::Value::Object(m) => json!({ "keys": m.len() }),
                 serde_json::Value::Array(a) => json!({ "items": a.len() }),
@@ -259,6 +276,10 @@ impl Value {
     /// The simplified drawing inside, if this is one.
     pub fn as_simplified(&self) -> Option<&Arc<Simplified>> {
         if let Self::Simplified(s) = self { Some(s) } else { None }
+    }
+    /// The stylized drawing inside, if this is one.
+    pub fn as_styled(&self) -> Option<&Arc<Styled>> {
+        if let Self::Styled(s) = self { Some(s) } else { None }
     }
     /// The data inside, if this is one.
     pub fn as_data(&self) -> Option<&Arc<serde_json::Value>> {

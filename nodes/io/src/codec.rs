@@ -209,6 +209,7 @@ pub(crate) fn payload_json(value: &Value, pretty: bool) -> Result<Vec<u8>, Strin
         Value::PlanarMap(p) => to(&**p, pretty),
         Value::Priorities(p) => to(&**p, pretty),
         Value::Simplified(s) => to(&**s, pretty),
+        Value::Styled(s) => to(&**s, pretty),
         Value::Data(d) => to(&**d, pretty),
     };
     result.map_err(|e| format!("cannot serialise {} as JSON: {e}", value.kind()))
@@ -225,6 +226,7 @@ pub(crate) fn payload_ron(value: &Value) -> Result<Vec<u8>, String> {
         Value::PlanarMap(p) => ron::to_string(&**p),
         Value::Priorities(p) => ron::to_string(&**p),
         Value::Simplified(s) => ron::to_string(&**s),
+        Value::Styled(s) => ron::to_string(&**s),
         Value::Data(d) => ron::to_string(&**d),
     };
     result.map(String::into_bytes).map_err(|e| format!("cannot serialise {} as RON: {e}", value.kind()))
@@ -262,6 +264,7 @@ pub(crate) fn value_from_json(kind: ValueKind, bytes: &[u8]) -> Result<Value, St
         ValueKind::PlanarMap => Value::PlanarMap(parse::<regionink_core::PlanarMap>(bytes, kind)?.into()),
         ValueKind::Priorities => Value::Priorities(parse::<regionink_core::Priorities>(bytes, kind)?.into()),
         ValueKind::Simplified => Value::Simplified(parse::<regionink_core::Simplified>(bytes, kind)?.into()),
+        ValueKind::Styled => Value::Styled(parse::<regionink_core::Styled>(bytes, kind)?.into()),
         ValueKind::Data => Value::Data(parse::<serde_json::Value>(bytes, kind)?.into()),
     };
     Ok(value)

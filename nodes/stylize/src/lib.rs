@@ -1,0 +1,90 @@
+//! Stylization and compositing of regionink (SPEC 7, paper 4.1).
+//!
+//! - [`geometry`]: curves resampled and displaced (smoothing, wobble) once; strokes and fills
+//!   both read them, so fills meet lines after stylization.
+//! - [`chain`]: curves joined through junctions into long strokes.
+//! - [`rings`]: each region's boundary as rings of curves and frame edges.
+//! - [`style`]: the stroke modifiers, the region styles, and [`style::stylize`].
+//! - [`outline`]: a stroke's width profile as polygons; [`render`]: PNG (tiny-skia) and SVG.
+//! - [`stage`]: the stages `stylize` and `composite`.
+//!
+//! **Invariant:** deterministic: seeds drive every random choice and parallel work is collected
+//! in order.
+
+pub mod chain;
+pub mod geometry;
+pub mod outline;
+pub mod render;
+pub mod rings;
+pub mod stage;
+pub mod style;
+
+pub use stage::{CompositeStage, StylizeStage};
+pub use style::{RegionStyle, StrokeModifier, StyleParams, stylize};
+
+/// Registers `stylize` and `composite`.
+pub fn register(registry: &mut regionink_core::Registry) {
+    registry.register(StylizeStage);
+    registry.register(CompositeStage);
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use regionink_core::{Context, Inputs, Stage, Value};
+
+    #[test]
+    fn registers_the_stages_with_documented_defaults() {
+        let mut registry = regionink_core::Registry::new();
+        super::register(&mut registry);
+        let mut names = registry.names();
+        names.sort();
+        assert_eq!(names, ["composite", "stylize"]);
+        for name in names {
+            let stage = registry.get(name).unwrap();
+            let defaults = stage.default_params_ron();
+            let parsed = stage.parse_params(&defaults).expect("defaults parse");
+            for doc in stage.param_docs() {
+                assert!(defaults.contains(&format!("{}:", doc.name)), "{} in {defaults}", doc.name);
+            }
+            assert!(stage.validate(&parsed).is_empty(), "{name}");
+            assert!(stage.parse_params("(no_such_field: 1)").is_err());
+        }
+        // A look written the way the docs show it parses.
+        let stylize = registry.get("stylize").unwrap();
+        let p = stylize
+            .parse_params(
+                "(strokes: [Smooth(radius: 2.0), Wobble(amplitude: 2.0, wavelength: 60.0, seed: 1), Width(2.5), \
+                 Taper(length: 24.0, min: 0.35), Sketchy(passes: 3, jitter: 1.2, overshoot: 5.0, seed: 1), \
+                 Colour((28, 28, 32)), Opacity(0.9)], regions: Toon(base: Flat((200, 180, 150)), lights: \
+                 [(direction: (0.0, 1.0, 0.5), colour: (255, 255, 255), intensity: 0.8)], ambient: 0.3, bands: 3))",
+            )
+            .expect("the documented look parses");
+        assert!(stylize.validate(&p).is_empty());
+        let bad = stylize.parse_params("(strokes: [Opacity(2.0)], chain_angle: 400.0)").unwrap();
+        let issues = stylize.validate(&bad);
+        assert_eq!(issues.len(), 2, "{issues:?}");
+    }
+
+    #[test]
+    fn a_planar_map_without_buffers_is_a_clear_error() {
+        let map = regionink_planar::synthetic::random_map(1, 120, 80, 6);
+        let inputs: Inputs = [("drawing".to_string(), Value::PlanarMap(Arc::new(map)))].into();
+        let ctx = Context::detached("stylize", std::path::Path::new("."));
+        let err = super::StylizeStage.run(&ctx, &inputs, &Default::default()).unwrap_err();
+        assert!(err.to_string().contains("connect `buffers`"), "{err}");
+        let buffers = regionink_planar::synthetic::fake_buffers(120, 80);
+        let map = regionink_planar::synthetic::random_map(1, 120, 80, 6);
+        let inputs: Inputs = [
+            ("drawing".to_string(), Value::PlanarMap(Arc::new(map.clone()))),
+            ("buffers".to_string(), Value::Buffers(Arc::new(buffers))),
+        ]
+        .into();
+        let out = super::StylizeStage.run(&ctx, &inputs, &Default::default()).unwrap();
+        let styled = out["styled"].as_styled().unwrap().clone();
+        // Every curve of an unsimplified map is drawn.
+        let drawn: usize = styled.strokes.iter().map(|s| s.curves.len()).sum();
+        assert_eq!(drawn, map.curves.len());
+    }
+}

@@ -1,0 +1,214 @@
+//! The stages `stylize` (a drawing to a [`Styled`] scene) and `composite` (a scene to a picture,
+//! PNG and SVG).
+
+use std::sync::Arc;
+
+use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+use image::{ExtendedColorType, ImageEncoder};
+use regionink_core::stage::{input, outputs};
+use regionink_core::{
+    Buffers, Context, ImageData, Inputs, Outputs, ParamDoc, ParamIssue, PlanarMap, PortSpec, Priorities, PriorityIndex,
+    Simplified, Stage, StageError, Styled, Value, ValueKind,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::render::{check_size, raster, svg};
+use crate::style::{StyleParams, stylize};
+
+/// A map taken as it is: every curve kept, every region its own (for stylizing an unsimplified
+/// drawing, and for the naive comparison's original regions).
+pub fn unsimplified(map: &PlanarMap, buffers: &Buffers, colour_seed: u64) -> Result<Simplified, StageError> {
+    let keep = Priorities {
+        index: PriorityIndex::Variables,
+        z: vec![1.0; map.variables.len()],
+        history: Vec::new(),
+        alpha: 0.0,
+        weights: [0.0; 3],
+    };
+    regionink_optimize::threshold(map, &keep, buffers, 0.5, colour_seed)
+}
+
+/// The `stylize` stage.
+pub struct StylizeStage;
+
+fn drawing(inputs: &Inputs, port: &str, colour_seed: u64) -> Result<Arc<Simplified>, StageError> {
+    let value = input(inputs, port)?;
+    if let Some(s) = value.as_simplified() {
+        return Ok(s.clone());
+    }
+    let map = value
+        .as_planar_map()
+        .ok_or_else(|| StageError::new(format!("input `{port}` is neither Simplified nor a PlanarMap")))?;
+    let buffers = inputs.get("buffers").and_then(Value::as_buffers).ok_or_else(|| {
+        StageError::new(format!(
+            "input `{port}` is a PlanarMap: connect `buffers` (the buffers it was built with) for its regions' normals"
+        ))
+    })?;
+    Ok(Arc::new(unsimplified(map, buffers, colour_seed)?))
+}
+
+impl Stage for StylizeStage {
+    type Params = StyleParams;
+    fn name(&self) -> &'static str {
+        "stylize"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn doc(&self) -> &'static str {
+        "Stylizes a drawing (SPEC 7): kept curves chained through junctions into strokes, the stroke modifiers \
+         applied in order (Smooth, Wobble, Width, Taper, Sketchy, Colour, Opacity), regions filled by the region \
+         style (None, Transferred, Palette, Shaded, Toon) inside the same displaced curves the strokes follow. \
+         With `fills_from` (a PlanarMap), the fills are that map's regions on its own geometry instead: the naive \
+         comparison of paper figure 8b."
+    }
+    fn param_docs(&self) -> Vec<ParamDoc> {
+        vec![
+            ParamDoc::opt(
+                "chain_angle",
+                "largest turn (degrees) a stroke takes through a junction (default 40; 0: none)",
+            ),
+            ParamDoc::opt("spacing", "px between the samples of the resampled curves (default 1.5)"),
+            ParamDoc::opt(
+                "strokes",
+                "stroke modifiers in order, e.g. [Smooth(radius: 2.0), Wobble(amplitude: 2.0, wavelength: 60.0, seed: \
+                 1), Width(2.5), Taper(length: 24.0, min: 0.35), Sketchy(passes: 3, jitter: 1.2, overshoot: 5.0, seed: \
+                 1), Colour((28, 28, 32)), Opacity(0.9)]",
+            ),
+            ParamDoc::opt(
+                "regions",
+                "None | Transferred | Palette([(r, g, b), ...]) | Shaded(base: Transferred | Flat((r, g, b)), lights: \
+                 [(direction: (x, y, z), colour: (r, g, b), intensity: 0.8)], ambient: 0.3) | Toon(base, lights, \
+                 ambient, bands: 3) (default Transferred); light directions point towards the light, in world space",
+            ),
+            ParamDoc::opt("fill_background", "fill background regions too (default false: paper shows)"),
+            ParamDoc::opt("fill_opacity", "opacity of the fills, 0 to 1 (default 1)"),
+            ParamDoc::opt("paper", "paper colour (default (255, 255, 255))"),
+            ParamDoc::opt("colour_seed", "seed of the region colours of a PlanarMap input (default 1)"),
+        ]
+    }
+    fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
+        p.issues().into_iter().map(|(name, msg)| ParamIssue::new(name, msg)).collect()
+    }
+    fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
+        vec![
+            PortSpec::any_of(
+                "drawing",
+                &[ValueKind::Simplified, ValueKind::PlanarMap],
+                "the drawing to stylize: a thresholded one, or a planar map taken as it is",
+            ),
+            PortSpec::new("buffers", ValueKind::Buffers, "the buffers the maps were built with (for PlanarMap inputs)")
+                .optional(),
+            PortSpec::new(
+                "fills_from",
+                ValueKind::PlanarMap,
+                "fill this map's regions on its own geometry instead (naive comparison, figure 8b)",
+            )
+            .optional(),
+        ]
+    }
+    fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
+        vec![PortSpec::new("styled", ValueKind::Styled, "fills and strokes as vectors")]
+    }
+    fn run(&self, _ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
+        let s = drawing(inputs, "drawing", p.colour_seed)?;
+        let fills = match inputs.get("fills_from") {
+            Some(_) => Some(drawing(inputs, "fills_from", s.colour_seed)?),
+            None => None,
+        };
+        if let Some(f) = &fills
+            && (f.map.width, f.map.height) != (s.map.width, s.map.height)
+        {
+            return Err(StageError::new(format!(
+                "`fills_from` is {} x {} but `drawing` is {} x {}",
+                f.map.width, f.map.height, s.map.width, s.map.height
+            )));
+        }
+        let styled = stylize(&s, p, fills.as_deref());
+        Ok(outputs([("styled", Value::Styled(Arc::new(styled)))]))
+    }
+}
+
+/// Parameters of `composite`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CompositeParams {
+    /// Pixels per drawing pixel of the picture (and the PNG).
+    pub scale: f64,
+    /// Output PNG file, relative to the graph folder (empty: none).
+    pub png: String,
+    /// Output SVG file, relative to the graph folder (empty: none).
+    pub svg: String,
+}
+
+impl Default for CompositeParams {
+    fn default() -> Self {
+        Self { scale: 1.0, png: String::new(), svg: String::new() }
+    }
+}
+
+/// The `composite` stage.
+pub struct CompositeStage;
+
+/// PNG bytes of straight RGBA8 pixels.
+pub fn encode_png(width: u32, height: u32, rgba: &[u8]) -> Result<Vec<u8>, String> {
+    let mut out = Vec::new();
+    let encoder = PngEncoder::new_with_quality(&mut out, CompressionType::Default, FilterType::Adaptive);
+    encoder
+        .write_image(rgba, width, height, ExtendedColorType::Rgba8)
+        .map_err(|e| format!("cannot encode PNG: {e}"))?;
+    Ok(out)
+}
+
+impl Stage for CompositeStage {
+    type Params = CompositeParams;
+    fn name(&self) -> &'static str {
+        "composite"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn doc(&self) -> &'static str {
+        "Composites a styled drawing: paper, fills, strokes, anti-aliased (tiny-skia) at any scale; outputs the \
+         picture and optionally writes it as PNG and as SVG (the same polygons: one path per region, id region-N, \
+         and per stroke, id curves-A-B-..., -pass-K for sketchy overdraw)."
+    }
+    fn param_docs(&self) -> Vec<ParamDoc> {
+        vec![
+            ParamDoc::opt("scale", "output pixels per drawing pixel (default 1; 4 gives 7680 x 4320 from 1920 x 1080)"),
+            ParamDoc::opt("png", "PNG file to write, relative to the graph folder (default none)"),
+            ParamDoc::opt("svg", "SVG file to write, relative to the graph folder (default none)"),
+        ]
+    }
+    fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
+        let mut issues = Vec::new();
+        if !(p.scale.is_finite() && p.scale > 0.0 && p.scale <= 16.0) {
+            issues.push(ParamIssue::new("scale", format!("must be in (0, 16], got {}", p.scale)));
+        }
+        if !p.png.trim().is_empty() && p.png.trim() == p.svg.trim() {
+            issues.push(ParamIssue::new("svg", "png and svg name the same file"));
+        }
+        issues
+    }
+    fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
+        vec![PortSpec::new("styled", ValueKind::Styled, "the styled drawing")]
+    }
+    fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
+        vec![PortSpec::new("image", ValueKind::Image, "the picture, straight RGBA")]
+    }
+    fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
+        let styled: &Arc<Styled> =
+            input(inputs, "styled")?.as_styled().ok_or_else(|| StageError::new("input `styled` is not Styled"))?;
+        check_size(styled, p.scale).map_err(|e| StageError::new(format!("parameter `scale`: {e}")))?;
+        let (w, h, rgba) = raster(styled, p.scale).map_err(StageError::new)?;
+        if !p.png.trim().is_empty() {
+            let path = ctx.resolve(p.png.trim());
+            let bytes = encode_png(w, h, &rgba).map_err(|e| StageError::file(&path, e))?;
+            ctx.write_file(&path, &bytes)?;
+        }
+        if !p.svg.trim().is_empty() {
+            ctx.write_file(&ctx.resolve(p.svg.trim()), svg(styled).as_bytes())?;
+        }
+        Ok(outputs([("image", Value::image(w, h, ImageData::Rgba8(rgba)))]))
+    }
+}
