@@ -10,7 +10,7 @@ use std::time::Instant;
 
 use regionink_planar::{PrefilterParams, planar_map, prefilter};
 use regionink_stylize::render::{raster, svg};
-use regionink_stylize::stage::unsimplified;
+use regionink_stylize::stage::{encode_png, unsimplified};
 use regionink_stylize::style::{RegionStyle, StrokeModifier, StyleParams, stylize};
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -61,11 +61,14 @@ fn main() {
     for (label, style) in looks {
         let (t_style, styled) = time(5, || stylize(&drawing, &style, None));
         let (t_1, _) = time(5, || raster(&styled, 1.0).expect("raster"));
-        let (t_4, _) = time(3, || raster(&styled, 4.0).expect("raster"));
+        let (t_4, (w4, h4, px4)) = time(3, || raster(&styled, 4.0).expect("raster"));
+        let (t_png4, png4) = time(1, || encode_png(w4, h4, &px4).expect("png"));
+        let (w1, h1, px1) = raster(&styled, 1.0).expect("raster");
+        let (t_png1, _) = time(3, || encode_png(w1, h1, &px1).expect("png"));
         let (t_svg, doc) = time(5, || svg(&styled));
         println!(
             "  {label}: {} strokes, {} fills, {} points; stylize {:.0} ms; composite 1x {:.0} ms, 4x {:.0} ms; \
-             stylize + composite 1x {:.0} ms (target 300), 4x {:.2} s (target 3); SVG {:.0} ms, {:.1} MB",
+             stylize + composite 1x {:.0} ms (target 300), 4x {:.2} s (target 3); SVG {:.0} ms, {:.1} MB; PNG encoding 1x {:.0} ms, 4x {:.2} s ({:.1} MB)",
             styled.strokes.len(),
             styled.fills.len(),
             styled.points(),
@@ -75,7 +78,10 @@ fn main() {
             (t_style + t_1) * 1e3,
             t_style + t_4,
             t_svg * 1e3,
-            doc.len() as f64 / 1e6
+            doc.len() as f64 / 1e6,
+            t_png1 * 1e3,
+            t_png4,
+            png4.len() as f64 / 1e6
         );
     }
 }
