@@ -12,6 +12,10 @@
 //! blake3(kind, key, payload), payload`, written atomically (temp file + rename). A record whose frame or
 //! checksum does not match is reported as [`Corrupt`], deleted by the caller and recomputed.
 //! Values are postcard, compressed with LZ4.
+//!
+//! The disk cache has a size bound ([`DiskCache::with_limit`]): after each run the least
+//! recently used entries (a record's modification time is refreshed whenever it is read) are
+//! deleted until the folder fits.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -76,6 +80,42 @@ impl Kind {
 #[derive(Clone, Debug)]
 pub struct DiskCache {
     root: PathBuf,
+    limit: Option<u64>,
+}
+
+/// The default size bound of a disk cache (bytes).
+pub const DEFAULT_LIMIT: u64 = 4 << 30;
+
+/// What [`DiskCache::enforce_limit`] did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Eviction {
+    /// Bytes in the cache before.
+    pub before: u64,
+    /// Records deleted.
+    pub removed: usize,
+    /// Bytes freed.
+    pub freed: u64,
+}
+
+/// Parses a size such as `500MB`, `2GiB`, `1.5G`, `4096` (bytes); units are powers of 1024.
+pub fn parse_size(text: &str) -> Result<u64, String> {
+    let t = text.trim();
+    let split = t.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(t.len());
+    let (number, unit) = t.split_at(split);
+    let n: f64 = number.parse().map_err(|_| format!("`{text}` is not a size (e.g. 500MB, 2GB, 4096)"))?;
+    let scale: u64 = match unit.trim().to_ascii_lowercase().as_str() {
+        "" | "b" => 1,
+        "k" | "kb" | "kib" => 1 << 10,
+        "m" | "mb" | "mib" => 1 << 20,
+        "g" | "gb" | "gib" => 1 << 30,
+        "t" | "tb" | "tib" => 1 << 40,
+        other => return Err(format!("`{text}`: unknown unit `{other}` (use B, KB, MB, GB or TB)")),
+    };
+    let bytes = n * scale as f64;
+    if !bytes.is_finite() || bytes < 1.0 || bytes > u64::MAX as f64 {
+        return Err(format!("`{text}` is not a usable cache size"));
+    }
+    Ok(bytes as u64)
 }
 
 impl DiskCache {
@@ -88,7 +128,64 @@ impl DiskCache {
             std::fs::create_dir_all(&dir)?;
             sweep_stale_temp_files(&dir);
         }
-        Ok(Self { root })
+        Ok(Self { root, limit: None })
+    }
+
+    /// The same cache bounded to `limit` bytes (see [`DiskCache::enforce_limit`]).
+    pub fn with_limit(mut self, limit: Option<u64>) -> Self {
+        self.limit = limit;
+        self
+    }
+
+    /// Deletes least recently used entries (values and meta together, then manifests) until the
+    /// cache holds at most its limit. Records of one key count as one entry, last used when the
+    /// newer of them was last read or written.
+    pub fn enforce_limit(&self) -> Eviction {
+        let Some(limit) = self.limit else { return Eviction::default() };
+        // (last used, key hex, paths, bytes); manifests are their own entries.
+        let mut entries: std::collections::BTreeMap<(u8, String), (std::time::SystemTime, Vec<PathBuf>, u64)> =
+            Default::default();
+        for kind in [Kind::Manifest, Kind::Meta, Kind::Values] {
+            let Ok(dir) = std::fs::read_dir(self.root.join(kind.dir())) else { continue };
+            for item in dir.flatten() {
+                let Ok(meta) = item.metadata() else { continue };
+                if !meta.is_file() {
+                    continue;
+                }
+                let name = item.file_name().to_string_lossy().into_owned();
+                let group = u8::from(kind == Kind::Manifest);
+                let used = meta.modified().unwrap_or(std::time::UNIX_EPOCH);
+                let e = entries.entry((group, name)).or_insert((std::time::UNIX_EPOCH, Vec::new(), 0));
+                e.0 = e.0.max(used);
+                e.1.push(item.path());
+                e.2 += meta.len();
+            }
+        }
+        let before: u64 = entries.values().map(|e| e.2).sum();
+        let mut out = Eviction { before, ..Eviction::default() };
+        if before <= limit {
+            return out;
+        }
+        let mut order: Vec<_> = entries.into_iter().collect();
+        // Oldest first; entries before manifests at the same age (a manifest is cheap to keep).
+        order.sort_by(|a, b| a.1.0.cmp(&b.1.0).then(b.0.0.cmp(&a.0.0)).then(a.0.1.cmp(&b.0.1)));
+        let mut total = before;
+        for (_, (_, paths, bytes)) in order {
+            if total <= limit {
+                break;
+            }
+            // Values before meta: a meta never points at values that are gone for long.
+            let mut paths = paths;
+            paths.sort_by_key(|p| !p.parent().is_some_and(|d| d.ends_with(Kind::Values.dir())));
+            for path in paths {
+                if std::fs::remove_file(&path).is_ok() {
+                    out.removed += 1;
+                }
+            }
+            total = total.saturating_sub(bytes);
+            out.freed += bytes;
+        }
+        out
     }
 
     /// The cache folder.
@@ -136,6 +233,12 @@ impl DiskCache {
         }
         if record_checksum(kind, key, payload)[..] != bytes[21..53] {
             return bad("checksum mismatch");
+        }
+        // Recently used, for the size bound's eviction order.
+        if self.limit.is_some()
+            && let Ok(f) = std::fs::File::options().write(true).open(&path)
+        {
+            let _ = f.set_modified(std::time::SystemTime::now());
         }
         Ok(Some(payload.to_vec()))
     }
@@ -271,5 +374,65 @@ mod tests {
         assert!(cache.values(&key).is_err());
         cache.discard(&cache.values(&key).unwrap_err());
         assert!(cache.values(&key).unwrap().is_none());
+    }
+
+    #[test]
+    fn sizes_parse_with_units_and_bad_ones_are_explained() {
+        assert_eq!(parse_size("4096").unwrap(), 4096);
+        assert_eq!(parse_size("500MB").unwrap(), 500 << 20);
+        assert_eq!(parse_size("2 GiB").unwrap(), 2 << 30);
+        assert_eq!(parse_size("1.5g").unwrap(), 3 << 29);
+        assert!(parse_size("lots").unwrap_err().contains("not a size"));
+        assert!(parse_size("3 parsecs").unwrap_err().contains("unknown unit"));
+        assert!(parse_size("0").is_err());
+    }
+
+    #[test]
+    fn the_size_bound_evicts_the_least_recently_used_entries() {
+        let dir = tempfile::tempdir().unwrap();
+        let entry = |i: u8| {
+            let mut values = Outputs::new();
+            // Incompressible, so each entry is about 20 kB on disk.
+            let noise: Vec<u8> = (0..20_000u32)
+                .map(|k| (k.wrapping_mul(2_654_435_761).wrapping_add(u32::from(i)) >> 13) as u8)
+                .collect();
+            values.insert("data".into(), Value::Data(std::sync::Arc::new(serde_json::json!({ "bytes": noise }))));
+            (hash_bytes(&[i]), EntryMeta { has_values: true, ..Default::default() }, values)
+        };
+        let cache = DiskCache::open(dir.path()).unwrap();
+        let keys: Vec<Hash> = (0..5u8)
+            .map(|i| {
+                let (key, meta, values) = entry(i);
+                cache.put_entry(&key, &meta, &values).unwrap();
+                // Distinct ages: entry 0 the oldest.
+                let age = std::time::SystemTime::now() - std::time::Duration::from_secs(100 - u64::from(i));
+                for kind in [Kind::Values, Kind::Meta] {
+                    std::fs::File::options()
+                        .write(true)
+                        .open(cache.path(kind, &key))
+                        .unwrap()
+                        .set_modified(age)
+                        .unwrap();
+                }
+                key
+            })
+            .collect();
+        let size = |k: &Hash| {
+            [Kind::Values, Kind::Meta]
+                .iter()
+                .map(|&kind| std::fs::metadata(cache.path(kind, k)).map_or(0, |m| m.len()))
+                .sum::<u64>()
+        };
+        let total: u64 = keys.iter().map(size).sum();
+        // Room for three entries; entry 0 is read (so recently used), entries 1 and 2 must go.
+        let bounded = cache.clone().with_limit(Some(total - size(&keys[0]) - size(&keys[1]) + 100));
+        assert!(bounded.values(&keys[0]).unwrap().is_some());
+        let ev = bounded.enforce_limit();
+        assert_eq!((ev.before, ev.removed), (total, 4), "{ev:?}");
+        let kept: Vec<bool> =
+            keys.iter().map(|k| bounded.meta(k).unwrap().is_some() && bounded.has_values(k)).collect();
+        assert_eq!(kept, [true, false, false, true, true]);
+        // Without a bound nothing is evicted.
+        assert_eq!(cache.enforce_limit(), Eviction::default());
     }
 }

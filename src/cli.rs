@@ -85,6 +85,10 @@ struct RunArgs {
     /// Use no disk cache (an in-memory cache still serves watch mode).
     #[arg(long)]
     no_cache: bool,
+    /// Size bound of the disk cache, least recently used entries evicted after each run
+    /// (e.g. 500MB, 2GB) [default: $REGIONINK_CACHE_MAX, else 4GB].
+    #[arg(long, value_name = "SIZE", value_parser = crate::cache::parse_size)]
+    cache_max: Option<u64>,
     /// No progress bars and no table; errors and warnings still go to stderr.
     #[arg(long, short)]
     quiet: bool,
@@ -179,6 +183,8 @@ pub struct WatchOptions {
     pub report: Option<PathBuf>,
     /// Disk cache folder, `None` for none.
     pub cache_dir: Option<PathBuf>,
+    /// Disk cache size bound (bytes).
+    pub cache_max: u64,
     /// `--quiet`.
     pub quiet: bool,
     /// Worker threads.
@@ -202,17 +208,30 @@ fn watch_options(args: &RunArgs) -> WatchOptions {
         targets: args.target.clone(),
         report: args.report.clone(),
         cache_dir: cache_dir(args),
+        cache_max: cache_max(args),
         quiet: args.quiet,
         jobs: args.jobs,
         bad_overrides: parse_overrides(&args.graph.set).err(),
     }
 }
 
-/// Opens the disk cache, warning (not failing) when it cannot be used.
-pub fn open_cache(dir: Option<&Path>) -> Option<DiskCache> {
+/// The cache bound: `--cache-max`, else `$REGIONINK_CACHE_MAX` (warning when it does not
+/// parse), else [`crate::cache::DEFAULT_LIMIT`].
+fn cache_max(args: &RunArgs) -> u64 {
+    args.cache_max.unwrap_or_else(|| match std::env::var("REGIONINK_CACHE_MAX") {
+        Ok(v) => crate::cache::parse_size(&v).unwrap_or_else(|e| {
+            eprintln!("warning: REGIONINK_CACHE_MAX: {e}; using the default bound");
+            crate::cache::DEFAULT_LIMIT
+        }),
+        Err(_) => crate::cache::DEFAULT_LIMIT,
+    })
+}
+
+/// Opens the disk cache bounded to `limit` bytes, warning (not failing) when it cannot be used.
+pub fn open_cache(dir: Option<&Path>, limit: u64) -> Option<DiskCache> {
     let dir = dir?;
     match DiskCache::open(dir) {
-        Ok(c) => Some(c),
+        Ok(c) => Some(c.with_limit(Some(limit))),
         Err(e) => {
             eprintln!("warning: cannot use the cache folder {}: {e}; running without a disk cache", dir.display());
             None
@@ -270,7 +289,7 @@ fn run(registry: Registry, args: &RunArgs) -> u8 {
         Ok(g) => g,
         Err(code) => return code,
     };
-    let mut engine = Engine::new(registry, open_cache(cache_dir(args).as_deref()));
+    let mut engine = Engine::new(registry, open_cache(cache_dir(args).as_deref(), cache_max(args)));
     let mut options = RunOptions { targets: args.target.clone(), ..RunOptions::default() };
     if let Some(j) = args.jobs {
         options.jobs = j.max(1);

@@ -274,6 +274,9 @@ impl Engine {
         report.seconds = started.elapsed().as_secs_f64();
         let generation = self.generation;
         self.memory().evict(generation, 10);
+        if let Some(disk) = &self.disk {
+            disk.enforce_limit();
+        }
         Ok(report)
     }
 }

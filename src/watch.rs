@@ -46,7 +46,7 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
         return EXIT_INVALID;
     }
     let interrupted = interrupt_flag();
-    let mut engine = Engine::new(registry, open_cache(options.cache_dir.as_deref()));
+    let mut engine = Engine::new(registry, open_cache(options.cache_dir.as_deref(), options.cache_max));
     let (tx, rx) = std::sync::mpsc::channel();
     let mut debouncer = match new_debouncer(Duration::from_millis(100), None, tx) {
         Ok(d) => d,

@@ -125,6 +125,33 @@ fn runs_write_pictures_then_cache_and_set_recomputes_only_downstream() {
     }
 }
 
+fn folder_bytes(dir: &Path) -> u64 {
+    walk(dir).iter().filter_map(|p| std::fs::metadata(p).ok()).filter(|m| m.is_file()).map(|m| m.len()).sum()
+}
+
+#[test]
+fn the_disk_cache_keeps_to_its_size_bound() {
+    let (dir, graph) = small_graph();
+    let cache = dir.path().join(".regionink-cache");
+    let (out, _) = run(&graph, &[]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let full = folder_bytes(&cache);
+    assert!(full > 20_000, "the small graph caches {full} bytes");
+    // A bound below what one run caches: least recently used entries go, the run still succeeds
+    // and the next run recomputes what was evicted.
+    let bound = full / 3;
+    let (out, _) = run(&graph, &["--cache-max", &bound.to_string()]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(folder_bytes(&cache) <= bound, "{} bytes over a bound of {bound}", folder_bytes(&cache));
+    let (out, report) = run(&graph, &["--cache-max", &bound.to_string()]);
+    assert!(out.status.success());
+    assert!(!ran(&report).is_empty(), "evicted entries are recomputed");
+    // A bad bound is a command-line error.
+    let (out, _) = run(&graph, &["--cache-max", "lots"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("not a size"), "{}", text(&out.stderr));
+}
+
 #[test]
 fn a_failing_stage_exits_1_and_names_the_node_and_file() {
     let dir = tempfile::tempdir().unwrap();
