@@ -58,6 +58,8 @@ pub struct CameraParams {
     pub width: u32,
     /// Image height in pixels.
     pub height: u32,
+    /// LookAt / Gltf: allow the eye inside a closed object (an interior view).
+    pub allow_inside: bool,
 }
 
 impl Default for CameraParams {
@@ -74,6 +76,7 @@ impl Default for CameraParams {
             gltf_camera: 0,
             width: 1920,
             height: 1080,
+            allow_inside: false,
         }
     }
 }
@@ -116,6 +119,11 @@ impl Stage for CameraStage {
             ParamDoc::opt("gltf_camera", "Gltf: index of the camera among the model file's cameras (default 0)"),
             ParamDoc::opt("width", "image width in pixels (default 1920)"),
             ParamDoc::opt("height", "image height in pixels (default 1080)"),
+            ParamDoc::opt(
+                "allow_inside",
+                "LookAt/Gltf: allow the eye inside a closed object, for interiors (default false: an error, as it is \
+                 usually a misplaced camera)",
+            ),
         ]
     }
 
@@ -195,8 +203,83 @@ impl Stage for CameraStage {
             }
             CameraMode::Gltf => from_file(scene.map(Arc::as_ref).unwrap_or(&Scene::default()), p)?,
         };
+        if p.mode != CameraMode::Orbit
+            && let Some(scene) = scene
+        {
+            check_view(scene, &camera, p.allow_inside)?;
+        }
         Ok(outputs([("camera", Value::Camera(Arc::new(camera)))]))
     }
+}
+
+/// Whether the ray from `origin` along `dir` crosses triangle `t` (Möller–Trumbore, front or back).
+fn ray_hits(origin: DVec3, dir: DVec3, t: [DVec3; 3]) -> bool {
+    let (e1, e2) = (t[1] - t[0], t[2] - t[0]);
+    let pv = dir.cross(e2);
+    let det = e1.dot(pv);
+    if det.abs() < 1e-14 {
+        return false;
+    }
+    let inv = 1.0 / det;
+    let tv = origin - t[0];
+    let u = tv.dot(pv) * inv;
+    if !(0.0..=1.0).contains(&u) {
+        return false;
+    }
+    let qv = tv.cross(e1);
+    let v = dir.dot(qv) * inv;
+    if v < 0.0 || u + v > 1.0 {
+        return false;
+    }
+    e2.dot(qv) * inv > 0.0
+}
+
+/// A placed camera that cannot draw the scene is an error: every vertex behind it, or the eye
+/// inside a closed object (an odd number of crossings along each of three rays), unless
+/// `allow_inside`.
+pub fn check_view(scene: &Scene, camera: &Camera, allow_inside: bool) -> Result<(), StageError> {
+    let vertices = || scene.objects.iter().flat_map(|o| o.positions.iter());
+    if vertices().next().is_none() {
+        return Ok(());
+    }
+    if vertices().all(|v| camera.to_camera(v.as_dvec3()).z <= 0.0) {
+        return Err(StageError::param(
+            "eye",
+            format!(
+                "every vertex of the scene is behind the camera (eye {:?}, looking along {:?}): nothing would be drawn",
+                camera.eye.to_array(),
+                camera.forward.to_array()
+            ),
+        ));
+    }
+    if allow_inside {
+        return Ok(());
+    }
+    // Directions no mesh edge is likely to be parallel to.
+    let rays =
+        [DVec3::new(0.5773, 0.6101, 0.5432), DVec3::new(-0.7071, 0.1234, 0.6962), DVec3::new(0.1111, -0.9512, 0.2873)];
+    for o in &scene.objects {
+        let inside = rays.iter().all(|dir| {
+            let crossings = o
+                .triangles
+                .iter()
+                .filter(|t| ray_hits(camera.eye, *dir, t.map(|i| o.positions[i as usize].as_dvec3())))
+                .count();
+            crossings % 2 == 1
+        });
+        if inside {
+            return Err(StageError::param(
+                "eye",
+                format!(
+                    "the eye {:?} is inside object `{}`: the drawing would show its inside; move the camera out, or \
+                     set allow_inside: true for an interior view",
+                    camera.eye.to_array(),
+                    o.name
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The orbit camera of SPEC 1 for `scene`.
@@ -313,7 +396,57 @@ mod tests {
         assert_eq!(s.validate(&la)[0].param, "up");
         assert!(s.validate(&CameraParams::default()).is_empty());
         assert!(s.inputs(&la)[0].optional && !s.inputs(&CameraParams::default())[0].optional);
-        assert_eq!(s.param_docs().len(), 11);
+        assert_eq!(s.param_docs().len(), 12);
+    }
+
+    #[test]
+    fn a_camera_facing_away_or_inside_a_closed_object_is_an_error() {
+        // A closed unit cube around the origin (12 triangles) and an open square beneath it.
+        let v = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
+        let cube = MeshObject {
+            name: "cube".into(),
+            positions: vec![
+                v(-1., -1., -1.),
+                v(1., -1., -1.),
+                v(1., 1., -1.),
+                v(-1., 1., -1.),
+                v(-1., -1., 1.),
+                v(1., -1., 1.),
+                v(1., 1., 1.),
+                v(-1., 1., 1.),
+            ],
+            triangles: vec![
+                [0, 3, 2],
+                [0, 2, 1],
+                [4, 5, 6],
+                [4, 6, 7],
+                [0, 1, 5],
+                [0, 5, 4],
+                [1, 2, 6],
+                [1, 6, 5],
+                [2, 3, 7],
+                [2, 7, 6],
+                [3, 0, 4],
+                [3, 4, 7],
+            ],
+        };
+        let floor = MeshObject {
+            name: "floor".into(),
+            positions: vec![v(-5., -2., -5.), v(5., -2., -5.), v(5., -2., 5.), v(-5., -2., 5.)],
+            triangles: vec![[0, 1, 2], [0, 2, 3]],
+        };
+        let scene = Scene { objects: vec![cube, floor], ..Default::default() };
+        let cam = |eye: [f64; 3], target: [f64; 3]| {
+            Camera::look_at(eye.into(), target.into(), DVec3::Y, 40.0, 64, 64).unwrap()
+        };
+        assert!(check_view(&scene, &cam([4.0, 3.0, 6.0], [0.0; 3]), false).is_ok());
+        // Above the open floor, outside the cube: fine.
+        assert!(check_view(&scene, &cam([0.0, -1.5, 3.0], [0.0, -1.5, 0.0]), false).is_ok());
+        let inside = check_view(&scene, &cam([0.2, 0.1, 0.3], [0.0, 0.0, 1.0]), false).unwrap_err();
+        assert!(inside.to_string().contains("inside object `cube`"), "{inside}");
+        assert!(check_view(&scene, &cam([0.2, 0.1, 0.3], [0.0, 0.0, 1.0]), true).is_ok());
+        let away = check_view(&scene, &cam([0.0, 0.0, 20.0], [0.0, 0.0, 40.0]), false).unwrap_err();
+        assert!(away.to_string().contains("behind the camera"), "{away}");
     }
 
     #[test]
