@@ -153,6 +153,41 @@ fn the_disk_cache_keeps_to_its_size_bound() {
 }
 
 #[test]
+fn a_damaged_cache_folder_is_recovered_from() {
+    let (dir, graph) = small_graph();
+    let cache = dir.path().join(".regionink-cache");
+    let (out, _) = run(&graph, &[]);
+    assert!(out.status.success());
+    let good = std::fs::read(dir.path().join("out/depth.png")).unwrap();
+    // Every record damaged: flipped bytes, truncations, junk, a stray file.
+    for (i, p) in walk(&cache).iter().enumerate() {
+        let mut bytes = std::fs::read(p).unwrap();
+        match i % 3 {
+            0 => {
+                let k = bytes.len() / 2;
+                bytes[k] ^= 0x5A;
+            }
+            1 => bytes.truncate(bytes.len() / 3),
+            _ => bytes = b"junk".to_vec(),
+        }
+        std::fs::write(p, bytes).unwrap();
+    }
+    std::fs::write(cache.join("v1/values/not-a-record"), b"?").unwrap();
+    let (out, report) = run(&graph, &[]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert_eq!(ran(&report).len(), 6, "every damaged entry is recomputed");
+    assert_eq!(std::fs::read(dir.path().join("out/depth.png")).unwrap(), good);
+    let (out, report) = run(&graph, &[]);
+    assert!(out.status.success() && ran(&report).is_empty(), "the repaired cache serves the next run");
+    // The cache folder replaced by a file: a warning, and the run goes on without a disk cache.
+    std::fs::remove_dir_all(&cache).unwrap();
+    std::fs::write(&cache, b"not a folder").unwrap();
+    let (out, _) = run(&graph, &[]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(text(&out.stderr).contains("cannot use the cache folder"), "{}", text(&out.stderr));
+}
+
+#[test]
 fn a_failing_stage_exits_1_and_names_the_node_and_file() {
     let dir = tempfile::tempdir().unwrap();
     let graph = dir.path().join("g.ron");
