@@ -20,6 +20,12 @@ fn polyline(points: Vec<DVec2>) -> Polyline {
 
 /// The drawing and its 2x buffers (an elliptic object whose depth grows with x).
 pub fn busy_drawing() -> (Lines, Buffers) {
+    busy_drawing_with(14, 19, 450)
+}
+
+/// [`busy_drawing`] with `rows` horizontal and `cols` vertical wavy chords and `strokes` short
+/// dangling strokes (14, 19, 450 give ~1,000 curves after prefilter; 60, 80, 4000 ~10,000).
+pub fn busy_drawing_with(rows: usize, cols: usize, strokes: usize) -> (Lines, Buffers) {
     let (w, h) = (1920.0, 1080.0);
     let mut polylines = Vec::new();
     let mut state = 12345u64;
@@ -27,21 +33,21 @@ pub fn busy_drawing() -> (Lines, Buffers) {
         state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         (state >> 11) as f64 / (1u64 << 53) as f64
     };
-    for i in 0..14 {
-        let y = (i as f64 + 0.5) * h / 14.0;
+    for i in 0..rows {
+        let y = (i as f64 + 0.5) * h / rows as f64;
         let phase = rnd() * 6.0;
         polylines.push(polyline(
             (0..=384).map(|k| DVec2::new(k as f64 * 5.0, y + 12.0 * (k as f64 * 0.03 + phase).sin())).collect(),
         ));
     }
-    for i in 0..19 {
-        let x = (i as f64 + 0.5) * w / 19.0;
+    for i in 0..cols {
+        let x = (i as f64 + 0.5) * w / cols as f64;
         let phase = rnd() * 6.0;
         polylines.push(polyline(
             (0..=216).map(|k| DVec2::new(x + 15.0 * (k as f64 * 0.04 + phase).sin(), k as f64 * 5.0)).collect(),
         ));
     }
-    for _ in 0..450 {
+    for _ in 0..strokes {
         let p = DVec2::new(rnd() * w, rnd() * h);
         let d = DVec2::new(rnd() - 0.5, rnd() - 0.5) * 30.0;
         polylines.push(polyline(vec![p, p + d * 0.5, p + d]));
