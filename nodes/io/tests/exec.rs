@@ -252,14 +252,15 @@ fn a_program_that_outlives_its_timeout_is_killed_on_time() {
         &[],
         &[],
     );
-    p.timeout_s = 0.5;
+    // Long enough for python3 to start and print even on a loaded machine.
+    p.timeout_s = 2.5;
     let start = Instant::now();
     let (_, result) = run(dir.path(), &p, &Inputs::new());
     let elapsed = start.elapsed();
     let msg = result.unwrap_err().message;
-    assert!(elapsed >= Duration::from_millis(500) && elapsed < Duration::from_secs(3), "{elapsed:?}");
+    assert!(elapsed >= Duration::from_millis(2500) && elapsed < Duration::from_secs(6), "{elapsed:?}");
     insta::assert_snapshot!(msg, @r#"
-    `python3 -c import sys, time; print('working', file=sys.stderr, flush=True); time.sleep(30)` timed out after 0.5 s and was killed; stderr (1 line):
+    `python3 -c import sys, time; print('working', file=sys.stderr, flush=True); time.sleep(30)` timed out after 2.5 s and was killed; stderr (1 line):
       working
     "#);
 }
