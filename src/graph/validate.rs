@@ -383,6 +383,16 @@ pub fn validate(
         }
     }
 
+    // A node without a stage (its declaration could not be read: `file::parse` reported why)
+    // was not checked, so there is no graph even when nothing else is wrong.
+    if problems.is_empty() {
+        for (node, _) in raw.nodes.iter().zip(&checked).filter(|(_, c)| c.is_none()) {
+            problems.push(
+                Diagnostic::new(format!("node `{}` was not checked: it has no usable `stage`", node.name.value))
+                    .at(Some(raw.locate(node.name.offset, node.name.len))),
+            );
+        }
+    }
     if !problems.is_empty() {
         return Err(Diagnostics(problems));
     }
@@ -635,4 +645,29 @@ fn check_node(
         params: parsed,
         param_text,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load(text: &str) -> Result<Graph, Diagnostics> {
+        let source = SourceFile { path: PathBuf::from("g.ron"), text: text.into() };
+        load_text(source, Path::new("."), &crate::builtin_registry(), &[])
+    }
+
+    /// Found by `tests/fuzz_graph.rs`: a node whose declaration has no usable stage was left
+    /// unchecked, and when nothing else was wrong the topological order panicked on it.
+    #[test]
+    fn a_node_without_a_usable_stage_is_an_error_not_a_panic() {
+        for text in [
+            r#"(version: 1, nodes: { "a": () })"#,
+            r#"(version: 1, nodes: { "a": (stage: 3) })"#,
+            r#"(version: 1, nodes: { "s": (stage: "procedural"), "a": (stagex: "camera", inputs: (scene: "s")) })"#,
+        ] {
+            let e = load(text).err().unwrap_or_else(|| panic!("{text} should not load"));
+            let all = e.to_string();
+            assert!(all.contains("node `a`") && all.contains("g.ron:1:"), "{text}: {all}");
+        }
+    }
 }

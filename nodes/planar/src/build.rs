@@ -14,7 +14,10 @@
 //!    T-junctions that miss by under a pixel close exactly (no crossing computation involved).
 //!
 //! Then every segment and the four frame sides are inserted with spade's
-//! `add_constraint_and_split` (crossings become vertices).
+//! `add_constraint_and_split` (crossings become vertices). spade can panic, or leave
+//! overlapping triangles, on near-degenerate input (points a hair apart or a hair off a line);
+//! the clean-up is then done again, *carefully*: points within 1e-6 px also merge, and split
+//! the segments they lie on, so that overlapping collinear lines share their pieces exactly.
 
 use std::collections::{HashMap, HashSet};
 
@@ -109,7 +112,7 @@ impl Merger {
             let mut best: Option<(f64, u32)> = None;
             for dy in -1..=1 {
                 for dx in -1..=1 {
-                    if let Some(list) = self.grid.get(&(kx + dx, ky + dy)) {
+                    if let Some(list) = self.grid.get(&(kx.saturating_add(dx), ky.saturating_add(dy))) {
                         for &i in list {
                             let d = self.points[i as usize].distance(p);
                             if d <= self.eps && best.is_none_or(|(bd, bi)| d < bd || (d == bd && i < bi)) {
@@ -194,12 +197,16 @@ fn clip(s: [DVec2; 2], w: f64, h: f64) -> Option<[DVec2; 2]> {
     (in_frame(a) && in_frame(b)).then_some([a, b])
 }
 
-fn clean(width: u32, height: u32, raw: &[[DVec2; 2]], tol: Tolerances) -> Cleaned {
+/// `careful`: the clean-up once spade failed on the plain one (see the module documentation):
+/// points within 1e-6 px (relative beyond a 1024 px frame) merge, and split the segments they
+/// are on.
+fn clean(width: u32, height: u32, raw: &[[DVec2; 2]], tol: Tolerances, careful: bool) -> Cleaned {
     let (w, h) = (f64::from(width), f64::from(height));
     let mut stats = BuildStats { input_segments: raw.len(), ..Default::default() };
+    let on_eps = if careful { 1e-6 * (w.max(h) / 1024.0).max(1.0) } else { 0.0 };
     // Below a quarter of the smaller side, so the four frame corners never merge with each
     // other (they must stay points 0..4).
-    let merge = if tol.merge_distance.is_finite() { tol.merge_distance.max(0.0) } else { 0.0 };
+    let merge = if tol.merge_distance.is_finite() { tol.merge_distance.max(on_eps) } else { on_eps };
     let merge = merge.min(w.min(h) / 4.0 * 0.99);
     let frame_eps = merge.max(1e-9);
     let mut merger = Merger::new(merge);
@@ -230,7 +237,75 @@ fn clean(width: u32, height: u32, raw: &[[DVec2; 2]], tol: Tolerances) -> Cleane
     if tol.snap_tolerance > 0.0 && tol.snap_tolerance.is_finite() {
         segments = snap_dangling(&mut points, segments, w, h, tol.snap_tolerance, &mut stats);
     }
+    if careful {
+        segments = split_at_points_on(&points, segments, w, h, on_eps, &mut stats);
+    }
     Cleaned { points, segments, stats }
+}
+
+/// Splits every segment at the points within `eps` of it (its ends excluded), so that
+/// overlapping collinear lines share their pieces exactly: spade's `add_constraint_and_split`
+/// can panic on a vertex that is on a constraint edge only up to rounding, or on ends a hair
+/// apart (found by `tests/fuzz_segments.rs`).
+fn split_at_points_on(
+    points: &[DVec2],
+    segments: Vec<[u32; 2]>,
+    w: f64,
+    h: f64,
+    eps: f64,
+    stats: &mut BuildStats,
+) -> Vec<[u32; 2]> {
+    let cell = 8f64.max(w.max(h) / 4096.0);
+    let key = |p: DVec2| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
+    let mut grid: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
+    for (i, p) in points.iter().enumerate() {
+        grid.entry(key(*p)).or_default().push(i as u32);
+    }
+    let mut out = Vec::with_capacity(segments.len());
+    let mut seen = HashSet::new();
+    let mut local = BuildStats::default();
+    let mut cells = Vec::new();
+    for s in segments {
+        let (a, b) = (points[s[0] as usize], points[s[1] as usize]);
+        let pieces = ((a.distance(b) / cell).ceil() as usize).max(1);
+        cells.clear();
+        for k in 0..pieces {
+            let p = a.lerp(b, k as f64 / pieces as f64);
+            let q = a.lerp(b, (k + 1) as f64 / pieces as f64);
+            let (lo, hi) = (key(p.min(q) - DVec2::splat(eps)), key(p.max(q) + DVec2::splat(eps)));
+            for y in lo.1..=hi.1 {
+                for x in lo.0..=hi.0 {
+                    cells.push((x, y));
+                }
+            }
+        }
+        cells.sort_unstable();
+        cells.dedup();
+        let mut mids: Vec<(f64, u32)> = Vec::new();
+        for c in &cells {
+            for &v in grid.get(c).into_iter().flatten() {
+                if v == s[0] || v == s[1] {
+                    continue;
+                }
+                let (t, q) = closest(a, b, points[v as usize]);
+                if t > 0.0 && t < 1.0 && q.distance(points[v as usize]) <= eps {
+                    mids.push((t, v));
+                }
+            }
+        }
+        if mids.is_empty() {
+            push_segment(&mut out, &mut seen, s, &mut local);
+            continue;
+        }
+        mids.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        mids.dedup_by_key(|m| m.1);
+        let chain: Vec<u32> = std::iter::once(s[0]).chain(mids.iter().map(|m| m.1)).chain([s[1]]).collect();
+        for pair in chain.windows(2) {
+            push_segment(&mut out, &mut seen, [pair[0], pair[1]], &mut local);
+        }
+    }
+    stats.dropped_segments += local.dropped_segments;
+    out
 }
 
 fn push_segment(segments: &mut Vec<[u32; 2]>, seen: &mut HashSet<(u32, u32)>, s: [u32; 2], stats: &mut BuildStats) {
@@ -296,7 +371,9 @@ fn snap_dangling(
         degree[s[0] as usize] += 1;
         degree[s[1] as usize] += 1;
     }
-    let cell = (tol * 8.0).max(8.0);
+    // At most ~4096 cells along a frame side, however large the frame (any cell size finds
+    // the same nearest segment; 8 px up to a 32768 px frame).
+    let cell = (tol * 8.0).max(8.0).max(w.max(h) / 4096.0);
     let key = |p: DVec2| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
     let mut grid: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
     for (si, s) in all.iter().enumerate() {
@@ -452,11 +529,25 @@ pub fn build_topology(
     if width == 0 || height == 0 {
         return Err(StageError::new(format!("cannot build a planar map of a {width} x {height} image")));
     }
-    let cleaned = clean(width, height, segments, tol);
-    // spade is not expected to panic with `add_constraint_and_split` and finite, frame-bounded
-    // coordinates; a panic would still be a stage error, never a crash of the run.
-    let cdt = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| triangulate(width, height, &cleaned)))
-        .map_err(|_| StageError::new("the triangulation library failed on this input (internal panic)"))??;
+    // spade can panic, or leave overlapping triangles, on near-degenerate input (points a hair
+    // apart or a hair off a line, found by `tests/fuzz_segments.rs`): the input is then cleaned
+    // again with such points merged and put on the lines they touch (`careful`), and
+    // triangulated once more. A failure left is a stage error, never a crash of the run.
+    let attempt = |careful: bool| -> Result<(Cleaned, Cdt), StageError> {
+        let cleaned = clean(width, height, segments, tol, careful);
+        let cdt = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| triangulate(width, height, &cleaned)))
+            .map_err(|_| StageError::new("the triangulation library failed on this input (internal panic)"))??;
+        let area: f64 = cdt.inner_faces().map(|f| f.area()).sum();
+        let frame = f64::from(width) * f64::from(height);
+        if !((area - frame).abs() <= 1e-9 * frame) {
+            return Err(StageError::new(format!(
+                "the triangulation library failed on this input (its triangles cover {area} px², not the \
+                 frame's {frame})"
+            )));
+        }
+        Ok((cleaned, cdt))
+    };
+    let (cleaned, cdt) = attempt(false).or_else(|_| attempt(true))?;
     let mut topo = extract(&cdt, width, height);
     let dangling = topo.stats.dangling_ends;
     topo.stats = cleaned.stats;
@@ -617,5 +708,53 @@ fn extract(cdt: &Cdt, width: u32, height: u32) -> Topology {
         curves,
         variables,
         stats: BuildStats { dangling_ends: dangling, ..Default::default() },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Found by `tests/fuzz_segments.rs`: the snapping grid had 8 px cells whatever the frame, so
+    /// the frame sides of a 2^32 px frame filled ~10^9 cells and ran out of memory.
+    #[test]
+    fn huge_frame_snaps_without_a_huge_grid() {
+        let segs = [[DVec2::new(1e3, 1e3), DVec2::new(2e3, 1.5e3)]];
+        let tol = Tolerances { snap_tolerance: 0.5, merge_distance: 0.05 };
+        let topo = build_topology(u32::MAX, u32::MAX, &segs, tol).unwrap();
+        let side = f64::from(u32::MAX);
+        let total: f64 = topo.areas.iter().sum();
+        assert!((total - side * side).abs() <= 1e-6 * side * side, "{total}");
+        assert_eq!(topo.curves.len(), 1);
+    }
+
+    /// Found by `tests/fuzz_segments.rs`: with a tiny merge distance the point grid's cells were
+    /// so small that a frame corner's cell key saturated and its neighbour overflowed.
+    #[test]
+    fn tiny_merge_distance_on_a_tall_frame() {
+        let tol = Tolerances { snap_tolerance: 0.0, merge_distance: f64::MIN_POSITIVE };
+        let topo = build_topology(8, 1 << 24, &[], tol).unwrap();
+        assert_eq!(topo.areas.len(), 1);
+    }
+
+    fn segs(list: &[[f64; 4]]) -> Vec<[DVec2; 2]> {
+        list.iter().map(|s| [DVec2::new(s[0], s[1]), DVec2::new(s[2], s[3])]).collect()
+    }
+
+    /// Found by `tests/fuzz_segments.rs`: five crossing lines at the default tolerances, the
+    /// snapped ends on lines only up to rounding: spade panicked (caught, but an error for a
+    /// valid drawing).
+    #[test]
+    fn snapped_ends_on_lines_triangulate() {
+        let s = segs(&[
+            [35.06501310834634, 34.125, 81.03851351536684, 91.0],
+            [7.875, 91.0, 36.215303041148985, 35.257637673182195],
+            [-4.69683679760503, -15.065407373366831, 58.02232336969897, 62.52607909022826],
+            [39.375, 81.70282811701703, 47.666966046764216, 49.715200159374106],
+            [45.87945480754184, 56.6108198674002, 54.359586563658674, 23.897311621389946],
+        ]);
+        let topo = build_topology(63, 91, &s, Tolerances { snap_tolerance: 0.5, merge_distance: 0.05 }).unwrap();
+        let total: f64 = topo.areas.iter().sum();
+        assert!((total - 63.0 * 91.0).abs() < 1e-9 * 63.0 * 91.0, "{total}");
     }
 }

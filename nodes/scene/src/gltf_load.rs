@@ -35,6 +35,7 @@ pub(crate) fn load_gltf(ctx: &Context, path: &Path, bytes: &[u8]) -> Result<Scen
     let doc = &gltf.document;
     let buffers = resolve_buffers(ctx, path, doc, gltf.blob.as_deref())?;
     check_views_and_accessors(path, doc, &buffers)?;
+    check_cameras(path, doc)?;
     ctx.check_cancelled()?;
 
     let mut walker = Walker { path, buffers: &buffers, objects: Vec::new(), cameras: Vec::new(), skipped_modes: 0 };
@@ -326,6 +327,24 @@ fn check_views_and_accessors(path: &Path, doc: &gltf::Document, buffers: &[Vec<u
     Ok(())
 }
 
+/// Checks that every camera has the projection its `type` names: gltf's `Camera::projection`
+/// unwraps it, and its validation does not check that they agree (found by `tests/fuzz_load.rs`).
+fn check_cameras(path: &Path, doc: &gltf::Document) -> Result<(), StageError> {
+    use gltf::json::camera::Type;
+    use gltf::json::validation::Checked;
+    for (i, camera) in doc.as_json().cameras.iter().enumerate() {
+        let (name, present) = match camera.type_ {
+            Checked::Valid(Type::Perspective) => ("perspective", camera.perspective.is_some()),
+            Checked::Valid(Type::Orthographic) => ("orthographic", camera.orthographic.is_some()),
+            Checked::Invalid => ("unknown", false),
+        };
+        if !present {
+            return Err(StageError::file(path, format!("camera {i} is of type {name} but has no `{name}` projection")));
+        }
+    }
+    Ok(())
+}
+
 /// The checked ranges of an accessor: its dense data (if it has a view) and its sparse indices
 /// and values (if sparse).
 struct AccessorRanges {
@@ -341,6 +360,13 @@ fn accessor_ranges(path: &Path, accessor: &gltf::Accessor, buffers: &[Vec<u8>]) 
         Some(view) => {
             let stride = view.stride().unwrap_or(elem).max(1);
             Some(checked_range(path, &what, &view, accessor.offset(), elem, stride, accessor.count(), buffers)?)
+        }
+        // No view: `count` zeros (sparse values aside), bounded by nothing in the file.
+        None if accessor.count() > u32::MAX as usize => {
+            return Err(StageError::file(
+                path,
+                format!("{what}: {} elements without a buffer view (more than 4 billion)", accessor.count()),
+            ));
         }
         None => None,
     };
@@ -422,7 +448,11 @@ fn read_rows(
     let t = accessor.data_type();
     let norm = accessor.normalized();
     let count = accessor.count();
-    let mut rows = vec![[0.0f64; 3]; count];
+    let mut rows = Vec::new();
+    rows.try_reserve_exact(count).map_err(|_| {
+        StageError::file(path, format!("accessor {}: not enough memory for its {count} elements", accessor.index()))
+    })?;
+    rows.resize(count, [0.0f64; 3]);
     if let Some(r) = &ranges.dense {
         for (i, row) in rows.iter_mut().enumerate() {
             for (k, v) in row.iter_mut().enumerate().take(n) {
@@ -569,6 +599,38 @@ mod tests {
         assert_eq!(decode_data_uri("data:application/octet-stream;base64,AAE=").unwrap(), vec![0, 1]);
         assert!(decode_data_uri("data:nocomma").is_none());
         assert_eq!(percent_decode("a%20b%zz%2"), "a b%zz%2");
+    }
+
+    /// Found by `tests/fuzz_load.rs`: an accessor without a buffer view is `count` zeros, and a
+    /// huge `count` overflowed the allocation of its rows (a panic, or an abort).
+    #[test]
+    fn huge_count_without_a_view_is_an_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let ctx = Context::detached("t", dir.path());
+        for count in [u64::MAX, 1 << 32, 1 << 40] {
+            let json = format!(
+                r#"{{"asset":{{"version":"2.0"}},"nodes":[{{"mesh":0}}],
+                "meshes":[{{"primitives":[{{"attributes":{{"POSITION":0}}}}]}}],
+                "buffers":[{{"byteLength":16,"uri":"data:application/octet-stream;base64,AAAAAAAAAAAAAAAAAAAAAA=="}}],
+                "bufferViews":[{{"buffer":0,"byteLength":1}},{{"buffer":0,"byteOffset":4,"byteLength":12}}],
+                "accessors":[{{"componentType":5126,"count":{count},"type":"VEC3","min":[0,0,0],"max":[0,0,0],
+                    "sparse":{{"count":1,"indices":{{"bufferView":0,"componentType":5121}},"values":{{"bufferView":1}}}}}}]}}"#
+            );
+            let e = load_gltf(&ctx, Path::new("m.gltf"), json.as_bytes()).err().expect("an error");
+            assert!(e.message.starts_with("m.gltf: accessor 0: "), "{count}: {}", e.message);
+        }
+    }
+
+    /// Found by `tests/fuzz_load.rs`: a camera whose `type` names a projection it does not have
+    /// (gltf's validation lets it through) panicked in gltf's `Camera::projection`.
+    #[test]
+    fn camera_without_the_projection_of_its_type_is_an_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let ctx = Context::detached("t", dir.path());
+        let json = r#"{"asset":{"version":"2.0"},"nodes":[{"camera":0}],
+            "cameras":[{"type":"orthographic","perspective":{"yfov":0.8,"znear":0.1}}]}"#;
+        let e = load_gltf(&ctx, Path::new("c.gltf"), json.as_bytes()).err().expect("an error");
+        assert_eq!(e.message, "c.gltf: camera 0 is of type orthographic but has no `orthographic` projection");
     }
 
     #[test]
