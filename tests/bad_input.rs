@@ -2,7 +2,10 @@
 //! and place (or the node and parameter), no panic, no half-written output, and the good output
 //! of an earlier run left as it was.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
+
+mod common;
+use common::files_under;
 use std::process::{Command, Output};
 
 fn exe() -> Command {
@@ -261,17 +264,6 @@ fn cases() -> Vec<Case> {
     );
     c.extend([behind, inside]);
     c
-}
-
-fn files_under(dir: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    if let Ok(entries) = std::fs::read_dir(dir) {
-        for e in entries.flatten() {
-            let p = e.path();
-            if p.is_dir() { out.extend(files_under(&p)) } else { out.push(p) }
-        }
-    }
-    out
 }
 
 #[test]

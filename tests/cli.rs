@@ -6,6 +6,9 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+mod common;
+use common::files_under;
+
 fn exe() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_regionink"));
     c.current_dir(env!("CARGO_MANIFEST_DIR"));
@@ -126,7 +129,7 @@ fn runs_write_pictures_then_cache_and_set_recomputes_only_downstream() {
 }
 
 fn folder_bytes(dir: &Path) -> u64 {
-    walk(dir).iter().filter_map(|p| std::fs::metadata(p).ok()).filter(|m| m.is_file()).map(|m| m.len()).sum()
+    files_under(dir).iter().filter_map(|p| std::fs::metadata(p).ok()).filter(|m| m.is_file()).map(|m| m.len()).sum()
 }
 
 #[test]
@@ -160,7 +163,7 @@ fn a_damaged_cache_folder_is_recovered_from() {
     assert!(out.status.success());
     let good = std::fs::read(dir.path().join("out/depth.png")).unwrap();
     // Every record damaged: flipped bytes, truncations, junk, a stray file.
-    for (i, p) in walk(&cache).iter().enumerate() {
+    for (i, p) in files_under(&cache).iter().enumerate() {
         let mut bytes = std::fs::read(p).unwrap();
         match i % 3 {
             0 => {
@@ -274,21 +277,10 @@ fn sigkill_mid_run_leaves_no_corrupt_cache_or_half_written_output() {
     // A killed write leaves at most a temp file beside its target, never a partial record:
     // every record in the cache is intact (the run above found none corrupt), and the temp
     // files are swept once they are stale (see `sweep_stale_temp_files`).
-    for p in walk(&dir.path().join(".regionink-cache")) {
+    for p in files_under(&dir.path().join(".regionink-cache")) {
         let name = p.file_name().unwrap().to_string_lossy().to_string();
         assert!(name.starts_with(".regionink-tmp-") || name.len() == 64, "unexpected cache file {name}");
     }
-}
-
-fn walk(dir: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    if let Ok(entries) = std::fs::read_dir(dir) {
-        for e in entries.flatten() {
-            let p = e.path();
-            if p.is_dir() { out.extend(walk(&p)) } else { out.push(p) }
-        }
-    }
-    out
 }
 
 #[test]

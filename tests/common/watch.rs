@@ -1,8 +1,6 @@
 //! A `regionink watch` child process driven by the watch tests and the soak: its output lines
 //! collected from both pipes, waits for a line, file saves the way editors do them.
 
-#![allow(dead_code)]
-
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};

@@ -41,4 +41,26 @@ impl Registry {
     pub fn iter(&self) -> impl Iterator<Item = &Arc<dyn DynStage>> {
         self.stages.values()
     }
+
+    /// Breaches of the parameter contract every stage crate tests: the defaults written as RON
+    /// parse back, every documented parameter appears in them, and an unknown field is refused.
+    pub fn parameter_contract_problems(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for stage in self.iter() {
+            let name = stage.name();
+            let defaults = stage.default_params_ron();
+            if let Err(e) = stage.parse_params(&defaults) {
+                out.push(format!("{name}: its defaults {defaults} do not parse: {e:?}"));
+            }
+            for doc in stage.param_docs() {
+                if !defaults.contains(&format!("{}:", doc.name)) {
+                    out.push(format!("{name}: documented parameter `{}` is not in its defaults {defaults}", doc.name));
+                }
+            }
+            if stage.parse_params("(no_such_field: 1)").is_ok() {
+                out.push(format!("{name}: an unknown parameter is accepted"));
+            }
+        }
+        out
+    }
 }

@@ -50,20 +50,16 @@ mod tests {
         let mut names = registry.names();
         names.sort();
         assert_eq!(names, ["optimize", "plot_loss", "priorities_image", "simplified_image", "threshold"]);
+        assert_eq!(registry.parameter_contract_problems(), Vec::<String>::new());
         for name in names {
             let stage = registry.get(name).unwrap();
             let defaults = stage.default_params_ron();
             let parsed = stage.parse_params(&defaults).expect("defaults parse");
-            let docs = stage.param_docs();
-            for doc in &docs {
-                assert!(defaults.contains(&format!("{}:", doc.name)), "{} in {defaults}", doc.name);
-            }
             // Every parameter is documented.
-            assert_eq!(defaults.matches(':').count(), docs.len(), "{name}: {defaults}");
+            assert_eq!(defaults.matches(':').count(), stage.param_docs().len(), "{name}: {defaults}");
             if name != "plot_loss" {
                 assert!(stage.validate(&parsed).is_empty(), "{name}");
             }
-            assert!(stage.parse_params("(no_such_field: 1)").is_err());
         }
     }
 }

@@ -208,6 +208,17 @@ pub fn wobble(line: &CurveLine, field: &NoiseField, amplitude: f64, frame: (f64,
         .collect()
 }
 
+/// Appends `points` (walked backwards when `reversed`) to a chain of polylines, without
+/// repeating the point where they join.
+pub fn append_joined(out: &mut Vec<DVec2>, points: &[DVec2], reversed: bool) {
+    let skip = usize::from(!out.is_empty());
+    if reversed {
+        out.extend(points.iter().rev().skip(skip));
+    } else {
+        out.extend(points.iter().skip(skip));
+    }
+}
+
 /// Every curve of `map` as a resampled polyline.
 pub fn curve_lines(map: &PlanarMap, spacing: f64) -> Vec<CurveLine> {
     map.curves

@@ -41,15 +41,11 @@ mod tests {
         let mut names = registry.names();
         names.sort();
         assert_eq!(names, ["composite", "stylize"]);
+        assert_eq!(registry.parameter_contract_problems(), Vec::<String>::new());
         for name in names {
             let stage = registry.get(name).unwrap();
-            let defaults = stage.default_params_ron();
-            let parsed = stage.parse_params(&defaults).expect("defaults parse");
-            for doc in stage.param_docs() {
-                assert!(defaults.contains(&format!("{}:", doc.name)), "{} in {defaults}", doc.name);
-            }
+            let parsed = stage.parse_params(&stage.default_params_ron()).expect("defaults parse");
             assert!(stage.validate(&parsed).is_empty(), "{name}");
-            assert!(stage.parse_params("(no_such_field: 1)").is_err());
         }
         // A look written the way the docs show it parses.
         let stylize = registry.get("stylize").unwrap();

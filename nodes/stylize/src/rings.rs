@@ -11,7 +11,7 @@ use std::collections::{BTreeMap, HashSet};
 use glam::DVec2;
 use regionink_core::PlanarMap;
 
-use crate::geometry::CurveLine;
+use crate::geometry::{CurveLine, append_joined};
 
 /// A piece of a region's boundary.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -113,15 +113,7 @@ pub fn ring_points(ring: &[Piece], lines: &[CurveLine], map: &PlanarMap) -> Vec<
     let mut out: Vec<DVec2> = Vec::new();
     for &piece in ring {
         match piece {
-            Piece::Curve { curve, reversed } => {
-                let pts = &lines[curve as usize].points;
-                let skip = usize::from(!out.is_empty());
-                if reversed {
-                    out.extend(pts.iter().rev().skip(skip));
-                } else {
-                    out.extend(pts.iter().skip(skip));
-                }
-            }
+            Piece::Curve { curve, reversed } => append_joined(&mut out, &lines[curve as usize].points, reversed),
             Piece::Frame(a, b) => {
                 if out.is_empty() {
                     out.push(map.vertices[a as usize]);

@@ -6,7 +6,7 @@ use regionink_core::{Fill, Simplified, Stroke, Styled};
 use serde::{Deserialize, Serialize};
 
 use crate::chain::{Chain, chain};
-use crate::geometry::{CurveLine, NoiseField, curve_lines, normals, smooth, wobble};
+use crate::geometry::{CurveLine, NoiseField, append_joined, curve_lines, normals, smooth, wobble};
 use crate::rings::{region_rings, ring_points};
 
 /// One stroke modifier. The stack is applied in order: geometric modifiers (`Smooth`, `Wobble`)
@@ -359,13 +359,7 @@ fn look(p: &StyleParams) -> StrokeLook {
 fn chain_points(chain: &Chain, lines: &[CurveLine]) -> Vec<DVec2> {
     let mut out: Vec<DVec2> = Vec::new();
     for step in &chain.steps {
-        let pts = &lines[step.curve as usize].points;
-        let skip = usize::from(!out.is_empty());
-        if step.reversed {
-            out.extend(pts.iter().rev().skip(skip));
-        } else {
-            out.extend(pts.iter().skip(skip));
-        }
+        append_joined(&mut out, &lines[step.curve as usize].points, step.reversed);
     }
     if chain.closed && out.len() > 2 && out.first() == out.last() {
         out.pop();
