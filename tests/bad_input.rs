@@ -45,6 +45,19 @@ fn gltf(uri: &str, length: usize, count: usize) -> String {
     )
 }
 
+/// A glTF whose mesh 0's POSITION accessor has `count` elements and no buffer view (all zeros
+/// but for one sparse value: gltf requires a view or a sparse block), and `nodes` is the JSON
+/// of the node list.
+fn viewless_gltf(count: u64, nodes: &str) -> String {
+    format!(
+        r#"{{"asset":{{"version":"2.0"}},"nodes":[{nodes}],"meshes":[{{"primitives":[{{"attributes":{{"POSITION":0}}}}]}}],
+"buffers":[{{"byteLength":16,"uri":"data:application/octet-stream;base64,AAAAAAAAAAAAAAAAAAAAAA=="}}],
+"bufferViews":[{{"buffer":0,"byteLength":1}},{{"buffer":0,"byteOffset":4,"byteLength":12}}],
+"accessors":[{{"componentType":5126,"count":{count},"type":"VEC3","min":[0,0,0],"max":[0,0,0],
+"sparse":{{"count":1,"indices":{{"bufferView":0,"componentType":5121}},"values":{{"bufferView":1}}}}}}]}}"#
+    )
+}
+
 fn triangle_buffer() -> Vec<u8> {
     let mut b: Vec<u8> =
         [0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0].iter().flat_map(|f| f.to_le_bytes()).collect();
@@ -223,18 +236,35 @@ fn cases() -> Vec<Case> {
             &["a.gltf", "accessor 0"],
         ),
         m(
+            "glTF accessor without a buffer view claiming billions of elements",
+            vec![("v.gltf", viewless_gltf(4_000_000_000, r#"{"mesh":0}"#).into_bytes())],
+            "v.gltf",
+            1,
+            &["v.gltf: accessor 0 (POSITION of mesh 0 primitive 0): 4000000000 elements without a buffer view"],
+        ),
+        m(
+            "glTF node with two parents",
+            vec![(
+                "p.gltf",
+                viewless_gltf(3, r#"{"children":[1,2]},{"children":[3]},{"children":[3]},{"mesh":0}"#).into_bytes(),
+            )],
+            "p.gltf",
+            1,
+            &["p.gltf: node 3 is a child of both node 1 and node 2"],
+        ),
+        m(
             "OBJ with an out-of-range index",
             vec![("o.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n".to_vec())],
             "o.obj",
             1,
-            &["o.obj", "index"],
+            &["o.obj:4:7: face index 9 is out of range: the file defines only 3 vertices"],
         ),
         m(
             "OBJ with a negative index past the start",
             vec![("n.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf -1 -2 -7\n".to_vec())],
             "n.obj",
             1,
-            &["n.obj", "index"],
+            &["n.obj:4:9: face index -7 is out of range: only 3 vertices are defined before this line"],
         ),
         m(
             "OBJ with only NaN and infinite coordinates",

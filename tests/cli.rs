@@ -236,17 +236,78 @@ fn dot_and_nodes_listings() {
     assert_eq!(unknown.status.code(), Some(2));
 }
 
-/// Kills runs with SIGKILL at spread-out moments; after each kill, every output present is a
+/// splitmix64 (Steele, Lea and Flood): a few lines of deterministic pseudo-randomness.
+fn splitmix64(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// A uniform draw in [0, 1).
+fn unit(state: &mut u64) -> f64 {
+    (splitmix64(state) >> 11) as f64 / (1u64 << 53) as f64
+}
+
+fn env_u64(name: &str, default: u64) -> u64 {
+    match std::env::var(name) {
+        Ok(v) => v.trim().parse().unwrap_or_else(|_| panic!("{name}={v:?} is not a whole number")),
+        Err(_) => default,
+    }
+}
+
+/// The kill moments of the SIGKILL test: `rounds` moments in [0, 1.2 x `full_ms`], one drawn
+/// uniformly in each of `rounds` equal slices (so they cover the whole run), in shuffled order.
+fn kill_moments(seed: u64, rounds: usize, full_ms: u64) -> Vec<u64> {
+    let mut state = seed;
+    let span = 1.2 * full_ms as f64;
+    let mut moments: Vec<u64> =
+        (0..rounds).map(|i| ((i as f64 + unit(&mut state)) / rounds as f64 * span) as u64).collect();
+    for i in (1..moments.len()).rev() {
+        moments.swap(i, (splitmix64(&mut state) % (i as u64 + 1)) as usize);
+    }
+    moments
+}
+
+#[test]
+fn kill_moments_are_seeded_and_spread_over_the_run() {
+    let a = kill_moments(7, 8, 1000);
+    assert_eq!(a, kill_moments(7, 8, 1000));
+    assert_ne!(a, kill_moments(8, 8, 1000));
+    let mut sorted = a.clone();
+    sorted.sort_unstable();
+    for (i, m) in sorted.iter().enumerate() {
+        assert!((i as u64 * 150..(i as u64 + 1) * 150).contains(m), "{sorted:?}");
+    }
+}
+
+/// Kills runs with SIGKILL at random moments; after each kill, every output present is a
 /// complete file, and a normal run afterwards finds no corrupt cache record and writes exactly
 /// the bytes of an uninterrupted run.
+///
+/// A full run is timed first; the kill moments are then drawn from a seed over [0, 1.2 x its
+/// duration] (see `kill_moments`). The seed is fixed (`REGIONINK_SIGKILL_SEED` picks another)
+/// and so is the number of kills (`REGIONINK_SIGKILL_ROUNDS`, default 8); both, and the
+/// moments, are printed, so that a failure can be replayed:
+///
+/// ```text
+/// REGIONINK_SIGKILL_SEED=12345 REGIONINK_SIGKILL_ROUNDS=40 cargo test --test cli sigkill -- --nocapture
+/// ```
 #[test]
 fn sigkill_mid_run_leaves_no_corrupt_cache_or_half_written_output() {
+    let seed = env_u64("REGIONINK_SIGKILL_SEED", 7);
+    let rounds = env_u64("REGIONINK_SIGKILL_ROUNDS", 8) as usize;
     let (clean_dir, clean_graph) = small_graph();
+    let t = std::time::Instant::now();
     let (out, _) = run(&clean_graph, &["--no-cache", "--set", "camera.width=960", "--set", "camera.height=540"]);
+    let full_ms = (t.elapsed().as_millis() as u64).max(1);
     assert!(out.status.success());
+    let moments = kill_moments(seed, rounds, full_ms);
+    let replay = format!("REGIONINK_SIGKILL_SEED={seed} REGIONINK_SIGKILL_ROUNDS={rounds}");
+    eprintln!("sigkill: {replay}; a full run took {full_ms} ms; kill moments (ms): {moments:?}");
     let (dir, graph) = small_graph();
-    let delays_ms = [5u64, 40, 90, 150, 220, 300, 420, 600];
-    for (i, delay) in delays_ms.iter().enumerate() {
+    for (i, delay) in moments.iter().enumerate() {
         let mut child = exe()
             .arg("run")
             .arg(&graph)
@@ -257,29 +318,33 @@ fn sigkill_mid_run_leaves_no_corrupt_cache_or_half_written_output() {
         std::thread::sleep(std::time::Duration::from_millis(*delay));
         let _ = child.kill(); // SIGKILL on Unix
         let _ = child.wait();
+        let at = format!("a kill at {delay} ms (round {i}; {replay})");
         for f in ["out/depth.png", "out/objects.png"] {
             let p = dir.path().join(f);
             if p.exists() {
-                image::open(&p).unwrap_or_else(|e| panic!("{f} is half-written after a kill at {delay} ms: {e}"));
+                image::open(&p).unwrap_or_else(|e| panic!("{f} is half-written after {at}: {e}"));
             }
         }
         if let Ok(bytes) = std::fs::read(dir.path().join("out/camera.json")) {
-            serde_json::from_slice::<serde_json::Value>(&bytes).expect("camera.json is complete");
+            serde_json::from_slice::<serde_json::Value>(&bytes)
+                .unwrap_or_else(|e| panic!("camera.json is half-written after {at}: {e}"));
         }
     }
     let (out, report) = run(&graph, &["--set", "camera.width=960", "--set", "camera.height=540"]);
-    assert!(out.status.success(), "{}", text(&out.stderr));
-    assert!(!text(&out.stderr).contains("corrupt"), "{}", text(&out.stderr));
+    assert!(out.status.success(), "{replay}: {}", text(&out.stderr));
+    assert!(!text(&out.stderr).contains("corrupt"), "{replay}: {}", text(&out.stderr));
     assert_eq!(report["nodes"].as_array().unwrap().len(), 6);
     for f in ["out/depth.png", "out/objects.png", "out/camera.json"] {
-        assert_eq!(std::fs::read(dir.path().join(f)).unwrap(), std::fs::read(clean_dir.path().join(f)).unwrap(), "{f}");
+        let (got, want) =
+            (std::fs::read(dir.path().join(f)).unwrap(), std::fs::read(clean_dir.path().join(f)).unwrap());
+        assert!(got == want, "{f} differs from an uninterrupted run's ({replay})");
     }
     // A killed write leaves at most a temp file beside its target, never a partial record:
     // every record in the cache is intact (the run above found none corrupt), and the temp
     // files are swept once they are stale (see `sweep_stale_temp_files`).
     for p in files_under(&dir.path().join(".regionink-cache")) {
         let name = p.file_name().unwrap().to_string_lossy().to_string();
-        assert!(name.starts_with(".regionink-tmp-") || name.len() == 64, "unexpected cache file {name}");
+        assert!(name.starts_with(".regionink-tmp-") || name.len() == 64, "unexpected cache file {name} ({replay})");
     }
 }
 

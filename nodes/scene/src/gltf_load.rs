@@ -9,6 +9,14 @@
 //! view, with overflow-checked arithmetic: a short or lying file is an error naming the file and
 //! the accessor, never a panic. Accessor data is then decoded by hand from the checked ranges.
 //!
+//! Memory stays bounded by what the file holds. An accessor with a view cannot claim more
+//! elements than its view's bytes; one without a view (zeros, sparse values aside) is bounded
+//! by nothing in the file, so one read as POSITION or indices may have at most
+//! [`MAX_VIEWLESS_ELEMENTS`]. A node that is the child of two nodes (the glTF hierarchy must be
+//! a tree) is an error, since each extra parent would place its subtree again (2^n times for a
+//! chain of n such nodes), and the whole scene may place at most [`MAX_SCENE_VERTICES`]
+//! vertices and [`MAX_SCENE_TRIANGLES`] triangles (summed over every placement of every mesh).
+//!
 //! The default scene's node hierarchy is walked with node transforms applied (in f64): each
 //! placed mesh becomes one `MeshObject` (named by node, else mesh, else `mesh<index>`), all its
 //! triangle primitives merged (strips and fans converted, points and lines skipped with a
@@ -24,8 +32,39 @@ use gltf::accessor::{DataType, Dimensions};
 use gltf::mesh::{Mode, Semantic};
 use regionink_core::{Context, MeshObject, Scene, SceneCamera, StageError};
 
+/// The most elements an accessor without a buffer view may have where it is read (as POSITION
+/// or indices): 2^24 = 16,777,216. Such an accessor is `count` zeros, sparse values aside, so a
+/// tiny file could otherwise ask for billions of rows (24 bytes each once decoded). Real
+/// view-less accessors are sparse edits or morph targets sized like their mesh; this is far
+/// above any real mesh stored that way, and keeps the rows of one under 400 MB.
+pub(crate) const MAX_VIEWLESS_ELEMENTS: usize = 1 << 24;
+
+/// The most vertices the scene may place, summed over every placement of every mesh:
+/// 2^27 = 134,217,728 (1.5 GB of positions), two orders of magnitude above the largest models
+/// this project draws (a million triangles); beyond it a model is an error, not an
+/// out-of-memory kill.
+pub(crate) const MAX_SCENE_VERTICES: usize = 1 << 27;
+
+/// The most triangles the scene may place, summed like [`MAX_SCENE_VERTICES`]: 2^27.
+pub(crate) const MAX_SCENE_TRIANGLES: usize = 1 << 27;
+
+/// The bounds a load keeps to (the constants above; smaller in tests).
+#[derive(Clone, Copy, Debug)]
+struct Limits {
+    viewless: usize,
+    vertices: usize,
+    triangles: usize,
+}
+
+const LIMITS: Limits =
+    Limits { viewless: MAX_VIEWLESS_ELEMENTS, vertices: MAX_SCENE_VERTICES, triangles: MAX_SCENE_TRIANGLES };
+
 /// Parses glTF or GLB `bytes` (the content of `path`) into a scene (not yet sanitised).
 pub(crate) fn load_gltf(ctx: &Context, path: &Path, bytes: &[u8]) -> Result<Scene, StageError> {
+    load_gltf_within(ctx, path, bytes, LIMITS)
+}
+
+fn load_gltf_within(ctx: &Context, path: &Path, bytes: &[u8], limits: Limits) -> Result<Scene, StageError> {
     check_glb_header(path, bytes)?;
     // gltf is third-party code fed untrusted bytes: its header is pre-checked above, and a panic
     // inside it (there should be none) still becomes an error naming the file.
@@ -36,9 +75,19 @@ pub(crate) fn load_gltf(ctx: &Context, path: &Path, bytes: &[u8]) -> Result<Scen
     let buffers = resolve_buffers(ctx, path, doc, gltf.blob.as_deref())?;
     check_views_and_accessors(path, doc, &buffers)?;
     check_cameras(path, doc)?;
+    check_tree(path, doc)?;
     ctx.check_cancelled()?;
 
-    let mut walker = Walker { path, buffers: &buffers, objects: Vec::new(), cameras: Vec::new(), skipped_modes: 0 };
+    let mut walker = Walker {
+        path,
+        buffers: &buffers,
+        objects: Vec::new(),
+        cameras: Vec::new(),
+        skipped_modes: 0,
+        limits,
+        placed_vertices: 0,
+        placed_triangles: 0,
+    };
     let roots: Vec<gltf::Node> = match doc.default_scene().or_else(|| doc.scenes().next()) {
         Some(scene) => scene.nodes().collect(),
         None => {
@@ -327,6 +376,43 @@ fn check_views_and_accessors(path: &Path, doc: &gltf::Document, buffers: &[Vec<u
     Ok(())
 }
 
+/// Checks that no node is the child of two nodes (or listed twice among one node's children):
+/// glTF requires the hierarchy to be a set of disjoint trees, and the walk would place such a
+/// node's subtree once per path to it, exponentially many times through a chain of them.
+fn check_tree(path: &Path, doc: &gltf::Document) -> Result<(), StageError> {
+    let mut parent: Vec<Option<usize>> = vec![None; doc.nodes().count()];
+    for node in doc.nodes() {
+        for child in node.children() {
+            let Some(slot) = parent.get_mut(child.index()) else { continue };
+            match *slot {
+                Some(first) if first == node.index() => {
+                    return Err(StageError::file(
+                        path,
+                        format!(
+                            "node {} is listed twice among the children of node {first} \
+                             (the glTF node hierarchy must be a tree)",
+                            child.index()
+                        ),
+                    ));
+                }
+                Some(first) => {
+                    return Err(StageError::file(
+                        path,
+                        format!(
+                            "node {} is a child of both node {first} and node {} \
+                             (the glTF node hierarchy must be a tree: a node has at most one parent)",
+                            child.index(),
+                            node.index()
+                        ),
+                    ));
+                }
+                None => *slot = Some(node.index()),
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Checks that every camera has the projection its `type` names: gltf's `Camera::projection`
 /// unwraps it, and its validation does not check that they agree (found by `tests/fuzz_load.rs`).
 fn check_cameras(path: &Path, doc: &gltf::Document) -> Result<(), StageError> {
@@ -437,13 +523,31 @@ fn component(buffers: &[Vec<u8>], r: &Range, t: DataType, normalized: bool, i: u
     }
 }
 
-/// Reads an accessor as rows of `n` f64 components (sparse substitutions applied).
-fn read_rows(
+/// Checks that an accessor about to be read as `role` (`POSITION of mesh 0 primitive 1`) is
+/// not a view-less one of more than `max` elements (see [`MAX_VIEWLESS_ELEMENTS`]).
+fn check_viewless(path: &Path, accessor: &gltf::Accessor, role: &str, max: usize) -> Result<(), StageError> {
+    let count = accessor.count();
+    if accessor.view().is_some() || count <= max {
+        return Ok(());
+    }
+    Err(StageError::file(
+        path,
+        format!(
+            "accessor {} ({role}): {count} elements without a buffer view (all zeros but for {} sparse \
+             value(s)); at most {max} are read from an accessor without a view",
+            accessor.index(),
+            accessor.sparse().map_or(0, |s| s.count())
+        ),
+    ))
+}
+
+/// Reads an accessor as rows of `N` f64 components (sparse substitutions applied), after
+/// [`check_viewless`].
+fn read_rows<const N: usize>(
     path: &Path,
     accessor: &gltf::Accessor,
     buffers: &[Vec<u8>],
-    n: usize,
-) -> Result<Vec<[f64; 3]>, StageError> {
+) -> Result<Vec<[f64; N]>, StageError> {
     let ranges = accessor_ranges(path, accessor, buffers)?;
     let t = accessor.data_type();
     let norm = accessor.normalized();
@@ -452,10 +556,10 @@ fn read_rows(
     rows.try_reserve_exact(count).map_err(|_| {
         StageError::file(path, format!("accessor {}: not enough memory for its {count} elements", accessor.index()))
     })?;
-    rows.resize(count, [0.0f64; 3]);
+    rows.resize(count, [0.0f64; N]);
     if let Some(r) = &ranges.dense {
         for (i, row) in rows.iter_mut().enumerate() {
-            for (k, v) in row.iter_mut().enumerate().take(n) {
+            for (k, v) in row.iter_mut().enumerate() {
                 *v = component(buffers, r, t, norm, i, k);
             }
         }
@@ -469,7 +573,7 @@ fn read_rows(
                     format!("accessor {}: sparse index {target} is out of range (count {count})", accessor.index()),
                 ));
             };
-            for (k, v) in row.iter_mut().enumerate().take(n) {
+            for (k, v) in row.iter_mut().enumerate() {
                 *v = component(buffers, vr, t, norm, j, k);
             }
         }
@@ -483,6 +587,10 @@ struct Walker<'a> {
     objects: Vec<MeshObject>,
     cameras: Vec<SceneCamera>,
     skipped_modes: usize,
+    limits: Limits,
+    /// Vertices and triangles placed so far, bounded by `MAX_SCENE_VERTICES` / `_TRIANGLES`.
+    placed_vertices: usize,
+    placed_triangles: usize,
 }
 
 impl Walker<'_> {
@@ -508,7 +616,40 @@ impl Walker<'_> {
             if pos_acc.dimensions() != Dimensions::Vec3 {
                 return Err(StageError::file(path, format!("accessor {}: POSITION must be VEC3", pos_acc.index())));
             }
-            let rows = read_rows(path, &pos_acc, self.buffers, 3)?;
+            // Bounds first, before anything is allocated.
+            let (m, p) = (mesh.index(), prim.index());
+            let limits = self.limits;
+            check_viewless(path, &pos_acc, &format!("POSITION of mesh {m} primitive {p}"), limits.viewless)?;
+            if let Some(acc) = prim.indices() {
+                check_viewless(path, &acc, &format!("indices of mesh {m} primitive {p}"), limits.viewless)?;
+            }
+            let what = format!("mesh {m} primitive {p} (placed by node {})", node.index());
+            let vertices = pos_acc.count();
+            if self.placed_vertices.saturating_add(vertices) > limits.vertices {
+                return Err(StageError::file(
+                    path,
+                    format!(
+                        "{what}: its {vertices} vertices would bring the scene past {} vertices ({} placed so far), \
+                         the most load_mesh reads",
+                        limits.vertices, self.placed_vertices
+                    ),
+                ));
+            }
+            let corners = prim.indices().map_or(vertices, |a| a.count());
+            let triangles = if matches!(mode, Mode::Triangles) { corners / 3 } else { corners.saturating_sub(2) };
+            if self.placed_triangles.saturating_add(triangles) > limits.triangles {
+                return Err(StageError::file(
+                    path,
+                    format!(
+                        "{what}: its {triangles} triangles would bring the scene past {} triangles ({} placed so far), \
+                         the most load_mesh reads",
+                        limits.triangles, self.placed_triangles
+                    ),
+                ));
+            }
+            self.placed_vertices += vertices;
+            self.placed_triangles += triangles;
+            let rows = read_rows::<3>(path, &pos_acc, self.buffers)?;
             let base = object.positions.len();
             if base + rows.len() > u32::MAX as usize {
                 return Err(StageError::file(path, "more than 4 billion vertices in one mesh"));
@@ -528,7 +669,7 @@ impl Walker<'_> {
                         ));
                     }
                     // u32::MAX marks an index that cannot exist; it is dropped as out of range.
-                    read_rows(path, &acc, self.buffers, 1)?
+                    read_rows::<1>(path, &acc, self.buffers)?
                         .iter()
                         .map(|r| if r[0] < u32::MAX as f64 { r[0] as u32 } else { u32::MAX })
                         .collect()
@@ -619,6 +760,135 @@ mod tests {
             let e = load_gltf(&ctx, Path::new("m.gltf"), json.as_bytes()).err().expect("an error");
             assert!(e.message.starts_with("m.gltf: accessor 0: "), "{count}: {}", e.message);
         }
+    }
+
+    fn b64(bytes: &[u8]) -> String {
+        const A: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+        let mut out = String::new();
+        for c in bytes.chunks(3) {
+            let n = (u32::from(c[0]) << 16)
+                | (u32::from(*c.get(1).unwrap_or(&0)) << 8)
+                | u32::from(*c.get(2).unwrap_or(&0));
+            for k in 0..4 {
+                out.push(if k <= c.len() { A[(n >> (18 - 6 * k) & 63) as usize] as char } else { '=' });
+            }
+        }
+        out
+    }
+
+    /// A glTF whose mesh 0 is one primitive with a view-less, sparse POSITION accessor of
+    /// `count` elements, its first three set to a triangle by sparse values, placed by
+    /// `nodes` root nodes; `indices`, if given, is the JSON of a second accessor used as
+    /// its indices.
+    fn viewless_gltf(count: u64, nodes: usize, indices: Option<&str>) -> String {
+        let mut bin = vec![0u8, 1, 2, 0];
+        for v in [0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0] {
+            bin.extend(v.to_le_bytes());
+        }
+        let prim = if indices.is_some() {
+            r#""attributes":{"POSITION":0},"indices":1"#
+        } else {
+            r#""attributes":{"POSITION":0}"#
+        };
+        let extra = indices.map_or(String::new(), |i| format!(",{i}"));
+        let node_list = vec![r#"{"mesh":0}"#; nodes].join(",");
+        format!(
+            r#"{{"asset":{{"version":"2.0"}},"nodes":[{node_list}],"meshes":[{{"primitives":[{{{prim}}}]}}],
+            "buffers":[{{"byteLength":{},"uri":"data:application/octet-stream;base64,{}"}}],
+            "bufferViews":[{{"buffer":0,"byteLength":3}},{{"buffer":0,"byteOffset":4,"byteLength":36}}],
+            "accessors":[{{"componentType":5126,"count":{count},"type":"VEC3","min":[0,0,0],"max":[1,1,0],
+                "sparse":{{"count":3,"indices":{{"bufferView":0,"componentType":5121}},"values":{{"bufferView":1}}}}}}{extra}]}}"#,
+            bin.len(),
+            b64(&bin)
+        )
+    }
+
+    fn load_within(json: &str, limits: Limits) -> Result<Scene, StageError> {
+        let dir = tempfile::tempdir().unwrap();
+        let ctx = Context::detached("t", dir.path());
+        load_gltf_within(&ctx, Path::new("m.gltf"), json.as_bytes(), limits)
+    }
+
+    #[test]
+    fn a_sparse_accessor_without_a_view_loads() {
+        assert_eq!(b64(b"hello"), "aGVsbG8=");
+        let s = load_within(&viewless_gltf(3, 1, None), LIMITS).unwrap();
+        assert_eq!(s.objects.len(), 1);
+        assert_eq!(s.objects[0].positions, [Vec3::ZERO, Vec3::X, Vec3::Y]);
+        assert_eq!(s.objects[0].triangles, [[0, 1, 2]]);
+    }
+
+    /// A tiny file asking for billions of zero rows (an accessor without a view) fails before
+    /// anything is allocated; it used to allocate 24 bytes per row (12 GB for 500 million).
+    #[test]
+    fn billions_of_rows_without_a_view_fail_fast() {
+        for count in [MAX_VIEWLESS_ELEMENTS as u64 + 1, 500_000_000, 4_000_000_000] {
+            let json = viewless_gltf(count, 1, None);
+            assert!(json.len() < 1000);
+            let t = std::time::Instant::now();
+            let e = load_within(&json, LIMITS).err().expect("an error");
+            assert!(t.elapsed().as_secs_f64() < 1.0, "{count}: took {:?}", t.elapsed());
+            assert_eq!(
+                e.message,
+                format!(
+                    "m.gltf: accessor 0 (POSITION of mesh 0 primitive 0): {count} elements without a buffer view \
+                     (all zeros but for 3 sparse value(s)); at most 16777216 are read from an accessor without a view"
+                )
+            );
+        }
+        // The same for indices.
+        let idx = r#"{"componentType":5125,"count":30000000,"type":"SCALAR",
+            "sparse":{"count":1,"indices":{"bufferView":0,"componentType":5121},"values":{"bufferView":1}}}"#;
+        let e = load_within(&viewless_gltf(3, 1, Some(idx)), LIMITS).err().expect("an error");
+        assert_eq!(
+            e.message,
+            "m.gltf: accessor 1 (indices of mesh 0 primitive 0): 30000000 elements without a buffer view \
+             (all zeros but for 1 sparse value(s)); at most 16777216 are read from an accessor without a view"
+        );
+    }
+
+    /// The scene's totals, over every placement of every mesh, are bounded too.
+    #[test]
+    fn the_scene_places_at_most_its_bound_of_vertices_and_triangles() {
+        let json = viewless_gltf(3, 5, None);
+        assert_eq!(load_within(&json, LIMITS).unwrap().objects.len(), 5);
+        let e = load_within(&json, Limits { vertices: 10, ..LIMITS }).err().expect("an error");
+        assert_eq!(
+            e.message,
+            "m.gltf: mesh 0 primitive 0 (placed by node 3): its 3 vertices would bring the scene past 10 vertices \
+             (9 placed so far), the most load_mesh reads"
+        );
+        let e = load_within(&json, Limits { triangles: 2, ..LIMITS }).err().expect("an error");
+        assert_eq!(
+            e.message,
+            "m.gltf: mesh 0 primitive 0 (placed by node 2): its 1 triangles would bring the scene past 2 triangles \
+             (2 placed so far), the most load_mesh reads"
+        );
+    }
+
+    /// A node with two parents would be placed once per path: through a chain of 40 nodes each
+    /// listing the next twice, 2^40 times. The hierarchy must be a tree.
+    #[test]
+    fn a_node_with_two_parents_is_an_error() {
+        let tri = viewless_gltf(3, 1, None);
+        let with_nodes = |nodes: &str| tri.replacen(r#""nodes":[{"mesh":0}]"#, &format!(r#""nodes":[{nodes}]"#), 1);
+        let diamond = with_nodes(r#"{"children":[1,2]},{"children":[3]},{"children":[3]},{"mesh":0}"#);
+        assert_eq!(
+            load_within(&diamond, LIMITS).err().expect("an error").message,
+            "m.gltf: node 3 is a child of both node 1 and node 2 (the glTF node hierarchy must be a tree: a node \
+             has at most one parent)"
+        );
+        let chain: Vec<String> = (0..40).map(|i| format!(r#"{{"children":[{},{}]}}"#, i + 1, i + 1)).collect();
+        let chain = with_nodes(&format!(r#"{},{{"mesh":0}}"#, chain.join(",")));
+        let t = std::time::Instant::now();
+        assert_eq!(
+            load_within(&chain, LIMITS).err().expect("an error").message,
+            "m.gltf: node 1 is listed twice among the children of node 0 (the glTF node hierarchy must be a tree)"
+        );
+        assert!(t.elapsed().as_secs_f64() < 1.0);
+        // A plain tree loads.
+        let tree = with_nodes(r#"{"children":[1,2]},{"mesh":0},{"children":[3]},{"mesh":0}"#);
+        assert_eq!(load_within(&tree, LIMITS).unwrap().objects.len(), 2);
     }
 
     /// Found by `tests/fuzz_load.rs`: a camera whose `type` names a projection it does not have

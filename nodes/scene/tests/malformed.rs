@@ -193,10 +193,14 @@ fn every_truncation_of_a_glb_is_an_error_never_a_panic() {
 fn obj_index_errors_and_nan_coordinates() {
     let d = tempfile::tempdir().unwrap();
     let verts = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\n";
-    for (name, face) in
-        [("big.obj", "f 1 2 99"), ("zero.obj", "f 0 1 2"), ("neg.obj", "f -1 -2 -99"), ("word.obj", "f 1 2 x")]
-    {
-        expect_err(&write(d.path(), name, format!("{verts}{face}\n").as_bytes()), "invalid OBJ");
+    // Each names the file, the face's line and the column of the index.
+    for (name, face, says) in [
+        ("big.obj", "f 1 2 99", "big.obj:5:7: face index 99 is out of range: the file defines only 4 vertices"),
+        ("zero.obj", "f 0 1 2", "zero.obj:5:3: face index 0 is invalid"),
+        ("neg.obj", "f -1 -2 -99", "neg.obj:5:9: face index -99 is out of range: only 4 vertices are defined before"),
+        ("word.obj", "f 1 2 x", "word.obj:5:7: face index `x` is not an integer"),
+    ] {
+        expect_err(&write(d.path(), name, format!("{verts}{face}\n").as_bytes()), says);
     }
     // Valid relative (negative) indices load.
     let (s, _) = try_load(&write(d.path(), "rel.obj", format!("{verts}f -4 -3 -2\n").as_bytes()));
