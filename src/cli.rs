@@ -42,7 +42,7 @@ enum Command {
     /// Evaluate a graph: its sinks, or only --target nodes and their ancestors.
     Run(RunArgs),
     /// Evaluate, then re-evaluate whenever the graph file or a file a node read changes.
-    Watch(RunArgs),
+    Watch(WatchArgs),
     /// Validate a graph without running anything.
     Check(GraphArgs),
     /// List every stage with its ports, parameters and defaults.
@@ -97,6 +97,21 @@ struct RunArgs {
     jobs: Option<usize>,
 }
 
+#[derive(Args, Clone)]
+struct WatchArgs {
+    #[command(flatten)]
+    run: RunArgs,
+    /// Serve a live preview page on 127.0.0.1 (pictures, the graph, node states, errors).
+    #[arg(long)]
+    serve: bool,
+    /// The preview's port (0: any free one, printed on start).
+    #[arg(long, value_name = "PORT", default_value_t = DEFAULT_PREVIEW_PORT, requires = "serve")]
+    port: u16,
+}
+
+/// The preview's port unless `--port` says otherwise.
+pub const DEFAULT_PREVIEW_PORT: u16 = 7373;
+
 /// Runs the CLI with the built-in stages.
 pub fn main() -> ExitCode {
     main_with(crate::builtin_registry())
@@ -115,9 +130,9 @@ pub fn main_with(registry: Registry) -> ExitCode {
         Command::Run(args) => run(registry, &args),
         Command::Watch(args) => crate::watch::watch(
             registry,
-            &args.graph.graph,
-            &parse_overrides(&args.graph.set).unwrap_or_default(),
-            &watch_options(&args),
+            &args.run.graph.graph,
+            &parse_overrides(&args.run.graph.set).unwrap_or_default(),
+            &WatchOptions { serve: args.serve.then_some(args.port), ..watch_options(&args.run) },
         ),
         Command::Check(args) => check(&registry, &args),
         Command::Nodes { stage } => nodes(&registry, stage.as_deref()),
@@ -191,6 +206,8 @@ pub struct WatchOptions {
     pub jobs: Option<usize>,
     /// `--set` arguments that did not parse (reported by watch on start).
     pub bad_overrides: Option<Diagnostics>,
+    /// `--serve`: the live preview's port.
+    pub serve: Option<u16>,
 }
 
 fn cache_dir(args: &RunArgs) -> Option<PathBuf> {
@@ -212,6 +229,7 @@ fn watch_options(args: &RunArgs) -> WatchOptions {
         quiet: args.quiet,
         jobs: args.jobs,
         bad_overrides: parse_overrides(&args.graph.set).err(),
+        serve: None,
     }
 }
 

@@ -177,6 +177,8 @@ pub struct RunOptions {
     pub progress: Progress,
     /// Set to cancel the run.
     pub cancel: Arc<AtomicBool>,
+    /// Called with a node's name when its stage starts (the live preview shows it computing).
+    pub on_start: Option<Arc<dyn Fn(&str) + Send + Sync>>,
 }
 
 impl Default for RunOptions {
@@ -186,6 +188,7 @@ impl Default for RunOptions {
             jobs: std::thread::available_parallelism().map_or(2, |n| n.get()).min(8),
             progress: Progress::Hidden,
             cancel: Arc::new(AtomicBool::new(false)),
+            on_start: None,
         }
     }
 }
@@ -240,6 +243,13 @@ impl Engine {
 
     fn memory(&self) -> std::sync::MutexGuard<'_, MemoryCache> {
         self.memory.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// The outputs cached under `key` (hex, as in [`NodeReport::key`]), from memory or disk;
+    /// `None` when the entry is gone or unreadable.
+    pub fn cached_outputs(&self, key: &str) -> Option<Arc<Outputs>> {
+        let key = parse_hex_key(key)?;
+        load_raw_values(self, &key).ok()
     }
 
     /// Evaluates `graph`'s targets.
@@ -594,6 +604,9 @@ impl<'a> RunState<'a> {
                             Box::new(move || Outcome::Loaded(load_values(engine, &key, node)))
                         }
                         _ => {
+                            if let Some(on_start) = &options.on_start {
+                                on_start(&graph.nodes[i].name);
+                            }
                             let inputs: Inputs = graph.nodes[i]
                                 .inputs
                                 .iter()
@@ -713,6 +726,19 @@ impl<'a> RunState<'a> {
         reads.dedup();
         RunReport { nodes, seconds: 0.0, watched, reads, cache_warnings: self.cache_warnings }
     }
+}
+
+/// A key from its hex text.
+fn parse_hex_key(text: &str) -> Option<Hash> {
+    let bytes = text.as_bytes();
+    let mut key = Hash::default();
+    if bytes.len() != key.len() * 2 {
+        return None;
+    }
+    for (k, pair) in key.iter_mut().zip(bytes.chunks(2)) {
+        *k = u8::from_str_radix(std::str::from_utf8(pair).ok()?, 16).ok()?;
+    }
+    Some(key)
 }
 
 /// The text of a panic payload.

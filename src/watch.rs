@@ -6,6 +6,9 @@
 //! file itself) and filters events by path. The engine and its in-memory cache live across
 //! runs, so only nodes whose keys changed recompute. A broken edit prints its located errors
 //! and keeps the last good outputs; the next good edit resumes.
+//!
+//! With `--serve`, a [`Preview`] follows every step (graph refused, run started, node
+//! computing, run finished) and a loopback server shows it in the browser ([`crate::preview`]).
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -19,6 +22,8 @@ use regionink_core::Registry;
 use crate::cli::{EXIT_INVALID, WatchOptions, finish_run, interrupt_flag, open_cache};
 use crate::eval::{Engine, RunOptions};
 use crate::graph::{self, Override};
+use crate::preview::Preview;
+use crate::preview::server::PreviewServer;
 use crate::progress::Progress;
 
 /// A path with its folder resolved (symlinks, `..`), so event paths and dependency paths compare.
@@ -46,6 +51,21 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
         return EXIT_INVALID;
     }
     let interrupted = interrupt_flag();
+    let preview = options.serve.map(|_| Preview::new(graph_path));
+    // Dropped at the end of watch mode, which stops the server.
+    let _server = match (&preview, options.serve) {
+        (Some(p), Some(port)) => match PreviewServer::start(p.clone(), port) {
+            Ok(server) => {
+                println!("[watch] preview: {}", server.url());
+                Some(server)
+            }
+            Err(e) => {
+                eprintln!("error: {e}; choose another port with --port");
+                return EXIT_INVALID;
+            }
+        },
+        _ => None,
+    };
     let mut engine = Engine::new(registry, open_cache(options.cache_dir.as_deref(), options.cache_max));
     let (tx, rx) = std::sync::mpsc::channel();
     let mut debouncer = match new_debouncer(Duration::from_millis(100), None, tx) {
@@ -64,6 +84,10 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
     }
     run_options.progress = Progress::for_terminal(options.quiet);
     run_options.cancel = interrupted.clone();
+    if let Some(p) = &preview {
+        let p = p.clone();
+        run_options.on_start = Some(std::sync::Arc::new(move |node: &str| p.node_started(node)));
+    }
     let mut run = 0u64;
     let mut last_reads: Vec<regionink_core::FileRecord> = Vec::new();
     // The graph's folder is watched from the start, so edits during the first run are seen.
@@ -77,29 +101,43 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
         match graph::load(graph_path, engine.registry(), overrides) {
             Err(diagnostics) => {
                 eprintln!("{diagnostics}");
+                if let Some(p) = &preview {
+                    p.graph_invalid(run, diagnostics.to_string());
+                }
                 println!("[watch] run {run}: the graph is invalid; the last good outputs stay; waiting for a fix");
             }
-            Ok(g) => match engine.run(&g, &run_options) {
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    println!("[watch] run {run}: cannot run; waiting for a fix");
+            Ok(g) => {
+                if let Some(p) = &preview {
+                    p.run_started(run, &g);
                 }
-                Ok(report) => {
-                    let code = finish_run(&report, options.report.as_deref(), options.quiet);
-                    let recomputed = report.recomputed();
-                    let cached = report.nodes.len() - recomputed.len();
-                    let outcome = if code == 0 { "ok" } else { "FAILED" };
-                    println!(
-                        "[watch] run {run}: {outcome}; recomputed {} node(s): [{}]; {cached} unchanged; {:.3} s",
-                        recomputed.len(),
-                        recomputed.join(", "),
-                        report.seconds
-                    );
-                    deps = report.watched.iter().map(|p| normalize(p)).collect();
-                    last_reads = report.reads.clone();
-                    deps.insert(graph_file.clone());
+                match engine.run(&g, &run_options) {
+                    Err(e) => {
+                        eprintln!("error: {e}");
+                        if let Some(p) = &preview {
+                            p.run_refused(run, e.to_string());
+                        }
+                        println!("[watch] run {run}: cannot run; waiting for a fix");
+                    }
+                    Ok(report) => {
+                        if let Some(p) = &preview {
+                            p.run_finished(&report, &engine);
+                        }
+                        let code = finish_run(&report, options.report.as_deref(), options.quiet);
+                        let recomputed = report.recomputed();
+                        let cached = report.nodes.len() - recomputed.len();
+                        let outcome = if code == 0 { "ok" } else { "FAILED" };
+                        println!(
+                            "[watch] run {run}: {outcome}; recomputed {} node(s): [{}]; {cached} unchanged; {:.3} s",
+                            recomputed.len(),
+                            recomputed.join(", "),
+                            report.seconds
+                        );
+                        deps = report.watched.iter().map(|p| normalize(p)).collect();
+                        last_reads = report.reads.clone();
+                        deps.insert(graph_file.clone());
+                    }
                 }
-            },
+            }
         }
         if interrupted.load(Ordering::SeqCst) {
             break;

@@ -17,8 +17,14 @@ pub struct Watch {
 
 impl Watch {
     pub fn start(graph: &Path) -> Self {
+        Self::start_with(graph, &[])
+    }
+
+    /// With more arguments (`--serve`, say).
+    pub fn start_with(graph: &Path, args: &[&str]) -> Self {
         let mut child = Command::new(env!("CARGO_BIN_EXE_regionink"))
             .args(["watch", "--quiet", "--no-cache"])
+            .args(args)
             .arg(graph)
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())

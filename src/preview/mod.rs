@@ -1,0 +1,394 @@
+//! The live preview of watch mode (`regionink watch GRAPH --serve`): what the page shows, kept
+//! up to date by the watch loop, and the loopback HTTP server that shows it ([`server`]).
+//!
+//! The watch loop tells a [`Preview`] what happens (a graph loaded or refused, a run started, a
+//! node started computing, a run finished); the preview keeps one [`State`] behind a mutex,
+//! bumps its version on every change and wakes the page's event streams. Pictures are the
+//! outputs `write_png` can draw (`Image`, `Buffers`, `Lines`) of the nodes the run evaluated,
+//! PNG-encoded once per cache key exactly as `write_png` would, and served from memory: the
+//! server never opens a file.
+
+pub mod server;
+
+use std::collections::{BTreeMap, HashMap};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::time::Duration;
+
+use regionink_core::{Value, ValueKind};
+use serde::Serialize;
+
+use crate::eval::{Engine, RunReport, Status};
+use crate::graph::Graph;
+
+/// What a node is doing, as the page colours it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NodeState {
+    /// The run has not reached it yet.
+    Waiting,
+    /// Its stage is running.
+    Computing,
+    /// Its stage ran in the last run.
+    Computed,
+    /// Its outputs came from the cache.
+    Cached,
+    /// Its stage failed.
+    Failed,
+    /// Not run because an input failed.
+    Skipped,
+    /// The run was cancelled.
+    Cancelled,
+    /// Not needed by the run's targets.
+    Unused,
+}
+
+/// One picture a node produced.
+#[derive(Clone, Debug, Serialize)]
+pub struct ImageView {
+    /// The output port.
+    pub port: String,
+    /// Where the page fetches it; the query changes with the content.
+    pub url: String,
+    /// Pixels.
+    pub width: u32,
+    /// Pixels.
+    pub height: u32,
+}
+
+/// One input edge.
+#[derive(Clone, Debug, Serialize)]
+pub struct EdgeView {
+    /// This node's input port.
+    pub port: String,
+    /// The node it reads.
+    pub source: String,
+    /// That node's output port.
+    pub source_port: String,
+}
+
+/// One node as the page shows it.
+#[derive(Clone, Debug, Serialize)]
+pub struct NodeView {
+    /// Node name.
+    pub name: String,
+    /// Stage name.
+    pub stage: String,
+    /// Inputs, by port.
+    pub inputs: Vec<EdgeView>,
+    /// Parameters as written (RON text), by name.
+    pub params: BTreeMap<String, String>,
+    /// What it is doing.
+    pub state: NodeState,
+    /// Its error, when it failed or was skipped.
+    pub error: Option<String>,
+    /// Seconds spent on it in the last run (running, or loading from the cache).
+    pub seconds: f64,
+    /// Seconds its stage took when it last ran with its current key, if this preview saw it.
+    pub computed_seconds: Option<f64>,
+    /// Warnings it gave.
+    pub warnings: Vec<String>,
+    /// Its pictures (outputs `write_png` can draw).
+    pub images: Vec<ImageView>,
+}
+
+/// Where watch mode is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Phase {
+    /// Before the first run.
+    Starting,
+    /// A run is going on.
+    Running,
+    /// The last run succeeded.
+    Ok,
+    /// A node failed in the last run.
+    Failed,
+    /// The graph file does not load; the last good outputs stay.
+    Invalid,
+}
+
+/// Everything the page shows.
+#[derive(Clone, Debug, Serialize)]
+pub struct State {
+    /// Bumped on every change.
+    pub version: u64,
+    /// Watch mode's run counter.
+    pub run: u64,
+    /// The graph file.
+    pub graph: String,
+    /// Where watch mode is.
+    pub phase: Phase,
+    /// The graph's located errors, or why a run could not start.
+    pub error: Option<String>,
+    /// Wall-clock seconds of the last finished run.
+    pub seconds: f64,
+    /// Nodes of the last graph that loaded, in topological order.
+    pub nodes: Vec<NodeView>,
+}
+
+/// A PNG ready to serve.
+#[derive(Clone)]
+pub struct Png {
+    /// The encoded file.
+    pub bytes: Arc<Vec<u8>>,
+    width: u32,
+    height: u32,
+}
+
+struct Inner {
+    state: State,
+    /// Current pictures by (node, port).
+    images: HashMap<(String, String), Png>,
+    /// Encoded pictures by (key, port), so an unchanged output is not encoded again.
+    encoded: HashMap<(String, String), Png>,
+    /// Stage seconds by key, from runs this preview saw.
+    computed: HashMap<String, f64>,
+    closed: bool,
+}
+
+struct Shared {
+    inner: Mutex<Inner>,
+    changed: Condvar,
+}
+
+/// The preview's state, shared by the watch loop and the server's threads.
+#[derive(Clone)]
+pub struct Preview {
+    shared: Arc<Shared>,
+}
+
+impl Preview {
+    /// An empty preview of `graph_file`.
+    pub fn new(graph_file: &std::path::Path) -> Self {
+        let state = State {
+            version: 0,
+            run: 0,
+            graph: graph_file.display().to_string(),
+            phase: Phase::Starting,
+            error: None,
+            seconds: 0.0,
+            nodes: Vec::new(),
+        };
+        let inner =
+            Inner { state, images: HashMap::new(), encoded: HashMap::new(), computed: HashMap::new(), closed: false };
+        Self { shared: Arc::new(Shared { inner: Mutex::new(inner), changed: Condvar::new() }) }
+    }
+
+    fn lock(&self) -> MutexGuard<'_, Inner> {
+        self.shared.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn update(&self, f: impl FnOnce(&mut Inner)) {
+        let mut inner = self.lock();
+        f(&mut inner);
+        inner.state.version += 1;
+        drop(inner);
+        self.shared.changed.notify_all();
+    }
+
+    /// A copy of the current state.
+    pub fn snapshot(&self) -> State {
+        self.lock().state.clone()
+    }
+
+    /// The state once its version passes `seen`, or `None` after `timeout` (or once closed).
+    pub fn wait_newer(&self, seen: u64, timeout: Duration) -> Option<State> {
+        let inner = self.lock();
+        let (inner, _) = self
+            .shared
+            .changed
+            .wait_timeout_while(inner, timeout, |i| i.state.version <= seen && !i.closed)
+            .unwrap_or_else(|e| e.into_inner());
+        (inner.state.version > seen && !inner.closed).then(|| inner.state.clone())
+    }
+
+    /// Ends every event stream (the server is shutting down).
+    pub fn close(&self) {
+        self.update(|i| i.closed = true);
+    }
+
+    /// Whether [`Preview::close`] was called.
+    pub fn is_closed(&self) -> bool {
+        self.lock().closed
+    }
+
+    /// The current picture of `node`'s output `port`.
+    pub fn image(&self, node: &str, port: &str) -> Option<Png> {
+        self.lock().images.get(&(node.to_string(), port.to_string())).cloned()
+    }
+
+    /// A run is starting on `graph`, which loaded: the node list follows it.
+    pub fn run_started(&self, run: u64, graph: &Graph) {
+        self.update(|inner| {
+            let old: HashMap<String, NodeView> = inner.state.nodes.drain(..).map(|n| (n.name.clone(), n)).collect();
+            inner.state.nodes = graph
+                .nodes
+                .iter()
+                .map(|n| {
+                    let previous = old.get(&n.name);
+                    NodeView {
+                        name: n.name.clone(),
+                        stage: n.stage.name().to_string(),
+                        inputs: n
+                            .inputs
+                            .iter()
+                            .map(|inp| EdgeView {
+                                port: inp.port.clone(),
+                                source: graph.nodes[inp.source].name.clone(),
+                                source_port: inp.source_port.clone(),
+                            })
+                            .collect(),
+                        params: n.param_text.clone(),
+                        state: NodeState::Waiting,
+                        error: None,
+                        seconds: previous.map_or(0.0, |p| p.seconds),
+                        computed_seconds: previous.and_then(|p| p.computed_seconds),
+                        warnings: Vec::new(),
+                        images: previous.map(|p| p.images.clone()).unwrap_or_default(),
+                    }
+                })
+                .collect();
+            let names: std::collections::HashSet<&str> = graph.nodes.iter().map(|n| n.name.as_str()).collect();
+            inner.images.retain(|(node, _), _| names.contains(node.as_str()));
+            inner.state.run = run;
+            inner.state.phase = Phase::Running;
+            inner.state.error = None;
+        });
+    }
+
+    /// `node`'s stage started.
+    pub fn node_started(&self, node: &str) {
+        self.update(|inner| {
+            if let Some(n) = inner.state.nodes.iter_mut().find(|n| n.name == node) {
+                n.state = NodeState::Computing;
+            }
+        });
+    }
+
+    /// The run finished with `report`; pictures are read from `engine`'s cache.
+    pub fn run_finished(&self, report: &RunReport, engine: &Engine) {
+        // Encoding happens outside the lock: the page keeps being served meanwhile.
+        let mut encoded = self.lock().encoded.clone();
+        let wanted: Vec<(String, String)> =
+            report.nodes.iter().filter_map(|r| Some((r.name.clone(), r.key.clone()?))).collect();
+        let mut pictures: HashMap<String, Vec<(ImageView, Png)>> = HashMap::new();
+        for (name, key) in &wanted {
+            let report_node = report.nodes.iter().find(|n| &n.name == name);
+            if matches!(report_node.map(|n| &n.status), Some(Status::Failed(_) | Status::Skipped(_))) {
+                continue;
+            }
+            let Some(outputs) = engine.cached_outputs(key) else { continue };
+            let mut list = Vec::new();
+            for (port, value) in outputs.iter() {
+                if !is_picture(value.kind()) {
+                    continue;
+                }
+                let id = (key.clone(), port.clone());
+                let png = match encoded.get(&id) {
+                    Some(p) => p.clone(),
+                    None => match encode(value) {
+                        Some(p) => {
+                            encoded.insert(id, p.clone());
+                            p
+                        }
+                        None => continue,
+                    },
+                };
+                let view = ImageView {
+                    port: port.clone(),
+                    url: format!("/image/{}/{}?v={}", url_segment(name), url_segment(port), &key[..16]),
+                    width: png.width,
+                    height: png.height,
+                };
+                list.push((view, png));
+            }
+            pictures.insert(name.clone(), list);
+        }
+        self.update(|inner| {
+            let live: std::collections::HashSet<&String> = wanted.iter().map(|(_, k)| k).collect();
+            encoded.retain(|(k, _), _| live.contains(k));
+            inner.encoded = encoded;
+            for r in &report.nodes {
+                if r.status == Status::Ran {
+                    if let Some(k) = &r.key {
+                        inner.computed.insert(k.clone(), r.seconds);
+                    }
+                }
+            }
+            let computed = inner.computed.clone();
+            let mut images = HashMap::new();
+            for n in &mut inner.state.nodes {
+                let Some(r) = report.nodes.iter().find(|r| r.name == n.name) else {
+                    n.state = NodeState::Unused;
+                    n.error = None;
+                    continue;
+                };
+                let (state, error) = match &r.status {
+                    Status::Ran => (NodeState::Computed, None),
+                    Status::Cached => (NodeState::Cached, None),
+                    Status::Failed(e) => (NodeState::Failed, Some(e.clone())),
+                    Status::Skipped(by) => (NodeState::Skipped, Some(format!("not run: input `{by}` failed"))),
+                    Status::Cancelled => (NodeState::Cancelled, None),
+                };
+                n.state = state;
+                n.error = error;
+                n.seconds = r.seconds;
+                n.computed_seconds = r.key.as_ref().and_then(|k| computed.get(k).copied());
+                n.warnings = r.warnings.clone();
+                match pictures.remove(&n.name) {
+                    Some(list) => {
+                        n.images = list.iter().map(|(v, _)| v.clone()).collect();
+                        for (v, png) in list {
+                            images.insert((n.name.clone(), v.port), png);
+                        }
+                    }
+                    // A failed node keeps showing its last picture, marked failed.
+                    None if matches!(state, NodeState::Failed | NodeState::Skipped) => {
+                        for v in &n.images {
+                            if let Some(png) = inner.images.get(&(n.name.clone(), v.port.clone())) {
+                                images.insert((n.name.clone(), v.port.clone()), png.clone());
+                            }
+                        }
+                    }
+                    None => n.images.clear(),
+                }
+            }
+            inner.images = images;
+            inner.state.seconds = report.seconds;
+            inner.state.phase = if report.failed() { Phase::Failed } else { Phase::Ok };
+        });
+    }
+
+    /// The graph file did not load (`error`: its located diagnostics); the last outputs stay.
+    pub fn graph_invalid(&self, run: u64, error: String) {
+        self.update(|inner| {
+            inner.state.run = run;
+            inner.state.phase = Phase::Invalid;
+            inner.state.error = Some(error);
+        });
+    }
+
+    /// A run could not start (an unknown target, say).
+    pub fn run_refused(&self, run: u64, error: String) {
+        self.graph_invalid(run, error);
+    }
+}
+
+/// Whether the preview shows outputs of this kind: what `write_png` can draw.
+fn is_picture(kind: ValueKind) -> bool {
+    matches!(kind, ValueKind::Image | ValueKind::Buffers | ValueKind::Lines)
+}
+
+/// A picture as `write_png` would write it, or `None` when it cannot be drawn (an empty image).
+fn encode(value: &Value) -> Option<Png> {
+    let bytes = regionink_io::write_png::render_png(value, &regionink_io::WritePngParams::default()).ok()?;
+    // The size from the PNG's header (IHDR: width and height, big-endian, at bytes 16 and 20).
+    let be = |at: usize| Some(u32::from_be_bytes(bytes.get(at..at + 4)?.try_into().ok()?));
+    let (width, height) = (be(16)?, be(20)?);
+    Some(Png { bytes: Arc::new(bytes), width, height })
+}
+
+/// `text` as one URL path segment.
+fn url_segment(text: &str) -> String {
+    percent_encoding::utf8_percent_encode(text, percent_encoding::NON_ALPHANUMERIC).to_string()
+}

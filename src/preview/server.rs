@@ -1,0 +1,243 @@
+//! The preview's HTTP server (tiny_http), on 127.0.0.1 only.
+//!
+//! Routes: `/` (the page), `/app.js`, `/style.css`, `/favicon.svg` (assets compiled into the
+//! binary: the page needs no network), `/api/state` (the [`State`](super::State) as JSON),
+//! `/events` (server-sent events: the state on connecting and after every change, a comment
+//! every 15 s to keep the stream alive), `/image/NODE/PORT` (a node's current picture, from
+//! memory). Nothing else exists: there is no route to a file, so no path can reach one.
+//!
+//! A request whose `Host` header is not this server's loopback address (`127.0.0.1:PORT`,
+//! `localhost:PORT`, `[::1]:PORT`) is refused with 403: a page on another site cannot read the
+//! preview through DNS rebinding. Only GET and HEAD are answered.
+
+use std::io::Write;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Duration;
+
+use tiny_http::{Header, Method, Request, Response, Server};
+
+use super::Preview;
+
+const INDEX_HTML: &str = include_str!("page/index.html");
+const APP_JS: &str = include_str!("page/app.js");
+const STYLE_CSS: &str = include_str!("page/style.css");
+const FAVICON_SVG: &str = include_str!("page/favicon.svg");
+
+/// At most this many event streams at once; more are answered 503 (each holds a thread).
+const MAX_STREAMS: usize = 32;
+/// A keep-alive comment this often on a quiet stream (a closed tab is noticed by then).
+const KEEP_ALIVE: Duration = Duration::from_secs(15);
+
+/// A running server; dropping it stops it.
+pub struct PreviewServer {
+    server: Arc<Server>,
+    preview: Preview,
+    addr: SocketAddr,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl PreviewServer {
+    /// Serves `preview` on `127.0.0.1:port` (0: any free port).
+    pub fn start(preview: Preview, port: u16) -> Result<Self, String> {
+        let server = Server::http(("127.0.0.1", port)).map_err(|e| format!("cannot serve on 127.0.0.1:{port}: {e}"))?;
+        let addr = server.server_addr().to_ip().ok_or_else(|| "the preview server has no IP address".to_string())?;
+        let server = Arc::new(server);
+        let thread = {
+            let server = server.clone();
+            let preview = preview.clone();
+            std::thread::Builder::new()
+                .name("regionink-preview".into())
+                .spawn(move || accept(&server, &preview, addr.port()))
+                .map_err(|e| format!("cannot start the preview server: {e}"))?
+        };
+        Ok(Self { server, preview, addr, thread: Some(thread) })
+    }
+
+    /// The address it listens on.
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// The page's address.
+    pub fn url(&self) -> String {
+        format!("http://{}/", self.addr)
+    }
+}
+
+impl Drop for PreviewServer {
+    fn drop(&mut self) {
+        self.preview.close();
+        self.server.unblock();
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+fn accept(server: &Server, preview: &Preview, port: u16) {
+    let streams = Arc::new(AtomicUsize::new(0));
+    for request in server.incoming_requests() {
+        if preview.is_closed() {
+            break;
+        }
+        let path = request.url().split('?').next().unwrap_or("").to_string();
+        if !host_allowed(&request, port) {
+            respond(
+                request,
+                text(403, "forbidden: this preview answers only requests addressed to its loopback address"),
+            );
+            continue;
+        }
+        if !matches!(request.method(), Method::Get | Method::Head) {
+            respond(request, text(405, "method not allowed"));
+            continue;
+        }
+        if path == "/events" {
+            if streams.fetch_add(1, Ordering::SeqCst) >= MAX_STREAMS {
+                streams.fetch_sub(1, Ordering::SeqCst);
+                respond(request, text(503, "too many event streams"));
+                continue;
+            }
+            let preview = preview.clone();
+            let open = streams.clone();
+            let spawned = std::thread::Builder::new().name("regionink-preview-events".into()).spawn(move || {
+                stream_events(request, &preview);
+                open.fetch_sub(1, Ordering::SeqCst);
+            });
+            if spawned.is_err() {
+                streams.fetch_sub(1, Ordering::SeqCst);
+            }
+            continue;
+        }
+        let response = route(&path, preview);
+        respond(request, response);
+    }
+}
+
+fn respond(request: Request, response: Response<std::io::Cursor<Vec<u8>>>) {
+    // A client that went away is not an error of the preview.
+    let _ = request.respond(response);
+}
+
+/// Whether the `Host` header names this server: anything else may be a rebinding attack.
+fn host_allowed(request: &Request, port: u16) -> bool {
+    let Some(host) = request.headers().iter().find(|h| h.field.equiv("Host")) else { return false };
+    let host = host.value.as_str().to_ascii_lowercase();
+    [format!("127.0.0.1:{port}"), format!("localhost:{port}"), format!("[::1]:{port}")].contains(&host)
+}
+
+fn header(name: &str, value: &str) -> Header {
+    Header::from_bytes(name.as_bytes(), value.as_bytes()).expect("static header names and values are valid")
+}
+
+fn with_common_headers(response: Response<std::io::Cursor<Vec<u8>>>) -> Response<std::io::Cursor<Vec<u8>>> {
+    response
+        .with_header(header("X-Content-Type-Options", "nosniff"))
+        .with_header(header("Cache-Control", "no-cache"))
+        .with_header(header(
+            "Content-Security-Policy",
+            "default-src 'self'; img-src 'self'; style-src 'self'; script-src 'self'; connect-src 'self'",
+        ))
+}
+
+fn text(status: u16, body: &str) -> Response<std::io::Cursor<Vec<u8>>> {
+    with_common_headers(
+        Response::from_string(body)
+            .with_status_code(status)
+            .with_header(header("Content-Type", "text/plain; charset=utf-8")),
+    )
+}
+
+fn asset(body: &'static str, content_type: &str) -> Response<std::io::Cursor<Vec<u8>>> {
+    with_common_headers(Response::from_string(body).with_header(header("Content-Type", content_type)))
+}
+
+fn route(path: &str, preview: &Preview) -> Response<std::io::Cursor<Vec<u8>>> {
+    match path {
+        "/" | "/index.html" => asset(INDEX_HTML, "text/html; charset=utf-8"),
+        "/app.js" => asset(APP_JS, "text/javascript; charset=utf-8"),
+        "/style.css" => asset(STYLE_CSS, "text/css; charset=utf-8"),
+        "/favicon.svg" => asset(FAVICON_SVG, "image/svg+xml"),
+        "/api/state" => {
+            let json = serde_json::to_string(&preview.snapshot()).unwrap_or_else(|_| "{}".into());
+            with_common_headers(
+                Response::from_string(json).with_header(header("Content-Type", "application/json; charset=utf-8")),
+            )
+        }
+        _ => match image_route(path).and_then(|(node, port)| preview.image(&node, &port)) {
+            Some(png) => with_common_headers(
+                Response::from_data(png.bytes.as_ref().clone()).with_header(header("Content-Type", "image/png")),
+            ),
+            None => text(404, "not found"),
+        },
+    }
+}
+
+/// `/image/NODE/PORT` with both segments percent-decoded; `None` for any other shape.
+fn image_route(path: &str) -> Option<(String, String)> {
+    let rest = path.strip_prefix("/image/")?;
+    let (node, port) = rest.split_once('/')?;
+    let decode = |s: &str| percent_encoding::percent_decode_str(s).decode_utf8().ok().map(|c| c.into_owned());
+    let (node, port) = (decode(node)?, decode(port)?);
+    (!node.is_empty() && !port.is_empty() && !port.contains('/')).then_some((node, port))
+}
+
+/// Streams the state as server-sent events until the client goes away or the preview closes.
+fn stream_events(request: Request, preview: &Preview) {
+    let mut writer = request.into_writer();
+    let head = "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\nCache-Control: no-cache\r\n\
+                X-Content-Type-Options: nosniff\r\nConnection: close\r\n\r\n";
+    let mut state = preview.snapshot();
+    let send = |w: &mut dyn Write, state: &super::State| -> std::io::Result<()> {
+        let json = serde_json::to_string(state).unwrap_or_else(|_| "{}".into());
+        write!(w, "event: state\nid: {}\ndata: {json}\n\n", state.version)?;
+        w.flush()
+    };
+    if writer.write_all(head.as_bytes()).and_then(|()| send(&mut writer, &state)).is_err() {
+        return;
+    }
+    loop {
+        if preview.is_closed() {
+            return;
+        }
+        let sent = match preview.wait_newer(state.version, KEEP_ALIVE) {
+            Some(newer) => {
+                state = newer;
+                send(&mut writer, &state)
+            }
+            None => writer.write_all(b": keep-alive\n\n").and_then(|()| writer.flush()),
+        };
+        if sent.is_err() {
+            return;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_the_image_shape_routes_to_a_picture() {
+        assert_eq!(image_route("/image/look/image"), Some(("look".into(), "image".into())));
+        assert_eq!(image_route("/image/my%20node/image"), Some(("my node".into(), "image".into())));
+        for bad in ["/image/", "/image/look", "/image//image", "/image/look/", "/image/a/b/c", "/images/a/b", "/a/b"] {
+            assert_eq!(image_route(bad), None, "{bad}");
+        }
+        // Decoded dots are only a name to look up in memory, never a path.
+        assert_eq!(image_route("/image/..%2f..%2fetc/passwd"), Some(("../../etc".into(), "passwd".into())));
+    }
+
+    #[test]
+    fn the_page_loads_nothing_from_elsewhere() {
+        for (name, text) in [("index.html", INDEX_HTML), ("app.js", APP_JS), ("style.css", STYLE_CSS)] {
+            // The SVG namespace is a name, not an address that is fetched.
+            let text = text.replace("http://www.w3.org/2000/svg", "");
+            for pattern in ["http://", "https://", "//cdn", "@import"] {
+                assert!(!text.contains(pattern), "{name} mentions {pattern}");
+            }
+        }
+    }
+}
