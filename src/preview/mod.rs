@@ -319,8 +319,10 @@ impl Preview {
             let mut images = HashMap::new();
             for n in &mut inner.state.nodes {
                 let Some(r) = report.nodes.iter().find(|r| r.name == n.name) else {
+                    // Not part of this run (not needed by its targets): nothing current to show.
                     n.state = NodeState::Unused;
                     n.error = None;
+                    n.images.clear();
                     continue;
                 };
                 let (state, error) = match &r.status {
