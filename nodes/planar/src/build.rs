@@ -11,13 +11,17 @@
 //! 4. **dangling ends snap**: an end used by one segment only, within `snap_tolerance` of
 //!    another segment or the frame, moves to the nearest point there (to that segment's end
 //!    when the nearest point is an end), and the segment it lands on is split at it, so
-//!    T-junctions that miss by under a pixel close exactly (no crossing computation involved).
+//!    T-junctions that miss by under a pixel close exactly (no crossing computation involved);
+//! 5. **points on lines split them**: points within 1e-6 px (relative beyond a 1024 px frame)
+//!    always merge, and a point within that distance of a segment splits it there, so that
+//!    overlapping collinear lines share their pieces exactly.
 //!
 //! Then every segment and the four frame sides are inserted with spade's
-//! `add_constraint_and_split` (crossings become vertices). spade can panic, or leave
-//! overlapping triangles, on near-degenerate input (points a hair apart or a hair off a line);
-//! the clean-up is then done again, *carefully*: points within 1e-6 px also merge, and split
-//! the segments they lie on, so that overlapping collinear lines share their pieces exactly.
+//! `add_constraint_and_split` (crossings become vertices). Step 5 is there for spade: on a
+//! vertex that is on a constraint only up to rounding, or collinear overlaps off by ~1e-17 px,
+//! spade 2.15 panics, leaves overlapping triangles, or loops forever (all found by
+//! `tests/fuzz_segments.rs`). A panic or a triangulation that does not cover the frame is still
+//! caught and becomes a stage error.
 
 use std::collections::{HashMap, HashSet};
 
@@ -197,13 +201,11 @@ fn clip(s: [DVec2; 2], w: f64, h: f64) -> Option<[DVec2; 2]> {
     (in_frame(a) && in_frame(b)).then_some([a, b])
 }
 
-/// `careful`: the clean-up once spade failed on the plain one (see the module documentation):
-/// points within 1e-6 px (relative beyond a 1024 px frame) merge, and split the segments they
-/// are on.
-fn clean(width: u32, height: u32, raw: &[[DVec2; 2]], tol: Tolerances, careful: bool) -> Cleaned {
+/// The clean-up of the module documentation, steps 1 to 5.
+fn clean(width: u32, height: u32, raw: &[[DVec2; 2]], tol: Tolerances) -> Cleaned {
     let (w, h) = (f64::from(width), f64::from(height));
     let mut stats = BuildStats { input_segments: raw.len(), ..Default::default() };
-    let on_eps = if careful { 1e-6 * (w.max(h) / 1024.0).max(1.0) } else { 0.0 };
+    let on_eps = 1e-6 * (w.max(h) / 1024.0).max(1.0);
     // Below a quarter of the smaller side, so the four frame corners never merge with each
     // other (they must stay points 0..4).
     let merge = if tol.merge_distance.is_finite() { tol.merge_distance.max(on_eps) } else { on_eps };
@@ -237,9 +239,7 @@ fn clean(width: u32, height: u32, raw: &[[DVec2; 2]], tol: Tolerances, careful: 
     if tol.snap_tolerance > 0.0 && tol.snap_tolerance.is_finite() {
         segments = snap_dangling(&mut points, segments, w, h, tol.snap_tolerance, &mut stats);
     }
-    if careful {
-        segments = split_at_points_on(&points, segments, w, h, on_eps, &mut stats);
-    }
+    segments = split_at_points_on(&points, segments, w, h, on_eps, &mut stats);
     Cleaned { points, segments, stats }
 }
 
@@ -529,25 +529,17 @@ pub fn build_topology(
     if width == 0 || height == 0 {
         return Err(StageError::new(format!("cannot build a planar map of a {width} x {height} image")));
     }
-    // spade can panic, or leave overlapping triangles, on near-degenerate input (points a hair
-    // apart or a hair off a line, found by `tests/fuzz_segments.rs`): the input is then cleaned
-    // again with such points merged and put on the lines they touch (`careful`), and
-    // triangulated once more. A failure left is a stage error, never a crash of the run.
-    let attempt = |careful: bool| -> Result<(Cleaned, Cdt), StageError> {
-        let cleaned = clean(width, height, segments, tol, careful);
-        let cdt = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| triangulate(width, height, &cleaned)))
-            .map_err(|_| StageError::new("the triangulation library failed on this input (internal panic)"))??;
-        let area: f64 = cdt.inner_faces().map(|f| f.area()).sum();
-        let frame = f64::from(width) * f64::from(height);
-        if !((area - frame).abs() <= 1e-9 * frame) {
-            return Err(StageError::new(format!(
-                "the triangulation library failed on this input (its triangles cover {area} px², not the \
-                 frame's {frame})"
-            )));
-        }
-        Ok((cleaned, cdt))
-    };
-    let (cleaned, cdt) = attempt(false).or_else(|_| attempt(true))?;
+    let cleaned = clean(width, height, segments, tol);
+    // What the clean-up does not prevent is a stage error, never a crash of the run.
+    let cdt = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| triangulate(width, height, &cleaned)))
+        .map_err(|_| StageError::new("the triangulation library failed on this input (internal panic)"))??;
+    let area: f64 = cdt.inner_faces().map(|f| f.area()).sum();
+    let frame = f64::from(width) * f64::from(height);
+    if !((area - frame).abs() <= 1e-9 * frame) {
+        return Err(StageError::new(format!(
+            "the triangulation library failed on this input (its triangles cover {area} px², not the frame's {frame})"
+        )));
+    }
     let mut topo = extract(&cdt, width, height);
     let dangling = topo.stats.dangling_ends;
     topo.stats = cleaned.stats;
@@ -756,5 +748,35 @@ mod tests {
         let topo = build_topology(63, 91, &s, Tolerances { snap_tolerance: 0.5, merge_distance: 0.05 }).unwrap();
         let total: f64 = topo.areas.iter().sum();
         assert!((total - 63.0 * 91.0).abs() < 1e-9 * 63.0 * 91.0, "{total}");
+    }
+
+    /// Found by `tests/fuzz_segments.rs` in a release build (old code: spade 2.15.1 looped
+    /// forever here, with its debug assertions off; reduced from 33 segments): after the
+    /// clean-up no point is left a hair off a segment (step 5), and the map covers the frame.
+    #[test]
+    fn points_a_hair_off_lines_split_them() {
+        let s = segs(&[
+            [33.0, 32.006530395957164, 15.446046395308109, 12.867931319275801],
+            [28.90763980074796, 27.544741166326386, -1.9015362455099307, -6.045667097862157],
+            [0.0, 97.65465466382898, 25.173536719095246, 23.473549946380924],
+            [-3.3057972747116953, -7.57669477641983, 24.30005621686624, 22.52121786724229],
+            [0.0, 46.28851014333909, 33.000000001, 16.42204301202653],
+            [20.625, 25.234233355119926, 23.400239196868323, 21.540171943178116],
+            [22.66191452617416, 20.73519645263785, 52.32828084297055, 53.0796302927372],
+            [22.595357110473607, 22.61153323696104, 20.56185823510783, 25.318280005020686],
+        ]);
+        let tol = Tolerances { snap_tolerance: 3.560060502233202, merge_distance: 0.05 };
+        let cleaned = clean(33, 96, &s, tol);
+        for seg in &cleaned.segments {
+            let (a, b) = (cleaned.points[seg[0] as usize], cleaned.points[seg[1] as usize]);
+            for (i, p) in cleaned.points.iter().enumerate() {
+                let (t, q) = closest(a, b, *p);
+                let inside = t > 0.0 && t < 1.0 && !seg.contains(&(i as u32));
+                assert!(!inside || q.distance(*p) > 1e-7, "point {i} {p} is {} px off segment {seg:?}", q.distance(*p));
+            }
+        }
+        let topo = build_topology(33, 96, &s, tol).unwrap();
+        let total: f64 = topo.areas.iter().sum();
+        assert!((total - 33.0 * 96.0).abs() < 1e-9 * 33.0 * 96.0, "{total}");
     }
 }

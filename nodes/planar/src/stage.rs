@@ -81,8 +81,9 @@ impl Stage for PlanarMapStage {
     fn name(&self) -> &'static str {
         "planar_map"
     }
+    // 3: points within 1e-6 px of a segment always split it (the clean-up's step 5).
     fn version(&self) -> u32 {
-        2
+        3
     }
     fn doc(&self) -> &'static str {
         "Builds the planar map of a drawing (SPEC 3): the constrained Delaunay triangulation of every visible \

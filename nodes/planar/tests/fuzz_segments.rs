@@ -9,9 +9,9 @@
 //! Cases: `REGIONINK_FUZZ_CASES` (default below: ~20 s in the dev profile on two quiet cores,
 //! ~45 s on busy ones); the seed is fixed (`REGIONINK_FUZZ_SEED` picks another), and no
 //! failure file is written: a crash found here becomes an explicit unit test next to the fixed
-//! code. In release builds (spade's debug assertions off) spade 2.15.1's known endless loop on
-//! near-collinear overlaps (not fixed; see BENCHMARKS.md / the issue notes) shows within ~10,000
-//! cases: long runs go seed by seed.
+//! code. Run it in release builds too (spade's debug assertions off): that is where spade
+//! 2.15.1 looped forever on near-collinear overlaps before the clean-up's step 5 (see
+//! `src/build.rs`).
 //!
 //! ```text
 //! REGIONINK_FUZZ_CASES=100000 cargo test --release -p regionink-planar --test fuzz_segments -- --nocapture
