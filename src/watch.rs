@@ -51,10 +51,10 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
         return EXIT_INVALID;
     }
     let interrupted = interrupt_flag();
-    let preview = options.serve.map(|_| Preview::new(graph_path));
+    let preview = if options.serve.is_some() { Preview::new(graph_path) } else { Preview::off(graph_path) };
     // Dropped at the end of watch mode, which stops the server.
-    let _server = match (&preview, options.serve) {
-        (Some(p), Some(port)) => match PreviewServer::start(p.clone(), port) {
+    let _server = match options.serve {
+        Some(port) => match PreviewServer::start(preview.clone(), port) {
             Ok(server) => {
                 println!("[watch] preview: {}", server.url());
                 Some(server)
@@ -64,7 +64,7 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
                 return EXIT_INVALID;
             }
         },
-        _ => None,
+        None => None,
     };
     let mut engine = Engine::new(registry, open_cache(options.cache_dir.as_deref(), options.cache_max));
     let (tx, rx) = std::sync::mpsc::channel();
@@ -84,8 +84,8 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
     }
     run_options.progress = Progress::for_terminal(options.quiet);
     run_options.cancel = interrupted.clone();
-    if let Some(p) = &preview {
-        let p = p.clone();
+    if options.serve.is_some() {
+        let p = preview.clone();
         run_options.on_start = Some(std::sync::Arc::new(move |node: &str| p.node_started(node)));
     }
     let mut run = 0u64;
@@ -101,27 +101,20 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
         match graph::load(graph_path, engine.registry(), overrides) {
             Err(diagnostics) => {
                 eprintln!("{diagnostics}");
-                if let Some(p) = &preview {
-                    p.graph_invalid(run, diagnostics.to_string());
-                }
+                preview.graph_invalid(run, diagnostics.to_string());
                 println!("[watch] run {run}: the graph is invalid; the last good outputs stay; waiting for a fix");
             }
             Ok(g) => {
-                if let Some(p) = &preview {
-                    p.run_started(run, &g);
-                }
+                preview.run_started(run, &g);
                 match engine.run(&g, &run_options) {
                     Err(e) => {
                         eprintln!("error: {e}");
-                        if let Some(p) = &preview {
-                            p.run_refused(run, e.to_string());
-                        }
+                        preview.run_refused(run, e.to_string());
                         println!("[watch] run {run}: cannot run; waiting for a fix");
                     }
                     Ok(report) => {
-                        if let Some(p) = &preview {
-                            p.run_finished(&report, &engine);
-                        }
+                        // Before the terminal's report, so the page is current once it is printed.
+                        preview.run_finished(&report, &engine);
                         let code = finish_run(&report, options.report.as_deref(), options.quiet);
                         let recomputed = report.recomputed();
                         let cached = report.nodes.len() - recomputed.len();

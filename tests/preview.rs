@@ -63,7 +63,11 @@ fn get(addr: SocketAddr, path: &str) -> Reply {
 
 /// Starts watch mode with the preview on a free port; returns it with the server's address.
 fn start(graph: &std::path::Path) -> (Watch, SocketAddr) {
-    let mut w = Watch::start_with(graph, &["--serve", "--port", "0"]);
+    start_with(graph, &[])
+}
+
+fn start_with(graph: &std::path::Path, more: &[&str]) -> (Watch, SocketAddr) {
+    let mut w = Watch::start_with(graph, &[&["--serve", "--port", "0"], more].concat());
     let line = w.expect("[watch] preview: http://");
     let url = line.split("http://").nth(1).unwrap().trim_end_matches('/');
     let addr: SocketAddr = url.parse().unwrap();
@@ -215,6 +219,25 @@ fn preview_follows_edits_errors_and_fixes() {
     assert_eq!(node(&failed, "scene")["state"], "failed");
     assert!(node(&failed, "scene")["error"].as_str().unwrap().contains("gone.obj"));
     assert_eq!(node(&failed, "camera")["state"], "skipped");
+}
+
+/// A graph that loads but cannot run (a `--target` it does not have) is not "invalid": the page
+/// says the run could not start, and the run goes once the graph has that node.
+#[test]
+fn preview_shows_a_run_that_cannot_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let graph = dir.path().join("g.ron");
+    std::fs::write(&graph, GRAPH).unwrap();
+    let (mut w, addr) = start_with(&graph, &["--target", "depth"]);
+    w.expect("cannot run; waiting for a fix");
+    let mut events = Events::open(addr);
+    let refused = events.until("the run was refused", |s| s["phase"] == "refused");
+    assert!(refused["error"].as_str().unwrap().contains("depth"), "{}", refused["error"]);
+    save(&graph, &GRAPH.replace("\"depth_png\"", "\"depth\""));
+    let ran = events.until("the target ran", |s| s["phase"] == "ok");
+    assert!(ran["error"].is_null());
+    assert_eq!(node(&ran, "depth")["state"], "computed");
+    assert_eq!(node(&ran, "lines_png")["state"], "unused");
 }
 
 #[test]

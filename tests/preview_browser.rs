@@ -4,6 +4,9 @@
 //! located error inline, the fix clears it, and a click on a node opens it large with its
 //! parameters and timing.
 //!
+//! Chromium is driven over its DevTools protocol by the few commands this test needs (module
+//! [`cdp`]): a page, JavaScript evaluation, a mouse click, a screenshot.
+//!
 //! Without a Chromium the test says so and passes, except under CI (`CI` set), where that is a
 //! failure: CI must run it.
 //!
@@ -12,12 +15,175 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use headless_chrome::protocol::cdp::Page::CaptureScreenshotFormatOption;
-use headless_chrome::{Browser, LaunchOptions, Tab};
 use serde_json::Value as Json;
 
 mod common;
 use common::watch::{Watch, save};
+
+use cdp::Tab;
+
+/// A headless Chromium with one page, over the DevTools protocol's WebSocket.
+mod cdp {
+    use std::io::{BufRead, BufReader};
+    use std::net::TcpStream;
+    use std::path::Path;
+    use std::process::{Child, Command, Stdio};
+    use std::time::{Duration, Instant};
+
+    use serde_json::{Value as Json, json};
+    use tungstenite::{Message, WebSocket};
+
+    /// The browser process and its page.
+    pub struct Tab {
+        child: Child,
+        socket: WebSocket<TcpStream>,
+        session: String,
+        next_id: u64,
+        _profile: tempfile::TempDir,
+    }
+
+    impl Tab {
+        /// Starts `chromium` headless with a fresh profile and opens a blank page of `width` x
+        /// `height` CSS pixels.
+        pub fn launch(chromium: &Path, width: u32, height: u32) -> Self {
+            let profile = tempfile::tempdir().unwrap();
+            // This machine's network is closed: Chromium must not try to reach Google's services.
+            let mut child = Command::new(chromium)
+                .args([
+                    "--headless",
+                    "--no-sandbox",
+                    "--disable-gpu",
+                    "--disable-quic",
+                    "--no-first-run",
+                    "--disable-background-networking",
+                    "--disable-component-update",
+                    "--disable-sync",
+                    "--disable-extensions",
+                    "--disable-default-apps",
+                    "--remote-debugging-port=0",
+                    &format!("--window-size={width},{height}"),
+                    &format!("--user-data-dir={}", profile.path().display()),
+                    "about:blank",
+                ])
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap_or_else(|e| panic!("cannot start {}: {e}", chromium.display()));
+            // Chromium prints where its DevTools listen; the rest of its log is drained.
+            let (tx, rx) = std::sync::mpsc::channel();
+            let stderr = child.stderr.take().unwrap();
+            std::thread::spawn(move || {
+                for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                    if let Some(url) = line.strip_prefix("DevTools listening on ") {
+                        let _ = tx.send(url.trim().to_string());
+                    }
+                }
+            });
+            let Ok(url) = rx.recv_timeout(Duration::from_secs(60)) else {
+                let _ = child.kill();
+                panic!("Chromium never said where its DevTools listen");
+            };
+            let address = url.trim_start_matches("ws://").split('/').next().unwrap().to_string();
+            let stream = TcpStream::connect(&address).unwrap();
+            stream.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
+            let (socket, _) =
+                tungstenite::client(url.as_str(), stream).unwrap_or_else(|e| panic!("DevTools WebSocket {url}: {e}"));
+            let mut tab = Self { child, socket, session: String::new(), next_id: 0, _profile: profile };
+            let target = tab.call("Target.createTarget", json!({ "url": "about:blank" }));
+            let attached =
+                tab.call("Target.attachToTarget", json!({ "targetId": target["targetId"], "flatten": true }));
+            tab.session = attached["sessionId"].as_str().expect("a session").to_string();
+            let size = json!({ "width": width, "height": height, "deviceScaleFactor": 1, "mobile": false });
+            tab.call("Emulation.setDeviceMetricsOverride", size);
+            tab
+        }
+
+        /// Sends `method` (to the page once attached) and returns its result; events are skipped.
+        fn call(&mut self, method: &str, params: Json) -> Json {
+            self.next_id += 1;
+            let id = self.next_id;
+            let mut message = json!({ "id": id, "method": method, "params": params });
+            if !self.session.is_empty() {
+                message["sessionId"] = json!(self.session);
+            }
+            self.socket.send(Message::text(message.to_string())).unwrap_or_else(|e| panic!("{method}: {e}"));
+            loop {
+                let reply = match self.socket.read().unwrap_or_else(|e| panic!("{method}: no reply: {e}")) {
+                    Message::Text(text) => serde_json::from_str::<Json>(text.as_str()).unwrap(),
+                    Message::Close(frame) => panic!("{method}: Chromium closed the connection: {frame:?}"),
+                    _ => continue,
+                };
+                if reply["id"] != json!(id) {
+                    continue;
+                }
+                if let Some(error) = reply.get("error") {
+                    panic!("{method}: {error}");
+                }
+                return reply["result"].clone();
+            }
+        }
+
+        /// Loads `url` and waits for the document to be complete.
+        pub fn navigate(&mut self, url: &str) {
+            let r = self.call("Page.navigate", json!({ "url": url }));
+            assert!(r.get("errorText").is_none(), "navigating to {url}: {r}");
+            let deadline = Instant::now() + Duration::from_secs(60);
+            while self.eval("document.readyState") != "complete" {
+                assert!(Instant::now() < deadline, "{url} never finished loading");
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        }
+
+        /// Evaluates `js` in the page; its value as JSON (`null` for undefined).
+        pub fn eval(&mut self, js: &str) -> Json {
+            let r = self.call("Runtime.evaluate", json!({ "expression": js, "returnByValue": true }));
+            if let Some(e) = r.get("exceptionDetails") {
+                panic!("evaluating {js}: {e}");
+            }
+            r["result"].get("value").cloned().unwrap_or(Json::Null)
+        }
+
+        /// Clicks the middle of the element `selector` names with the mouse, once it exists.
+        pub fn click(&mut self, selector: &str) {
+            let js = format!(
+                "(() => {{ const e = document.querySelector({}); if (!e) return null; \
+                 e.scrollIntoView({{block: 'center'}}); const r = e.getBoundingClientRect(); \
+                 return [r.x + r.width / 2, r.y + r.height / 2]; }})()",
+                json!(selector)
+            );
+            let deadline = Instant::now() + Duration::from_secs(60);
+            let at = loop {
+                let v = self.eval(&js);
+                if !v.is_null() {
+                    break v;
+                }
+                assert!(Instant::now() < deadline, "no element {selector}");
+                std::thread::sleep(Duration::from_millis(50));
+            };
+            let (x, y) = (at[0].as_f64().unwrap(), at[1].as_f64().unwrap());
+            for kind in ["mouseMoved", "mousePressed", "mouseReleased"] {
+                self.call(
+                    "Input.dispatchMouseEvent",
+                    json!({ "type": kind, "x": x, "y": y, "button": "left", "clickCount": 1 }),
+                );
+            }
+        }
+
+        /// The page as a PNG.
+        pub fn screenshot(&mut self) -> Vec<u8> {
+            let r = self.call("Page.captureScreenshot", json!({ "format": "png" }));
+            data_encoding::BASE64.decode(r["data"].as_str().unwrap().as_bytes()).unwrap()
+        }
+    }
+
+    impl Drop for Tab {
+        fn drop(&mut self) {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
 
 const GRAPH: &str = r#"(
     version: 1,
@@ -40,13 +206,12 @@ fn chromium() -> Option<PathBuf> {
     candidates.into_iter().find(|p| p.is_file())
 }
 
-/// Evaluates `js` in the page; its value as JSON (`null` for undefined).
-fn eval(tab: &Tab, js: &str) -> Json {
-    tab.evaluate(js, false).unwrap_or_else(|e| panic!("evaluating {js}: {e}")).value.unwrap_or(Json::Null)
+fn eval(tab: &mut Tab, js: &str) -> Json {
+    tab.eval(js)
 }
 
 /// Polls `js` until it gives something other than `null`/`false`; returns that.
-fn wait_for(tab: &Tab, what: &str, js: &str) -> Json {
+fn wait_for(tab: &mut Tab, what: &str, js: &str) -> Json {
     let deadline = Instant::now() + Duration::from_secs(90);
     loop {
         let v = eval(tab, js);
@@ -62,7 +227,7 @@ fn wait_for(tab: &Tab, what: &str, js: &str) -> Json {
 }
 
 /// The address of a node's thumbnail once it is loaded and `pred_js` (on `img`) holds.
-fn thumb(tab: &Tab, node: &str, what: &str, pred_js: &str) -> String {
+fn thumb(tab: &mut Tab, node: &str, what: &str, pred_js: &str) -> String {
     let js = format!(
         r#"(() => {{ const img = document.querySelector('figure.thumb[data-node="{node}"] img');
             return img && img.complete && img.naturalWidth > 0 && ({pred_js}) ? img.getAttribute('src') : null; }})()"#
@@ -70,9 +235,9 @@ fn thumb(tab: &Tab, node: &str, what: &str, pred_js: &str) -> String {
     wait_for(tab, what, &js).as_str().unwrap().to_string()
 }
 
-fn screenshot(tab: &Tab, name: &str) {
+fn screenshot(tab: &mut Tab, name: &str) {
     let Some(dir) = std::env::var_os("REGIONINK_PREVIEW_SCREENSHOT") else { return };
-    let png = tab.capture_screenshot(CaptureScreenshotFormatOption::Png, None, None, true).unwrap();
+    let png = tab.screenshot();
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(PathBuf::from(dir).join(format!("{name}.png")), png).unwrap();
 }
@@ -91,100 +256,74 @@ fn browser_sees_edits_errors_and_fixes_live() {
     let url = w.expect("[watch] preview: http://").split_whitespace().last().unwrap().to_string();
     w.expect("[watch] run 1: ok");
 
-    let profile = tempfile::tempdir().unwrap();
-    let user_data = format!("--user-data-dir={}", profile.path().display());
-    // This machine's network is closed: Chromium must not try to reach Google's services.
-    let flags = [
-        "--disable-gpu",
-        "--disable-quic",
-        "--no-first-run",
-        "--disable-background-networking",
-        "--disable-component-update",
-        "--disable-sync",
-        "--disable-extensions",
-        "--disable-default-apps",
-        user_data.as_str(),
-    ];
-    let browser = Browser::new(
-        LaunchOptions::default_builder()
-            .path(Some(chromium))
-            .headless(true)
-            .sandbox(false)
-            .window_size(Some((1400, 900)))
-            .idle_browser_timeout(Duration::from_secs(300))
-            .args(flags.iter().map(std::ffi::OsStr::new).collect())
-            .build()
-            .unwrap(),
-    )
-    .expect("Chromium starts");
-    let tab = browser.new_tab().unwrap();
-    tab.set_default_timeout(Duration::from_secs(60));
-    tab.navigate_to(&url).unwrap().wait_until_navigated().unwrap();
+    let mut tab = Tab::launch(&chromium, 1400, 900);
+    let tab = &mut tab;
+    tab.navigate(&url);
 
     // The first run's pictures and the graph.
-    let first_normals = thumb(&tab, "normals", "the normals picture", "img.naturalWidth === 240");
-    let first_lines = thumb(&tab, "lines", "the lines picture", "true");
-    assert_eq!(eval(&tab, "document.querySelectorAll('#dag g.node').length"), 7);
-    assert_eq!(eval(&tab, "document.querySelectorAll('#dag path.edge').length"), 9);
-    assert_eq!(eval(&tab, r#"document.querySelector('#dag g.node[data-node="normals"]').dataset.state"#), "computed");
-    assert_eq!(eval(&tab, "document.getElementById('error').hidden"), true);
-    screenshot(&tab, "1-first-run");
+    let first_normals = thumb(tab, "normals", "the normals picture", "img.naturalWidth === 240");
+    let first_lines = thumb(tab, "lines", "the lines picture", "true");
+    assert_eq!(eval(tab, "document.querySelectorAll('#dag g.node').length"), 7);
+    assert_eq!(eval(tab, "document.querySelectorAll('#dag path.edge').length"), 9);
+    assert_eq!(eval(tab, r#"document.querySelector('#dag g.node[data-node="normals"]').dataset.state"#), "computed");
+    assert_eq!(eval(tab, "document.getElementById('error').hidden"), true);
+    screenshot(tab, "1-first-run");
     // A mark that a reload would lose.
-    eval(&tab, "window.__sameDocument = 'yes'");
+    eval(tab, "window.__sameDocument = 'yes'");
 
     // An edit: new pictures arrive by themselves.
     save(&graph, &GRAPH.replace("azimuth: 30.0", "azimuth: 80.0"));
     let new_normals =
-        thumb(&tab, "normals", "a new normals picture", &format!("img.getAttribute('src') !== '{first_normals}'"));
-    thumb(&tab, "lines", "a new lines picture", &format!("img.getAttribute('src') !== '{first_lines}'"));
+        thumb(tab, "normals", "a new normals picture", &format!("img.getAttribute('src') !== '{first_normals}'"));
+    thumb(tab, "lines", "a new lines picture", &format!("img.getAttribute('src') !== '{first_lines}'"));
     assert_ne!(new_normals, first_normals);
-    assert_eq!(eval(&tab, "window.__sameDocument"), "yes", "the page was not reloaded");
-    assert_eq!(eval(&tab, r#"document.querySelector('#dag g.node[data-node="scene"]').dataset.state"#), "cached");
-    screenshot(&tab, "2-edited");
+    assert_eq!(eval(tab, "window.__sameDocument"), "yes", "the page was not reloaded");
+    assert_eq!(eval(tab, r#"document.querySelector('#dag g.node[data-node="scene"]').dataset.state"#), "cached");
+    screenshot(tab, "2-edited");
 
     // A broken graph: the located error inline; the last pictures stay.
     save(&graph, &GRAPH.replace("(stage: \"camera\",", "(stage: \"camera\""));
     let error = wait_for(
-        &tab,
+        tab,
         "the graph's error",
         "(() => { const e = document.getElementById('error'); return !e.hidden && e.innerText.includes('g.ron:5:') ? e.innerText : null; })()",
     );
     assert!(error.as_str().unwrap().contains("error:"), "{error}");
-    assert_eq!(eval(&tab, "document.body.dataset.phase"), "invalid");
-    assert_eq!(thumb(&tab, "normals", "the kept picture", "true"), new_normals);
-    screenshot(&tab, "3-broken");
+    assert_eq!(eval(tab, "document.body.dataset.phase"), "invalid");
+    assert_eq!(thumb(tab, "normals", "the kept picture", "true"), new_normals);
+    screenshot(tab, "3-broken");
 
     // Fixed: the error goes; the pictures are the fixed graph's.
     save(&graph, &GRAPH.replace("azimuth: 30.0", "azimuth: 80.0"));
     wait_for(
-        &tab,
+        tab,
         "the error cleared",
         "document.getElementById('error').hidden && document.body.dataset.phase === 'ok'",
     );
-    assert_eq!(thumb(&tab, "normals", "the picture after the fix", "true"), new_normals);
-    assert_eq!(eval(&tab, "window.__sameDocument"), "yes");
+    assert_eq!(thumb(tab, "normals", "the picture after the fix", "true"), new_normals);
+    assert_eq!(eval(tab, "window.__sameDocument"), "yes");
 
     // A click on a node: its output large, its parameters and timing.
-    tab.wait_for_element(r#"#dag g.node[data-node="normals"]"#).unwrap().click().unwrap();
-    wait_for(&tab, "the node's detail", "document.getElementById('detail').open");
-    assert_eq!(eval(&tab, "document.getElementById('detail-name').textContent"), "normals");
-    assert_eq!(eval(&tab, "document.querySelector('#detail-params td').textContent"), "Normal");
+    tab.click(r#"#dag g.node[data-node="normals"]"#);
+    wait_for(tab, "the node's detail", "document.getElementById('detail').open");
+    assert_eq!(eval(tab, "document.getElementById('detail-name').textContent"), "normals");
+    assert_eq!(eval(tab, "document.querySelector('#detail-params td').textContent"), "Normal");
     let big = wait_for(
-        &tab,
+        tab,
         "the large picture",
         "(() => { const i = document.querySelector('#detail-images img'); return i && i.complete && i.naturalWidth > 0 ? i.getBoundingClientRect().width : null; })()",
     );
     let thumb_width =
-        eval(&tab, r#"document.querySelector('figure.thumb[data-node="normals"] img').getBoundingClientRect().width"#);
+        eval(tab, r#"document.querySelector('figure.thumb[data-node="normals"] img').getBoundingClientRect().width"#);
     assert!(big.as_f64().unwrap() > thumb_width.as_f64().unwrap(), "large: {big}, thumbnail: {thumb_width}");
-    let timing = eval(&tab, "document.getElementById('detail-timing').textContent");
+    let timing = eval(tab, "document.getElementById('detail-timing').textContent");
     assert!(timing.as_str().unwrap().contains(" s") || timing.as_str().unwrap().contains("ms"), "{timing}");
-    screenshot(&tab, "4-detail");
+    screenshot(tab, "4-detail");
     // The camera's parameters, as the fixed graph wrote them.
-    eval(&tab, "document.getElementById('detail').close()");
-    tab.wait_for_element(r#"#dag g.node[data-node="camera"]"#).unwrap().click().unwrap();
+    eval(tab, "document.getElementById('detail').close()");
+    tab.click(r#"#dag g.node[data-node="camera"]"#);
     let params = wait_for(
-        &tab,
+        tab,
         "the camera's parameters",
         "(() => { const t = document.getElementById('detail-params').innerText; return t.includes('azimuth') ? t : null; })()",
     );

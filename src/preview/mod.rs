@@ -105,6 +105,8 @@ pub enum Phase {
     Failed,
     /// The graph file does not load; the last good outputs stay.
     Invalid,
+    /// The graph loaded but the run could not start (an unknown `--target`, say).
+    Refused,
 }
 
 /// Everything the page shows.
@@ -155,9 +157,16 @@ struct Shared {
 #[derive(Clone)]
 pub struct Preview {
     shared: Arc<Shared>,
+    /// `false`: watch mode runs without `--serve`, and what the loop tells is dropped.
+    on: bool,
 }
 
 impl Preview {
+    /// A preview that keeps nothing (watch mode without `--serve`).
+    pub fn off(graph_file: &std::path::Path) -> Self {
+        Self { on: false, ..Self::new(graph_file) }
+    }
+
     /// An empty preview of `graph_file`.
     pub fn new(graph_file: &std::path::Path) -> Self {
         let state = State {
@@ -171,7 +180,7 @@ impl Preview {
         };
         let inner =
             Inner { state, images: HashMap::new(), encoded: HashMap::new(), computed: HashMap::new(), closed: false };
-        Self { shared: Arc::new(Shared { inner: Mutex::new(inner), changed: Condvar::new() }) }
+        Self { shared: Arc::new(Shared { inner: Mutex::new(inner), changed: Condvar::new() }), on: true }
     }
 
     fn lock(&self) -> MutexGuard<'_, Inner> {
@@ -179,6 +188,9 @@ impl Preview {
     }
 
     fn update(&self, f: impl FnOnce(&mut Inner)) {
+        if !self.on {
+            return;
+        }
         let mut inner = self.lock();
         f(&mut inner);
         inner.state.version += 1;
@@ -267,6 +279,9 @@ impl Preview {
 
     /// The run finished with `report`; pictures are read from `engine`'s cache.
     pub fn run_finished(&self, report: &RunReport, engine: &Engine) {
+        if !self.on {
+            return;
+        }
         // Encoding happens outside the lock: the page keeps being served meanwhile.
         let mut encoded = self.lock().encoded.clone();
         let wanted: Vec<(String, String)> =
@@ -370,9 +385,13 @@ impl Preview {
         });
     }
 
-    /// A run could not start (an unknown target, say).
+    /// A run could not start (an unknown target, say); the last outputs stay.
     pub fn run_refused(&self, run: u64, error: String) {
-        self.graph_invalid(run, error);
+        self.update(|inner| {
+            inner.state.run = run;
+            inner.state.phase = Phase::Refused;
+            inner.state.error = Some(error);
+        });
     }
 }
 

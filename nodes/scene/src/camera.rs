@@ -257,7 +257,7 @@ pub fn check_view(scene: &Scene, camera: &Camera, allow_inside: bool) -> Result<
     }
     // Directions no mesh edge is likely to be parallel to.
     let rays =
-        [DVec3::new(0.5801, 0.6101, 0.5432), DVec3::new(-0.7071, 0.1234, 0.6962), DVec3::new(0.1111, -0.9512, 0.2873)];
+        [DVec3::new(0.5801, 0.6101, 0.5432), DVec3::new(-0.7063, 0.1234, 0.6962), DVec3::new(0.1111, -0.9512, 0.2873)];
     for o in &scene.objects {
         let inside = rays.iter().all(|dir| {
             let crossings = o

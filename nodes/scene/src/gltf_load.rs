@@ -523,6 +523,28 @@ fn component(buffers: &[Vec<u8>], r: &Range, t: DataType, normalized: bool, i: u
     }
 }
 
+/// Checks that `adding` more `kind` (vertices, triangles) from `what` keep the scene's total,
+/// `placed` so far, within `limit`.
+fn check_scene_total(
+    path: &Path,
+    what: &str,
+    kind: &str,
+    adding: usize,
+    placed: usize,
+    limit: usize,
+) -> Result<(), StageError> {
+    if placed.saturating_add(adding) <= limit {
+        return Ok(());
+    }
+    Err(StageError::file(
+        path,
+        format!(
+            "{what}: its {adding} {kind} would bring the scene past {limit} {kind} ({placed} placed so far), the most \
+             load_mesh reads"
+        ),
+    ))
+}
+
 /// Checks that an accessor about to be read as `role` (`POSITION of mesh 0 primitive 1`) is
 /// not a view-less one of more than `max` elements (see [`MAX_VIEWLESS_ELEMENTS`]).
 fn check_viewless(path: &Path, accessor: &gltf::Accessor, role: &str, max: usize) -> Result<(), StageError> {
@@ -625,28 +647,10 @@ impl Walker<'_> {
             }
             let what = format!("mesh {m} primitive {p} (placed by node {})", node.index());
             let vertices = pos_acc.count();
-            if self.placed_vertices.saturating_add(vertices) > limits.vertices {
-                return Err(StageError::file(
-                    path,
-                    format!(
-                        "{what}: its {vertices} vertices would bring the scene past {} vertices ({} placed so far), \
-                         the most load_mesh reads",
-                        limits.vertices, self.placed_vertices
-                    ),
-                ));
-            }
+            check_scene_total(path, &what, "vertices", vertices, self.placed_vertices, limits.vertices)?;
             let corners = prim.indices().map_or(vertices, |a| a.count());
             let triangles = if matches!(mode, Mode::Triangles) { corners / 3 } else { corners.saturating_sub(2) };
-            if self.placed_triangles.saturating_add(triangles) > limits.triangles {
-                return Err(StageError::file(
-                    path,
-                    format!(
-                        "{what}: its {triangles} triangles would bring the scene past {} triangles ({} placed so far), \
-                         the most load_mesh reads",
-                        limits.triangles, self.placed_triangles
-                    ),
-                ));
-            }
+            check_scene_total(path, &what, "triangles", triangles, self.placed_triangles, limits.triangles)?;
             self.placed_vertices += vertices;
             self.placed_triangles += triangles;
             let rows = read_rows::<3>(path, &pos_acc, self.buffers)?;

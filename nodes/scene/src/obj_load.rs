@@ -31,18 +31,7 @@ pub(crate) fn load_obj(ctx: &Context, path: &Path, bytes: &[u8]) -> Result<Scene
     let reduced = reduce(&text)
         .map_err(|e| StageError::new(format!("{}:{}:{}: {}", path.display(), e.line, e.column, e.message)))?;
     ctx.check_cancelled()?;
-    // The struct update keeps this compiling if feature unification adds tobj options.
-    #[allow(clippy::needless_update)]
-    let options = tobj::LoadOptions {
-        single_index: true,
-        triangulate: true,
-        ignore_points: true,
-        ignore_lines: true,
-        ..Default::default()
-    };
-    let mut reader = std::io::Cursor::new(reduced.as_bytes());
-    let (models, _materials) = tobj::load_obj_buf(&mut reader, &options, |_| Ok((Vec::new(), Default::default())))
-        .map_err(|e| StageError::file(path, format!("invalid OBJ: {e}")))?;
+    let models = tobj_parse(&reduced).map_err(|e| StageError::file(path, format!("invalid OBJ: {e}")))?;
     let mut objects = Vec::with_capacity(models.len());
     for (i, model) in models.into_iter().enumerate() {
         let mesh = model.mesh;
@@ -53,6 +42,22 @@ pub(crate) fn load_obj(ctx: &Context, path: &Path, bytes: &[u8]) -> Result<Scene
         objects.push(MeshObject { name, positions, triangles });
     }
     Ok(Scene { objects, cameras: Vec::new() })
+}
+
+/// tobj on the reduced text, with the options loading uses (and the property test checks).
+fn tobj_parse(reduced: &str) -> Result<Vec<tobj::Model>, tobj::LoadError> {
+    // The struct update keeps this compiling if feature unification adds tobj options.
+    #[allow(clippy::needless_update)]
+    let options = tobj::LoadOptions {
+        single_index: true,
+        triangulate: true,
+        ignore_points: true,
+        ignore_lines: true,
+        ..Default::default()
+    };
+    let mut reader = std::io::Cursor::new(reduced.as_bytes());
+    let (models, _materials) = tobj::load_obj_buf(&mut reader, &options, |_| Ok((Vec::new(), Default::default())))?;
+    Ok(models)
 }
 
 /// A problem in the OBJ text: 1-based line and column (in characters), and what is wrong.
@@ -359,17 +364,8 @@ mod tests {
         out
     }
 
-    #[allow(clippy::needless_update)]
     fn tobj_accepts(reduced: &str) -> bool {
-        let options = tobj::LoadOptions {
-            single_index: true,
-            triangulate: true,
-            ignore_points: true,
-            ignore_lines: true,
-            ..Default::default()
-        };
-        let mut reader = std::io::Cursor::new(reduced.as_bytes());
-        tobj::load_obj_buf(&mut reader, &options, |_| Ok((Vec::new(), Default::default()))).is_ok()
+        tobj_parse(reduced).is_ok()
     }
 
     proptest::proptest! {

@@ -46,7 +46,7 @@ function renderHeader(state) {
   $("graph-file").textContent = state.graph;
   const phase = $("phase");
   phase.dataset.phase = state.phase;
-  phase.textContent = state.phase === "invalid" ? "graph invalid" : state.phase;
+  phase.textContent = { invalid: "graph invalid", refused: "cannot run" }[state.phase] ?? state.phase;
   $("run-info").textContent =
     state.run > 0 ? `run ${state.run}${state.phase === "running" ? "" : `, ${seconds(state.seconds)}`}` : "";
   document.body.dataset.version = state.version;
