@@ -1,5 +1,6 @@
 //! The optimisation on a car-scale drawing and on the procedural scene: setup, milliseconds per
-//! step for R, P and D (value and gradient), the whole 80 x 5 run, thresholding, peak memory.
+//! step for R, P and D (value and gradient), the whole 80 x 5 run, thresholding, peak memory;
+//! and the per-step terms alone on a 10,000-curve drawing (its 400 steps would take minutes).
 //!
 //!   cargo bench -p regionink-optimize --bench optimize
 //!
@@ -141,9 +142,30 @@ fn bench(label: &str, lines: &Lines, buffers: &Buffers) {
     );
 }
 
+/// R, P and D per step at the initial z, without the whole run.
+fn terms_only(label: &str, lines: &Lines, buffers: &Buffers) {
+    let map = planar_map(lines, buffers, &Default::default()).expect("planar map");
+    let pre: PlanarMap = prefilter(&map, buffers, &PrefilterParams::default(), &|| Ok(())).expect("prefilter");
+    let objective = Objective::new(&pre, OptimizeParams::default().settings());
+    let z = pre.z.clone();
+    let adjacencies = pre.variables.iter().filter(|v| !v.is_interior()).count();
+    println!(
+        "{label}: {} curves / {} regions / {adjacencies} region-pair variables; per step (value + gradient, initial \
+         z): R {:.1} ms, P {:.1} ms, D {:.1} ms",
+        pre.curves.len(),
+        pre.regions.len(),
+        per_step(&objective, Term::Region, &z),
+        per_step(&objective, Term::Perceptual, &z),
+        per_step(&objective, Term::Density, &z),
+    );
+}
+
 fn main() {
     let (lines, buffers) = regionink_planar::synthetic::busy_drawing();
     bench("car-scale synthetic drawing", &lines, &buffers);
+    // The scale suite's 10,000-curve drawing.
+    let (lines, buffers) = regionink_planar::synthetic::busy_drawing_with(46, 63, 2500);
+    terms_only("10,000-curve synthetic drawing", &lines, &buffers);
     let (lines, buffers) = procedural();
     bench("procedural scene", &lines, &buffers);
     if let Some((lines, buffers)) = model("GlassVaseFlowers/GlassVaseFlowers.glb") {
