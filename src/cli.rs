@@ -332,14 +332,12 @@ fn nodes(registry: &Registry, only: Option<&str>) -> u8 {
         any = true;
         print!("{}", describe_stage(stage.as_ref()));
     }
-    if !any {
-        if let Some(o) = only {
-            let hint = crate::diagnostics::nearest(o, registry.names())
-                .map(|n| format!("; did you mean `{n}`?"))
-                .unwrap_or_default();
-            eprintln!("error: unknown stage `{o}`{hint}\n  known stages: {}", registry.names().join(", "));
-            return EXIT_INVALID;
-        }
+    if !any && let Some(o) = only {
+        let hint = crate::diagnostics::nearest(o, registry.names())
+            .map(|n| format!("; did you mean `{n}`?"))
+            .unwrap_or_default();
+        eprintln!("error: unknown stage `{o}`{hint}\n  known stages: {}", registry.names().join(", "));
+        return EXIT_INVALID;
     }
     0
 }

@@ -65,7 +65,7 @@ impl Diagnostic {
 impl SourceFile {
     /// Reads a file.
     pub fn read(path: &Path) -> std::io::Result<Self> {
-        let bytes = std::fs::read(path)?;
+        let bytes = regionink_core::context::read_regular_file(path)?;
         let text = String::from_utf8(bytes)
             .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, format!("not UTF-8 text: {e}")))?;
         Ok(Self { path: path.to_path_buf(), text })

@@ -342,7 +342,7 @@ impl<'a> RunState<'a> {
         if let Some(h) = self.file_hashes.get(path) {
             return *h;
         }
-        let h = std::fs::read(path).ok().map(|b| hash_bytes(&b));
+        let h = regionink_core::context::read_regular_file(path).ok().map(|b| hash_bytes(&b));
         self.file_hashes.insert(path.to_path_buf(), h);
         h
     }
@@ -578,19 +578,19 @@ impl<'a> RunState<'a> {
                             continue;
                         }
                         // Inputs are known now: the cache may have this node after all.
-                        if self.key[i].is_none() {
-                            if let Some(k) = self.resolve_key(i) {
-                                self.key[i] = Some(k);
-                                if let Some(meta) = self.usable_hit(&k) {
-                                    self.hit[i] = Some(meta.clone());
-                                    if !meta.has_values {
-                                        self.values[i] = Some(Arc::new(Outputs::new()));
-                                        self.status[i] = Some(Status::Cached);
-                                        self.meta[i] = Some(meta);
-                                        continue;
-                                    }
-                                    self.task[i] = Some(Task::Load);
+                        if self.key[i].is_none()
+                            && let Some(k) = self.resolve_key(i)
+                        {
+                            self.key[i] = Some(k);
+                            if let Some(meta) = self.usable_hit(&k) {
+                                self.hit[i] = Some(meta.clone());
+                                if !meta.has_values {
+                                    self.values[i] = Some(Arc::new(Outputs::new()));
+                                    self.status[i] = Some(Status::Cached);
+                                    self.meta[i] = Some(meta);
+                                    continue;
                                 }
+                                self.task[i] = Some(Task::Load);
                             }
                         }
                     }
@@ -885,10 +885,10 @@ fn run_node(engine: &Engine, graph: &Graph, options: &RunOptions, i: usize, prek
             .entries
             .insert(key, MemEntry { meta: meta.clone(), values: Some(values.clone()), last_used: engine.generation });
     }
-    if let Some(disk) = &engine.disk {
-        if let Err(e) = disk.put_entry(&key, &meta, &values).and_then(|_| disk.put_manifest(&prekey, &manifest)) {
-            cache_warnings.push(format!("could not write the disk cache in {}: {e}", disk.root().display()));
-        }
+    if let Some(disk) = &engine.disk
+        && let Err(e) = disk.put_entry(&key, &meta, &values).and_then(|_| disk.put_manifest(&prekey, &manifest))
+    {
+        cache_warnings.push(format!("could not write the disk cache in {}: {e}", disk.root().display()));
     }
     Outcome::Ran(Ran {
         result: Ok(RanNode { key, values, meta, reads: records.reads.clone() }),

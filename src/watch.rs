@@ -91,10 +91,10 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
     let mut run = 0u64;
     let mut last_reads: Vec<regionink_core::FileRecord> = Vec::new();
     // The graph's folder is watched from the start, so edits during the first run are seen.
-    if let Some(dir) = watch_dir(&graph_file) {
-        if debouncer.watch(&dir, RecursiveMode::NonRecursive).is_ok() {
-            dirs.insert(dir);
-        }
+    if let Some(dir) = watch_dir(&graph_file)
+        && debouncer.watch(&dir, RecursiveMode::NonRecursive).is_ok()
+    {
+        dirs.insert(dir);
     }
     loop {
         run += 1;
@@ -149,7 +149,10 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
         // A file that changed while the run read it (before its folder was watched) is a change.
         let stale: BTreeSet<PathBuf> = last_reads
             .iter()
-            .filter(|r| std::fs::read(&r.path).ok().map(|b| regionink_core::hash_bytes(&b)) != Some(r.hash))
+            .filter(|r| {
+                regionink_core::context::read_regular_file(&r.path).ok().map(|b| regionink_core::hash_bytes(&b))
+                    != Some(r.hash)
+            })
             .map(|r| normalize(&r.path))
             .collect();
         // Wait for a change to one of the files.

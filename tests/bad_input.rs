@@ -66,9 +66,14 @@ fn triangle_buffer() -> Vec<u8> {
     b
 }
 
+/// A file with these bytes in a [`Case`] is made a symbolic link to `/dev/zero` instead.
+const LINK_TO_DEV_ZERO: &[u8] = b"\0link to /dev/zero";
+/// A file with these bytes in a [`Case`] is made a named pipe (nobody writes to it) instead.
+const NAMED_PIPE: &[u8] = b"\0named pipe";
+
 struct Case {
     name: &'static str,
-    /// Files to create: (name, bytes).
+    /// Files to create: (name, bytes; or [`LINK_TO_DEV_ZERO`], [`NAMED_PIPE`]).
     files: Vec<(&'static str, Vec<u8>)>,
     /// The graph to run (a file name in the folder) and extra arguments.
     args: Vec<String>,
@@ -172,6 +177,7 @@ fn cases() -> Vec<Case> {
         ),
         case("missing graph file", vec![], &["nope.ron"], 2, &["nope.ron"]),
         case("graph path is a directory", vec![("adir/.keep", vec![])], &["adir"], 2, &["adir"]),
+        case("graph path is a device", vec![], &["/dev/zero"], 2, &["/dev/zero", "not a regular file"]),
         case(
             "0 x 0 image",
             vec![good_graph.clone(), ("good.obj", CUBE.into())],
@@ -210,6 +216,20 @@ fn cases() -> Vec<Case> {
             "d.obj",
             1,
             &["d.obj", "directory"],
+        ),
+        m(
+            "model path is a device",
+            vec![("z.obj", LINK_TO_DEV_ZERO.into())],
+            "z.obj",
+            1,
+            &["z.obj", "not a regular file"],
+        ),
+        m(
+            "model path is a named pipe",
+            vec![("p.obj", NAMED_PIPE.into())],
+            "p.obj",
+            1,
+            &["p.obj", "not a regular file"],
         ),
         m("empty OBJ", vec![("e.obj", vec![])], "e.obj", 1, &["e.obj", "empty"]),
         m("empty GLB", vec![("e.glb", vec![])], "e.glb", 1, &["e.glb", "empty"]),
@@ -311,7 +331,12 @@ fn every_row_of_the_bad_input_table_fails_cleanly_and_keeps_earlier_output() {
         for (name, bytes) in &c.files {
             let path = dir.path().join(name);
             std::fs::create_dir_all(path.parent().unwrap()).unwrap();
-            if !name.ends_with(".keep") || !path.exists() {
+            if bytes == LINK_TO_DEV_ZERO {
+                std::os::unix::fs::symlink("/dev/zero", &path).unwrap();
+            } else if bytes == NAMED_PIPE {
+                let made = std::process::Command::new("mkfifo").arg(&path).status().unwrap();
+                assert!(made.success(), "mkfifo {}", path.display());
+            } else if !name.ends_with(".keep") || !path.exists() {
                 std::fs::write(&path, bytes).unwrap();
             }
         }

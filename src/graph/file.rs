@@ -321,6 +321,12 @@ pub fn parse(mut source: SourceFile) -> Result<(RawGraph, Vec<Diagnostic>), Vec<
     Ok((RawGraph { source, nodes }, problems))
 }
 
+/// Parses `(k: v, ...)` or `{ "k": v }` into `(key, value text)` pairs, in order.
+pub fn parse_entries(text: &str) -> Result<Vec<(String, String)>, ron::error::SpannedError> {
+    let entries: Entries = ron::from_str(text)?;
+    Ok(entries.0.into_iter().map(|(k, v)| (k, v.trim().get_ron().to_string())).collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -375,10 +381,4 @@ mod tests {
         assert!(msgs[1].contains("no `stage`"));
         assert!(msgs[2].contains("must be a string"));
     }
-}
-
-/// Parses `(k: v, ...)` or `{ "k": v }` into `(key, value text)` pairs, in order.
-pub fn parse_entries(text: &str) -> Result<Vec<(String, String)>, ron::error::SpannedError> {
-    let entries: Entries = ron::from_str(text)?;
-    Ok(entries.0.into_iter().map(|(k, v)| (k, v.trim().get_ron().to_string())).collect())
 }

@@ -449,10 +449,7 @@ pub fn validate(
 pub fn default_params(stage: &dyn DynStage) -> Vec<(String, String)> {
     let text = stage.default_params_ron();
     let src = SourceFile { path: PathBuf::from("<defaults>"), text };
-    match file::parse_entries(&src.text) {
-        Ok(list) => list,
-        Err(_) => Vec::new(),
-    }
+    file::parse_entries(&src.text).unwrap_or_default()
 }
 
 /// A listing of a stage's parameters for help text: `name = default  (doc)`.

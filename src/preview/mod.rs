@@ -324,10 +324,10 @@ impl Preview {
             encoded.retain(|(k, _), _| live.contains(k));
             inner.encoded = encoded;
             for r in &report.nodes {
-                if r.status == Status::Ran {
-                    if let Some(k) = &r.key {
-                        inner.computed.insert(k.clone(), r.seconds);
-                    }
+                if r.status == Status::Ran
+                    && let Some(k) = &r.key
+                {
+                    inner.computed.insert(k.clone(), r.seconds);
                 }
             }
             let computed = inner.computed.clone();

@@ -114,10 +114,7 @@ impl Context {
                 attempted.push(path.to_path_buf());
             }
         }
-        if path.is_dir() {
-            return Err(StageError::file(path, "is a directory, expected a file"));
-        }
-        let bytes = std::fs::read(path).map_err(|e| StageError::file(path, e))?;
+        let bytes = read_regular_file(path).map_err(|e| StageError::file(path, e))?;
         self.record_read(path, &bytes);
         Ok(bytes)
     }
@@ -204,6 +201,30 @@ pub fn sweep_stale_temp_files(dir: &Path) {
     }
 }
 
+/// Reads a whole input file. Only a regular file (or a link to one) is read: a device, pipe or
+/// socket is refused before it is opened, since `/dev/zero` would be read forever, opening a
+/// pipe blocks until someone writes to it, and neither can be read again to check a cache key
+/// or to see whether watch mode's input changed. A file bigger than the memory that can be
+/// reserved for it is an error, not an abort.
+pub fn read_regular_file(path: &Path) -> std::io::Result<Vec<u8>> {
+    use std::io::{Error, ErrorKind, Read};
+    let meta = std::fs::metadata(path)?;
+    if meta.is_dir() {
+        return Err(Error::new(ErrorKind::InvalidInput, "is a directory, expected a file"));
+    }
+    if !meta.is_file() {
+        return Err(Error::new(ErrorKind::InvalidInput, "is not a regular file (a device, pipe or socket?)"));
+    }
+    let mut file = std::fs::File::open(path)?;
+    let mut bytes = Vec::new();
+    let len = usize::try_from(meta.len()).unwrap_or(usize::MAX);
+    bytes.try_reserve_exact(len).map_err(|_| {
+        Error::new(ErrorKind::OutOfMemory, format!("is {} bytes, more than can be held in memory", meta.len()))
+    })?;
+    file.read_to_end(&mut bytes)?;
+    Ok(bytes)
+}
+
 /// Writes `bytes` to `path` atomically: a temp file in the same folder, flushed and synced,
 /// then renamed over `path`. Creates missing parent folders.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
@@ -231,6 +252,21 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_regular_files_are_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("a.obj");
+        std::fs::write(&file, b"v 0 0 0").unwrap();
+        assert_eq!(read_regular_file(&file).unwrap(), b"v 0 0 0");
+        let e = read_regular_file(dir.path()).unwrap_err();
+        assert_eq!(e.to_string(), "is a directory, expected a file");
+        // A device would be read forever; it is refused at once.
+        let e = read_regular_file(Path::new("/dev/zero")).unwrap_err();
+        assert_eq!(e.to_string(), "is not a regular file (a device, pipe or socket?)");
+        let e = read_regular_file(&dir.path().join("none.obj")).unwrap_err();
+        assert_eq!(e.kind(), std::io::ErrorKind::NotFound);
+    }
 
     #[test]
     fn only_stale_temp_files_are_swept() {

@@ -397,12 +397,12 @@ mod tests {
         let upstream: Vec<f32> = (0..cov.pixels.len()).map(|k| ((k * 37 % 11) as f32 - 5.0) / 7.0).collect();
         for z in [[0.3f32, 0.6, 0.2], [1.0, 1.0, 0.5], [1.0, 0.0, 1.0]] {
             let loss = |z: &[f32]| -> f64 {
-                let c = composite(&cov, &|e| z[cov.stroke[e] as usize]);
+                let c = composite(&cov, |e| z[cov.stroke[e] as usize]);
                 c.value.iter().zip(&upstream).map(|(v, u)| f64::from(*v) * f64::from(*u)).sum()
             };
-            let comp = composite(&cov, &|e| z[cov.stroke[e] as usize]);
+            let comp = composite(&cov, |e| z[cov.stroke[e] as usize]);
             let mut grad = vec![0.0; 3];
-            composite_backward(&cov, &comp, &|e| z[cov.stroke[e] as usize], &|_| 1.0, &upstream, &mut grad);
+            composite_backward(&cov, &comp, |e| z[cov.stroke[e] as usize], |_| 1.0, &upstream, &mut grad);
             for s in 0..3 {
                 // One-sided at the ends of [0, 1]; the loss is multilinear in z, so exact.
                 let h = 0.25f32;

@@ -107,7 +107,7 @@ impl Density {
             let d_ink = self.blur(&dt);
             let upstream: Vec<f32> = self.block.iter().map(|&b| -d_ink[b as usize] * inv_s2).collect();
             let slope = |e: usize| cov.orient[e][theta];
-            composite_backward(cov, comp, &opacity, &slope, &upstream, grad);
+            composite_backward(cov, comp, opacity, slope, &upstream, grad);
         }
         total
     }

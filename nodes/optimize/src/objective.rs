@@ -220,7 +220,7 @@ impl Objective {
                 let zs = self.stroke_z(z);
                 let cov = &self.coverage;
                 let opacity = |e: usize| zs[cov.stroke[e] as usize];
-                let comp = composite(cov, &opacity);
+                let comp = composite(cov, opacity);
                 let pooled = self.window_buffers.lock().ok().and_then(|mut pool| pool.pop());
                 let (mut image, mut g_image) =
                     pooled.unwrap_or_else(|| (vec![1.0f32; cov.window.pixels()], vec![0.0f32; cov.window.pixels()]));
@@ -233,7 +233,7 @@ impl Objective {
                         let value = metric.distance_and_gradient(&image, &mut g_image);
                         let upstream: Vec<f32> = cov.pixels.iter().map(|&p| g_image[p as usize]).collect();
                         let mut per_stroke = vec![0.0; cov.strokes];
-                        composite_backward(cov, &comp, &opacity, &|_| 1.0, &upstream, &mut per_stroke);
+                        composite_backward(cov, &comp, opacity, |_| 1.0, &upstream, &mut per_stroke);
                         self.to_priorities(&per_stroke, 1.0, grad);
                         value
                     }

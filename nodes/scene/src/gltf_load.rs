@@ -761,7 +761,7 @@ mod tests {
                 "accessors":[{{"componentType":5126,"count":{count},"type":"VEC3","min":[0,0,0],"max":[0,0,0],
                     "sparse":{{"count":1,"indices":{{"bufferView":0,"componentType":5121}},"values":{{"bufferView":1}}}}}}]}}"#
             );
-            let e = load_gltf(&ctx, Path::new("m.gltf"), json.as_bytes()).err().expect("an error");
+            let e = load_gltf(&ctx, Path::new("m.gltf"), json.as_bytes()).expect_err("an error");
             assert!(e.message.starts_with("m.gltf: accessor 0: "), "{count}: {}", e.message);
         }
     }
@@ -830,7 +830,7 @@ mod tests {
             let json = viewless_gltf(count, 1, None);
             assert!(json.len() < 1000);
             let t = std::time::Instant::now();
-            let e = load_within(&json, LIMITS).err().expect("an error");
+            let e = load_within(&json, LIMITS).expect_err("an error");
             assert!(t.elapsed().as_secs_f64() < 1.0, "{count}: took {:?}", t.elapsed());
             assert_eq!(
                 e.message,
@@ -843,7 +843,7 @@ mod tests {
         // The same for indices.
         let idx = r#"{"componentType":5125,"count":30000000,"type":"SCALAR",
             "sparse":{"count":1,"indices":{"bufferView":0,"componentType":5121},"values":{"bufferView":1}}}"#;
-        let e = load_within(&viewless_gltf(3, 1, Some(idx)), LIMITS).err().expect("an error");
+        let e = load_within(&viewless_gltf(3, 1, Some(idx)), LIMITS).expect_err("an error");
         assert_eq!(
             e.message,
             "m.gltf: accessor 1 (indices of mesh 0 primitive 0): 30000000 elements without a buffer view \
@@ -856,13 +856,13 @@ mod tests {
     fn the_scene_places_at_most_its_bound_of_vertices_and_triangles() {
         let json = viewless_gltf(3, 5, None);
         assert_eq!(load_within(&json, LIMITS).unwrap().objects.len(), 5);
-        let e = load_within(&json, Limits { vertices: 10, ..LIMITS }).err().expect("an error");
+        let e = load_within(&json, Limits { vertices: 10, ..LIMITS }).expect_err("an error");
         assert_eq!(
             e.message,
             "m.gltf: mesh 0 primitive 0 (placed by node 3): its 3 vertices would bring the scene past 10 vertices \
              (9 placed so far), the most load_mesh reads"
         );
-        let e = load_within(&json, Limits { triangles: 2, ..LIMITS }).err().expect("an error");
+        let e = load_within(&json, Limits { triangles: 2, ..LIMITS }).expect_err("an error");
         assert_eq!(
             e.message,
             "m.gltf: mesh 0 primitive 0 (placed by node 2): its 1 triangles would bring the scene past 2 triangles \
@@ -878,7 +878,7 @@ mod tests {
         let with_nodes = |nodes: &str| tri.replacen(r#""nodes":[{"mesh":0}]"#, &format!(r#""nodes":[{nodes}]"#), 1);
         let diamond = with_nodes(r#"{"children":[1,2]},{"children":[3]},{"children":[3]},{"mesh":0}"#);
         assert_eq!(
-            load_within(&diamond, LIMITS).err().expect("an error").message,
+            load_within(&diamond, LIMITS).expect_err("an error").message,
             "m.gltf: node 3 is a child of both node 1 and node 2 (the glTF node hierarchy must be a tree: a node \
              has at most one parent)"
         );
@@ -886,7 +886,7 @@ mod tests {
         let chain = with_nodes(&format!(r#"{},{{"mesh":0}}"#, chain.join(",")));
         let t = std::time::Instant::now();
         assert_eq!(
-            load_within(&chain, LIMITS).err().expect("an error").message,
+            load_within(&chain, LIMITS).expect_err("an error").message,
             "m.gltf: node 1 is listed twice among the children of node 0 (the glTF node hierarchy must be a tree)"
         );
         assert!(t.elapsed().as_secs_f64() < 1.0);
@@ -903,7 +903,7 @@ mod tests {
         let ctx = Context::detached("t", dir.path());
         let json = r#"{"asset":{"version":"2.0"},"nodes":[{"camera":0}],
             "cameras":[{"type":"orthographic","perspective":{"yfov":0.8,"znear":0.1}}]}"#;
-        let e = load_gltf(&ctx, Path::new("c.gltf"), json.as_bytes()).err().expect("an error");
+        let e = load_gltf(&ctx, Path::new("c.gltf"), json.as_bytes()).expect_err("an error");
         assert_eq!(e.message, "c.gltf: camera 0 is of type orthographic but has no `orthographic` projection");
     }
 

@@ -324,7 +324,7 @@ fn json_value() -> impl Strategy<Value = Value> {
         Just(Value::from(u64::MAX / 24)),
         Just(Value::from(usize::MAX / 2)),
         (-1e6..1e6f64).prop_map(Value::from),
-        select(vec![0.5f64, -0.0, 1e308, -1e308, 1e-310, 3.14159]).prop_map(Value::from),
+        select(vec![0.5f64, -0.0, 1e308, -1e308, 1e-310, 3.25]).prop_map(Value::from),
     ];
     let leaf = prop_oneof![
         6 => number.clone(),
