@@ -110,6 +110,33 @@ fn floor_char_boundary(s: &str, mut i: usize) -> usize {
     i
 }
 
+/// The most characters of a source line a diagnostic shows.
+const SNIPPET_CHARS: usize = 120;
+
+/// The part of `line` shown under a diagnostic: all of it when short, else a window of
+/// [`SNIPPET_CHARS`] around the 0-based character column `col` with `…` where it was cut.
+/// Returns the text, the column within it and the caret length.
+fn snippet(line: &str, col: usize, len: usize) -> (String, usize, usize) {
+    let total = line.chars().count();
+    if total <= SNIPPET_CHARS {
+        return (line.to_string(), col, len);
+    }
+    // A column may point just past the line's end (an error at the end of the input).
+    let col = col.min(total);
+    let start = col.saturating_sub(SNIPPET_CHARS / 2).min(total - SNIPPET_CHARS);
+    let end = start + SNIPPET_CHARS;
+    let mut shown: String = line.chars().skip(start).take(SNIPPET_CHARS).collect();
+    let mut at = col - start;
+    if start > 0 {
+        shown.insert(0, '…');
+        at += 1;
+    }
+    if end < total {
+        shown.push('…');
+    }
+    (shown, at, len.min(end.saturating_sub(col)).max(1))
+}
+
 impl fmt::Display for Diagnostic {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(f, "error: {}", self.message)?;
@@ -118,10 +145,10 @@ impl fmt::Display for Diagnostic {
                 let gutter = line.to_string().len();
                 writeln!(f, "{:gutter$}--> {}:{line}:{col}", "", path.display())?;
                 writeln!(f, "{:gutter$} |", "")?;
-                writeln!(f, "{line} | {line_text}")?;
-                let pad: String =
-                    line_text.chars().take(col.saturating_sub(1)).map(|c| if c == '\t' { '\t' } else { ' ' }).collect();
-                writeln!(f, "{:gutter$} | {pad}{}", "", "^".repeat(*len))?;
+                let (shown, at, len) = snippet(line_text, col.saturating_sub(1), *len);
+                writeln!(f, "{line} | {shown}")?;
+                let pad: String = shown.chars().take(at).map(|c| if c == '\t' { '\t' } else { ' ' }).collect();
+                writeln!(f, "{:gutter$} | {pad}{}", "", "^".repeat(len))?;
                 for note in &self.notes {
                     writeln!(f, "{:gutter$} = {note}", "")?;
                 }
@@ -184,6 +211,28 @@ mod tests {
             other => panic!("{other:?}"),
         }
         assert_eq!(src.offset_of_line_col(3, 7), off);
+    }
+
+    #[test]
+    fn a_long_line_is_shown_around_its_column() {
+        let text = format!("(seed: {}!{})", "[".repeat(5000), "]".repeat(5000));
+        let src = SourceFile { path: "g.ron".into(), text };
+        let at = src.text.find('!').unwrap();
+        let shown = Diagnostic::new("bad").at(Some(src.locate(at, 1))).to_string();
+        let lines: Vec<&str> = shown.lines().collect();
+        assert!(lines[1].ends_with("g.ron:1:5008"), "{shown}");
+        let (code, caret) = (lines[3].strip_prefix("1 | ").unwrap(), lines[4].strip_prefix("  | ").unwrap());
+        assert_eq!(code.chars().count(), SNIPPET_CHARS + 2, "{code}");
+        assert!(code.starts_with("…[") && code.ends_with("]…"), "{code}");
+        // The caret is under the `!`.
+        assert_eq!(code.chars().nth(caret.chars().count() - 1), Some('!'), "{shown}");
+        // A column past the end of a long line (an error at the end of the input).
+        let (shown, at, len) = snippet(&"x".repeat(500), 900, 3);
+        assert_eq!((shown.chars().count(), at, len), (SNIPPET_CHARS + 1, SNIPPET_CHARS + 1, 1));
+        // A short line is shown whole.
+        let short = SourceFile { path: "g.ron".into(), text: "(seed: x)".into() };
+        let shown = Diagnostic::new("bad").at(Some(short.locate(7, 1))).to_string();
+        assert!(shown.contains("1 | (seed: x)\n  |        ^\n"), "{shown}");
     }
 
     #[test]

@@ -175,6 +175,20 @@ fn cases() -> Vec<Case> {
             2,
             &["g.ron:1:", "`a`"],
         ),
+        case(
+            "graph nested too deeply",
+            vec![graph_file(
+                "g.ron",
+                &format!(
+                    "(version: 1, nodes: {{ \"s\": (stage: \"procedural\", params: (seed: {}{})) }})",
+                    "[".repeat(100_000),
+                    "]".repeat(100_000)
+                ),
+            )],
+            &["g.ron"],
+            2,
+            &["g.ron:1:", "nested too deeply"],
+        ),
         case("missing graph file", vec![], &["nope.ron"], 2, &["nope.ron"]),
         case("graph path is a directory", vec![("adir/.keep", vec![])], &["adir"], 2, &["adir"]),
         case("graph path is a device", vec![], &["/dev/zero"], 2, &["/dev/zero", "not a regular file"]),

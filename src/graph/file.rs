@@ -200,7 +200,14 @@ pub fn parse(mut source: SourceFile) -> Result<(RawGraph, Vec<Diagnostic>), Vec<
     let top: TopLevel = match ron_options().from_str(text) {
         Ok(t) => t,
         Err(e) => {
-            let d = Diagnostic::new(format!("invalid RON: {}", e.code))
+            let what = match e.code {
+                // ron's own text speaks to programmers (options, serde_stacker).
+                ron::Error::ExceededRecursionLimit => "values nested too deeply (lists or tuples inside one \
+                                                       another more than 128 levels)"
+                    .to_string(),
+                code => code.to_string(),
+            };
+            let d = Diagnostic::new(format!("invalid RON: {what}"))
                 .at(Some(source.locate_line_col(e.span.start.line, e.span.start.col)))
                 .help(format!("a graph file is `(version: {FORMAT_VERSION}, nodes: {{ \"name\": (stage: \"...\", inputs: (...), params: (...)), ... }})`"));
             return Err(vec![d]);
