@@ -311,6 +311,8 @@ struct RunState<'a> {
     reads: Vec<FileRecord>,
     watched: Vec<PathBuf>,
     cache_warnings: Vec<String>,
+    /// What no node may write over.
+    run_inputs: Arc<regionink_core::RunInputs>,
 }
 
 impl<'a> RunState<'a> {
@@ -335,6 +337,11 @@ impl<'a> RunState<'a> {
             reads: Vec::new(),
             watched: Vec::new(),
             cache_warnings: Vec::new(),
+            run_inputs: {
+                let inputs = Arc::new(regionink_core::RunInputs::default());
+                inputs.protect(&graph.path);
+                inputs
+            },
         }
     }
 
@@ -429,6 +436,7 @@ impl<'a> RunState<'a> {
         let manifest = self.lookup_manifest(&prekey)?;
         let mut current = Vec::with_capacity(manifest.reads.len());
         for r in &manifest.reads {
+            self.run_inputs.protect(&r.path);
             self.watched.push(r.path.clone());
             let hash = self.hash_file(&r.path)?;
             current.push(FileRecord { path: r.path.clone(), hash });
@@ -617,7 +625,8 @@ impl<'a> RunState<'a> {
                                 .collect();
                             let prekey = self.compute_prekey(i).expect("inputs are done, so their keys are known");
                             self.prekey[i] = Some(prekey);
-                            Box::new(move || run_node(engine, graph, options, i, prekey, inputs))
+                            let run_inputs = self.run_inputs.clone();
+                            Box::new(move || run_node(engine, graph, options, i, prekey, inputs, run_inputs))
                         }
                     };
                     if job_tx.send((i, job)).is_err() {
@@ -816,10 +825,18 @@ fn summarize(outputs: &Outputs, writes: &[FileRecord]) -> Map<String, Json> {
     summary
 }
 
-fn run_node(engine: &Engine, graph: &Graph, options: &RunOptions, i: usize, prekey: Hash, inputs: Inputs) -> Outcome {
+fn run_node(
+    engine: &Engine,
+    graph: &Graph,
+    options: &RunOptions,
+    i: usize,
+    prekey: Hash,
+    inputs: Inputs,
+    run_inputs: Arc<regionink_core::RunInputs>,
+) -> Outcome {
     let node = &graph.nodes[i];
     let progress = options.progress.start(&node.name, node.stage.name());
-    let ctx = Context::new(&node.name, &graph.base_dir, progress, options.cancel.clone());
+    let ctx = Context::new(&node.name, &graph.base_dir, progress, options.cancel.clone()).with_run_inputs(run_inputs);
     let started = Instant::now();
     let result = std::panic::catch_unwind(AssertUnwindSafe(|| node.stage.run(&ctx, &inputs, &node.params)));
     let seconds = started.elapsed().as_secs_f64();

@@ -206,6 +206,20 @@ fn cases() -> Vec<Case> {
             2,
             &["--set camera.width=100000", "`width`"],
         ),
+        case(
+            "sink writes over its graph file",
+            vec![graph_file("g.ron", &MODEL_GRAPH.replace("out/lines.png", "g.ron")), ("good.obj", CUBE.into())],
+            &["g.ron"],
+            1,
+            &["g.ron: is an input of this run"],
+        ),
+        case(
+            "sink writes over a model it reads",
+            vec![graph_file("g.ron", &MODEL_GRAPH.replace("out/lines.png", "good.obj")), ("good.obj", CUBE.into())],
+            &["g.ron"],
+            1,
+            &["good.obj: is an input of this run"],
+        ),
     ];
     // Models (through model.ron, which writes the same out/lines.png as the good run).
     let tri = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".to_vec();
@@ -370,6 +384,12 @@ fn every_row_of_the_bad_input_table_fails_cleanly_and_keeps_earlier_output() {
         for s in &c.says {
             if !err.contains(s) {
                 failures.push(format!("{}: the message does not say `{s}`:\n{err}", c.name));
+            }
+        }
+        for (name, bytes) in &c.files {
+            let path = dir.path().join(name);
+            if path.is_file() && !name.ends_with(".keep") && std::fs::read(&path).unwrap() != *bytes {
+                failures.push(format!("{}: the input {name} was overwritten", c.name));
             }
         }
         if std::fs::read(dir.path().join("out/lines.png")).unwrap() != before {

@@ -90,10 +90,22 @@ mod cdp {
             let (socket, _) =
                 tungstenite::client(url.as_str(), stream).unwrap_or_else(|e| panic!("DevTools WebSocket {url}: {e}"));
             let mut tab = Self { child, socket, session: String::new(), next_id: 0, _profile: profile };
-            let target = tab.call("Target.createTarget", json!({ "url": "about:blank" }));
-            let attached =
-                tab.call("Target.attachToTarget", json!({ "targetId": target["targetId"], "flatten": true }));
+            // The page Chromium opened (the foreground one: a background tab may defer work).
+            let deadline = Instant::now() + Duration::from_secs(60);
+            let page = loop {
+                let targets = tab.call("Target.getTargets", json!({}));
+                let page = targets["targetInfos"]
+                    .as_array()
+                    .and_then(|list| list.iter().find(|t| t["type"] == "page").map(|t| t["targetId"].clone()));
+                if let Some(page) = page {
+                    break page;
+                }
+                assert!(Instant::now() < deadline, "Chromium opened no page: {targets}");
+                std::thread::sleep(Duration::from_millis(50));
+            };
+            let attached = tab.call("Target.attachToTarget", json!({ "targetId": page, "flatten": true }));
             tab.session = attached["sessionId"].as_str().expect("a session").to_string();
+            tab.call("Page.bringToFront", json!({}));
             let size = json!({ "width": width, "height": height, "deviceScaleFactor": 1, "mobile": false });
             tab.call("Emulation.setDeviceMetricsOverride", size);
             tab
@@ -220,7 +232,12 @@ fn wait_for(tab: &mut Tab, what: &str, js: &str) -> Json {
         }
         if Instant::now() > deadline {
             let body = eval(tab, "document.body.innerText");
-            panic!("the page never showed {what}; it shows:\n{body}");
+            let images = eval(
+                tab,
+                "[...document.querySelectorAll('img')].map((i) => `${i.getAttribute('src')} complete=${i.complete} \
+                 width=${i.naturalWidth}`).join('\\n')",
+            );
+            panic!("the page never showed {what}; it shows:\n{body}\nimages:\n{}", images.as_str().unwrap_or(""));
         }
         std::thread::sleep(Duration::from_millis(100));
     }

@@ -44,12 +44,36 @@ impl ProgressSink for NoProgress {
 /// Prefix of the temporary files an atomic write creates beside its target.
 pub const TEMP_PREFIX: &str = ".regionink-tmp-";
 
+/// The files a run must not overwrite, shared by all of its nodes' contexts: its graph file,
+/// the files its nodes read in earlier runs, and every file a node has read so far in this one.
+/// Kept as canonical paths, so `./m.obj` and a link to it are the same file.
+#[derive(Debug, Default)]
+pub struct RunInputs {
+    paths: Mutex<std::collections::HashSet<PathBuf>>,
+}
+
+impl RunInputs {
+    /// Marks `path` as an input (nothing happens when it does not exist).
+    pub fn protect(&self, path: &Path) {
+        if let Ok(canonical) = std::fs::canonicalize(path) {
+            self.paths.lock().unwrap_or_else(|e| e.into_inner()).insert(canonical);
+        }
+    }
+
+    /// Whether `path` names an input.
+    pub fn contains(&self, path: &Path) -> bool {
+        std::fs::canonicalize(path)
+            .is_ok_and(|canonical| self.paths.lock().unwrap_or_else(|e| e.into_inner()).contains(&canonical))
+    }
+}
+
 /// The running stage's view of the world.
 pub struct Context {
     node: String,
     base_dir: PathBuf,
     progress: Arc<dyn ProgressSink>,
     cancel: Arc<AtomicBool>,
+    run_inputs: Arc<RunInputs>,
     reads: Mutex<Vec<FileRecord>>,
     writes: Mutex<Vec<FileRecord>>,
     warnings: Mutex<Vec<String>>,
@@ -78,11 +102,19 @@ impl Context {
             base_dir: base_dir.to_path_buf(),
             progress,
             cancel,
+            run_inputs: Arc::default(),
             reads: Mutex::default(),
             writes: Mutex::default(),
             warnings: Mutex::default(),
             attempted: Mutex::default(),
         }
+    }
+
+    /// The same context, sharing `inputs` with the other nodes of its run: what it reads joins
+    /// them, and it refuses to write over any of them.
+    pub fn with_run_inputs(mut self, inputs: Arc<RunInputs>) -> Self {
+        self.run_inputs = inputs;
+        self
     }
 
     /// A context for tests and tools: no progress, never cancelled.
@@ -115,6 +147,7 @@ impl Context {
             }
         }
         let bytes = read_regular_file(path).map_err(|e| StageError::file(path, e))?;
+        self.run_inputs.protect(path);
         self.record_read(path, &bytes);
         Ok(bytes)
     }
@@ -135,6 +168,12 @@ impl Context {
     /// Writes a file atomically (temp file beside it, then rename), creating its folder, and
     /// records it. On failure nothing is left at `path` that was not there before.
     pub fn write_file(&self, path: &Path, bytes: &[u8]) -> Result<(), StageError> {
+        if self.run_inputs.contains(path) {
+            return Err(StageError::file(
+                path,
+                "is an input of this run (its graph file, or a file a node reads): an output must not overwrite it",
+            ));
+        }
         write_atomic(path, bytes).map_err(|e| StageError::file(path, format!("cannot write: {e}")))?;
         let mut writes = self.writes.lock().unwrap_or_else(|e| e.into_inner());
         writes.retain(|w| w.path != path);
@@ -252,6 +291,32 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_run_never_writes_over_its_inputs() {
+        let dir = tempfile::tempdir().unwrap();
+        let (graph, model, out) = (dir.path().join("g.ron"), dir.path().join("m.obj"), dir.path().join("o.png"));
+        std::fs::write(&graph, b"graph").unwrap();
+        std::fs::write(&model, b"model").unwrap();
+        let inputs = Arc::new(RunInputs::default());
+        inputs.protect(&graph);
+        let reader = Context::detached("load", dir.path()).with_run_inputs(inputs.clone());
+        reader.read_file(&model).unwrap();
+        let writer = Context::detached("sink", dir.path()).with_run_inputs(inputs);
+        for (path, what) in [(&graph, "graph"), (&model, "model")] {
+            let e = writer.write_file(path, b"png").unwrap_err();
+            assert!(e.message.contains("is an input of this run"), "{}", e.message);
+            assert_eq!(std::fs::read(path).unwrap(), what.as_bytes());
+        }
+        // The same file by another name.
+        let alias = dir.path().join("alias.obj");
+        std::os::unix::fs::symlink(&model, &alias).unwrap();
+        assert!(writer.write_file(&alias, b"png").is_err());
+        assert!(writer.write_file(&dir.path().join(".").join("m.obj"), b"png").is_err());
+        assert_eq!(std::fs::read(&model).unwrap(), b"model");
+        writer.write_file(&out, b"png").unwrap();
+        assert_eq!(std::fs::read(&out).unwrap(), b"png");
+    }
 
     #[test]
     fn only_regular_files_are_read() {

@@ -33,7 +33,7 @@ pub mod buffers;
 
 pub use buffers::Buffers;
 pub use camera::Camera;
-pub use context::{Context, FileRecord, ProgressSink, Records};
+pub use context::{Context, FileRecord, ProgressSink, Records, RunInputs};
 pub use error::StageError;
 pub use image::{Image, ImageData};
 pub use lines::{LineKind, LineVertex, Lines, MeshEdge, Polyline};
