@@ -61,6 +61,14 @@ fn get(addr: SocketAddr, path: &str) -> Reply {
     request(addr, "GET", path, Some(&addr.to_string()))
 }
 
+/// A fresh folder holding [`GRAPH`] as `g.ron`.
+fn graph_in_tempdir() -> (tempfile::TempDir, std::path::PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let graph = dir.path().join("g.ron");
+    std::fs::write(&graph, GRAPH).unwrap();
+    (dir, graph)
+}
+
 /// Starts watch mode with the preview on a free port; returns it with the server's address.
 fn start(graph: &std::path::Path) -> (Watch, SocketAddr) {
     start_with(graph, &[])
@@ -140,9 +148,7 @@ fn image_url(state: &Json, name: &str) -> String {
 
 #[test]
 fn preview_follows_edits_errors_and_fixes() {
-    let dir = tempfile::tempdir().unwrap();
-    let graph = dir.path().join("g.ron");
-    std::fs::write(&graph, GRAPH).unwrap();
+    let (dir, graph) = graph_in_tempdir();
     let (mut w, addr) = start(&graph);
     w.expect("[watch] run 1: ok");
 
@@ -225,9 +231,7 @@ fn preview_follows_edits_errors_and_fixes() {
 /// says the run could not start, and the run goes once the graph has that node.
 #[test]
 fn preview_shows_a_run_that_cannot_start() {
-    let dir = tempfile::tempdir().unwrap();
-    let graph = dir.path().join("g.ron");
-    std::fs::write(&graph, GRAPH).unwrap();
+    let (_dir, graph) = graph_in_tempdir();
     let (mut w, addr) = start_with(&graph, &["--target", "depth"]);
     w.expect("cannot run; waiting for a fix");
     let mut events = Events::open(addr);
@@ -242,9 +246,7 @@ fn preview_shows_a_run_that_cannot_start() {
 
 #[test]
 fn preview_is_loopback_only_and_serves_only_its_routes() {
-    let dir = tempfile::tempdir().unwrap();
-    let graph = dir.path().join("g.ron");
-    std::fs::write(&graph, GRAPH).unwrap();
+    let (dir, graph) = graph_in_tempdir();
     std::fs::write(dir.path().join("secret.txt"), "SECRET-CONTENT").unwrap();
     let (mut w, addr) = start(&graph);
     w.expect("[watch] run 1: ok");
@@ -297,9 +299,7 @@ fn preview_is_loopback_only_and_serves_only_its_routes() {
 
 #[test]
 fn preview_port_in_use_is_a_clear_error() {
-    let dir = tempfile::tempdir().unwrap();
-    let graph = dir.path().join("g.ron");
-    std::fs::write(&graph, GRAPH).unwrap();
+    let (_dir, graph) = graph_in_tempdir();
     let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
     let port = taken.local_addr().unwrap().port().to_string();
     let out = Command::new(env!("CARGO_BIN_EXE_regionink"))

@@ -13,9 +13,6 @@
 //! `REGIONINK_PREVIEW_SCREENSHOT=DIR` keeps screenshots of each step there.
 
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
-
-use serde_json::Value as Json;
 
 mod common;
 use common::watch::{Watch, save};
@@ -140,11 +137,7 @@ mod cdp {
         pub fn navigate(&mut self, url: &str) {
             let r = self.call("Page.navigate", json!({ "url": url }));
             assert!(r.get("errorText").is_none(), "navigating to {url}: {r}");
-            let deadline = Instant::now() + Duration::from_secs(60);
-            while self.eval("document.readyState") != "complete" {
-                assert!(Instant::now() < deadline, "{url} never finished loading");
-                std::thread::sleep(Duration::from_millis(50));
-            }
+            self.wait_for(&format!("{url} loaded"), "document.readyState === 'complete'");
         }
 
         /// Evaluates `js` in the page; its value as JSON (`null` for undefined).
@@ -156,6 +149,30 @@ mod cdp {
             r["result"].get("value").cloned().unwrap_or(Json::Null)
         }
 
+        /// Polls `js` until it gives something other than `null`/`false`; returns that. After 90 s
+        /// it fails with what the page shows.
+        pub fn wait_for(&mut self, what: &str, js: &str) -> Json {
+            let deadline = Instant::now() + Duration::from_secs(90);
+            loop {
+                let v = self.eval(js);
+                if !(v.is_null() || v == Json::Bool(false)) {
+                    return v;
+                }
+                if Instant::now() > deadline {
+                    let body = self.eval("document.body.innerText");
+                    let images = self.eval(
+                        "[...document.querySelectorAll('img')].map((i) => `${i.getAttribute('src')} \
+                         complete=${i.complete} width=${i.naturalWidth}`).join('\\n')",
+                    );
+                    panic!(
+                        "the page never showed {what}; it shows:\n{body}\nimages:\n{}",
+                        images.as_str().unwrap_or("")
+                    );
+                }
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        }
+
         /// Clicks the middle of the element `selector` names with the mouse, once it exists.
         pub fn click(&mut self, selector: &str) {
             let js = format!(
@@ -164,15 +181,7 @@ mod cdp {
                  return [r.x + r.width / 2, r.y + r.height / 2]; }})()",
                 json!(selector)
             );
-            let deadline = Instant::now() + Duration::from_secs(60);
-            let at = loop {
-                let v = self.eval(&js);
-                if !v.is_null() {
-                    break v;
-                }
-                assert!(Instant::now() < deadline, "no element {selector}");
-                std::thread::sleep(Duration::from_millis(50));
-            };
+            let at = self.wait_for(&format!("an element {selector}"), &js);
             let (x, y) = (at[0].as_f64().unwrap(), at[1].as_f64().unwrap());
             for kind in ["mouseMoved", "mousePressed", "mouseReleased"] {
                 self.call(
@@ -218,38 +227,13 @@ fn chromium() -> Option<PathBuf> {
     candidates.into_iter().find(|p| p.is_file())
 }
 
-fn eval(tab: &mut Tab, js: &str) -> Json {
-    tab.eval(js)
-}
-
-/// Polls `js` until it gives something other than `null`/`false`; returns that.
-fn wait_for(tab: &mut Tab, what: &str, js: &str) -> Json {
-    let deadline = Instant::now() + Duration::from_secs(90);
-    loop {
-        let v = eval(tab, js);
-        if !(v.is_null() || v == Json::Bool(false)) {
-            return v;
-        }
-        if Instant::now() > deadline {
-            let body = eval(tab, "document.body.innerText");
-            let images = eval(
-                tab,
-                "[...document.querySelectorAll('img')].map((i) => `${i.getAttribute('src')} complete=${i.complete} \
-                 width=${i.naturalWidth}`).join('\\n')",
-            );
-            panic!("the page never showed {what}; it shows:\n{body}\nimages:\n{}", images.as_str().unwrap_or(""));
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    }
-}
-
 /// The address of a node's thumbnail once it is loaded and `pred_js` (on `img`) holds.
 fn thumb(tab: &mut Tab, node: &str, what: &str, pred_js: &str) -> String {
     let js = format!(
         r#"(() => {{ const img = document.querySelector('figure.thumb[data-node="{node}"] img');
             return img && img.complete && img.naturalWidth > 0 && ({pred_js}) ? img.getAttribute('src') : null; }})()"#
     );
-    wait_for(tab, what, &js).as_str().unwrap().to_string()
+    tab.wait_for(what, &js).as_str().unwrap().to_string()
 }
 
 fn screenshot(tab: &mut Tab, name: &str) {
@@ -280,13 +264,13 @@ fn browser_sees_edits_errors_and_fixes_live() {
     // The first run's pictures and the graph.
     let first_normals = thumb(tab, "normals", "the normals picture", "img.naturalWidth === 240");
     let first_lines = thumb(tab, "lines", "the lines picture", "true");
-    assert_eq!(eval(tab, "document.querySelectorAll('#dag g.node').length"), 7);
-    assert_eq!(eval(tab, "document.querySelectorAll('#dag path.edge').length"), 9);
-    assert_eq!(eval(tab, r#"document.querySelector('#dag g.node[data-node="normals"]').dataset.state"#), "computed");
-    assert_eq!(eval(tab, "document.getElementById('error').hidden"), true);
+    assert_eq!(tab.eval("document.querySelectorAll('#dag g.node').length"), 7);
+    assert_eq!(tab.eval("document.querySelectorAll('#dag path.edge').length"), 9);
+    assert_eq!(tab.eval(r#"document.querySelector('#dag g.node[data-node="normals"]').dataset.state"#), "computed");
+    assert_eq!(tab.eval("document.getElementById('error').hidden"), true);
     screenshot(tab, "1-first-run");
     // A mark that a reload would lose.
-    eval(tab, "window.__sameDocument = 'yes'");
+    tab.eval("window.__sameDocument = 'yes'");
 
     // An edit: new pictures arrive by themselves.
     save(&graph, &GRAPH.replace("azimuth: 30.0", "azimuth: 80.0"));
@@ -294,53 +278,49 @@ fn browser_sees_edits_errors_and_fixes_live() {
         thumb(tab, "normals", "a new normals picture", &format!("img.getAttribute('src') !== '{first_normals}'"));
     thumb(tab, "lines", "a new lines picture", &format!("img.getAttribute('src') !== '{first_lines}'"));
     assert_ne!(new_normals, first_normals);
-    assert_eq!(eval(tab, "window.__sameDocument"), "yes", "the page was not reloaded");
-    assert_eq!(eval(tab, r#"document.querySelector('#dag g.node[data-node="scene"]').dataset.state"#), "cached");
+    assert_eq!(tab.eval("window.__sameDocument"), "yes", "the page was not reloaded");
+    assert_eq!(tab.eval(r#"document.querySelector('#dag g.node[data-node="scene"]').dataset.state"#), "cached");
     screenshot(tab, "2-edited");
 
     // A broken graph: the located error inline; the last pictures stay.
     save(&graph, &GRAPH.replace("(stage: \"camera\",", "(stage: \"camera\""));
-    let error = wait_for(
-        tab,
+    let error = tab.wait_for(
         "the graph's error",
         "(() => { const e = document.getElementById('error'); return !e.hidden && e.innerText.includes('g.ron:5:') ? e.innerText : null; })()",
     );
     assert!(error.as_str().unwrap().contains("error:"), "{error}");
-    assert_eq!(eval(tab, "document.body.dataset.phase"), "invalid");
+    assert_eq!(tab.eval("document.body.dataset.phase"), "invalid");
     assert_eq!(thumb(tab, "normals", "the kept picture", "true"), new_normals);
     screenshot(tab, "3-broken");
 
     // Fixed: the error goes; the pictures are the fixed graph's.
     save(&graph, &GRAPH.replace("azimuth: 30.0", "azimuth: 80.0"));
-    wait_for(
-        tab,
+    tab.wait_for(
         "the error cleared",
         "document.getElementById('error').hidden && document.body.dataset.phase === 'ok'",
     );
     assert_eq!(thumb(tab, "normals", "the picture after the fix", "true"), new_normals);
-    assert_eq!(eval(tab, "window.__sameDocument"), "yes");
+    assert_eq!(tab.eval("window.__sameDocument"), "yes");
 
     // A click on a node: its output large, its parameters and timing.
     tab.click(r#"#dag g.node[data-node="normals"]"#);
-    wait_for(tab, "the node's detail", "document.getElementById('detail').open");
-    assert_eq!(eval(tab, "document.getElementById('detail-name').textContent"), "normals");
-    assert_eq!(eval(tab, "document.querySelector('#detail-params td').textContent"), "Normal");
-    let big = wait_for(
-        tab,
+    tab.wait_for("the node's detail", "document.getElementById('detail').open");
+    assert_eq!(tab.eval("document.getElementById('detail-name').textContent"), "normals");
+    assert_eq!(tab.eval("document.querySelector('#detail-params td').textContent"), "Normal");
+    let big = tab.wait_for(
         "the large picture",
         "(() => { const i = document.querySelector('#detail-images img'); return i && i.complete && i.naturalWidth > 0 ? i.getBoundingClientRect().width : null; })()",
     );
     let thumb_width =
-        eval(tab, r#"document.querySelector('figure.thumb[data-node="normals"] img').getBoundingClientRect().width"#);
+        tab.eval(r#"document.querySelector('figure.thumb[data-node="normals"] img').getBoundingClientRect().width"#);
     assert!(big.as_f64().unwrap() > thumb_width.as_f64().unwrap(), "large: {big}, thumbnail: {thumb_width}");
-    let timing = eval(tab, "document.getElementById('detail-timing').textContent");
+    let timing = tab.eval("document.getElementById('detail-timing').textContent");
     assert!(timing.as_str().unwrap().contains(" s") || timing.as_str().unwrap().contains("ms"), "{timing}");
     screenshot(tab, "4-detail");
     // The camera's parameters, as the fixed graph wrote them.
-    eval(tab, "document.getElementById('detail').close()");
+    tab.eval("document.getElementById('detail').close()");
     tab.click(r#"#dag g.node[data-node="camera"]"#);
-    let params = wait_for(
-        tab,
+    let params = tab.wait_for(
         "the camera's parameters",
         "(() => { const t = document.getElementById('detail-params').innerText; return t.includes('azimuth') ? t : null; })()",
     );
