@@ -13,6 +13,11 @@
 //! checksum does not match is reported as [`Corrupt`], deleted by the caller and recomputed.
 //! Values are postcard, compressed with LZ4.
 //!
+//! A cache on a shared volume is writable by many, and a record's payload is decoded into the
+//! values a node hands on. With a [`CacheKey`] (`REGIONINK_CACHE_KEY`), the checksum is
+//! blake3's keyed hash instead, and the kind byte is marked keyed: a record written without the
+//! key, with another key, or altered by someone without it fails the check and is recomputed.
+//!
 //! The disk cache has a size bound ([`DiskCache::with_limit`]): after each run the least
 //! recently used entries (a record's modification time is refreshed whenever it is read) are
 //! deleted until the folder fits.
@@ -27,6 +32,41 @@ use serde::{Deserialize, Serialize};
 const MAGIC: &[u8; 8] = b"RINKCACH";
 const FORMAT: u32 = 1;
 const HEADER: usize = 8 + 1 + 4 + 8 + 32;
+/// Set in the kind byte of a record whose checksum is keyed.
+const KEYED: u8 = 0x80;
+
+/// The environment variable holding the secret that authenticates cache records.
+pub const CACHE_KEY_ENV: &str = "REGIONINK_CACHE_KEY";
+
+/// The key of blake3's keyed hash over every record, derived from a shared secret.
+#[derive(Clone, PartialEq, Eq)]
+pub struct CacheKey([u8; 32]);
+
+impl CacheKey {
+    /// The key for a secret (any text; everyone sharing the cache uses the same one).
+    pub fn from_secret(secret: &str) -> Self {
+        Self(blake3::derive_key("regionink cache record authentication, version 1", secret.as_bytes()))
+    }
+
+    /// The key from [`CACHE_KEY_ENV`], if set; a set but empty variable is an error (it would
+    /// look authenticated and be guessable).
+    pub fn from_env() -> Result<Option<Self>, String> {
+        match std::env::var(CACHE_KEY_ENV) {
+            Ok(secret) if secret.trim().is_empty() => {
+                Err(format!("{CACHE_KEY_ENV} is set but empty: set it to a shared secret, or unset it"))
+            }
+            Ok(secret) => Ok(Some(Self::from_secret(&secret))),
+            Err(std::env::VarError::NotPresent) => Ok(None),
+            Err(std::env::VarError::NotUnicode(_)) => Err(format!("{CACHE_KEY_ENV} is not valid UTF-8")),
+        }
+    }
+}
+
+impl std::fmt::Debug for CacheKey {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("CacheKey(..)")
+    }
+}
 
 /// The files a node read, recorded under its pre-key.
 #[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -81,6 +121,7 @@ impl Kind {
 pub struct DiskCache {
     root: PathBuf,
     limit: Option<u64>,
+    key: Option<CacheKey>,
 }
 
 /// The default size bound of a disk cache (bytes).
@@ -128,13 +169,24 @@ impl DiskCache {
             std::fs::create_dir_all(&dir)?;
             sweep_stale_temp_files(&dir);
         }
-        Ok(Self { root, limit: None })
+        Ok(Self { root, limit: None, key: None })
     }
 
     /// The same cache bounded to `limit` bytes (see [`DiskCache::enforce_limit`]).
     pub fn with_limit(mut self, limit: Option<u64>) -> Self {
         self.limit = limit;
         self
+    }
+
+    /// The same cache, its records authenticated with `key` (see the module docs).
+    pub fn with_key(mut self, key: Option<CacheKey>) -> Self {
+        self.key = key;
+        self
+    }
+
+    /// The kind byte of records this cache writes and accepts.
+    fn kind_byte(&self, kind: Kind) -> u8 {
+        kind as u8 | if self.key.is_some() { KEYED } else { 0 }
     }
 
     /// Deletes least recently used entries (values and meta together, then manifests) until the
@@ -200,10 +252,10 @@ impl DiskCache {
     fn write(&self, kind: Kind, key: &Hash, payload: &[u8]) -> std::io::Result<()> {
         let mut bytes = Vec::with_capacity(HEADER + payload.len());
         bytes.extend_from_slice(MAGIC);
-        bytes.push(kind as u8);
+        bytes.push(self.kind_byte(kind));
         bytes.extend_from_slice(&FORMAT.to_le_bytes());
         bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-        bytes.extend_from_slice(&record_checksum(kind, key, payload));
+        bytes.extend_from_slice(record_checksum(kind, key, payload, self.key.as_ref()).as_bytes());
         bytes.extend_from_slice(payload);
         write_atomic(&self.path(kind, key), &bytes)
     }
@@ -223,16 +275,27 @@ impl DiskCache {
         if bytes.len() < HEADER {
             return bad("truncated");
         }
-        if bytes[8] != kind as u8 || bytes[9..13] != FORMAT.to_le_bytes() {
+        if bytes[8] & !KEYED != kind as u8 || bytes[9..13] != FORMAT.to_le_bytes() {
             return bad("wrong record kind or format version");
+        }
+        match (bytes[8] & KEYED != 0, self.key.is_some()) {
+            (false, true) => return bad(&format!("not authenticated: written without {CACHE_KEY_ENV}")),
+            (true, false) => return bad(&format!("written with a {CACHE_KEY_ENV}, which this run does not have")),
+            _ => {}
         }
         let len = u64::from_le_bytes(bytes[13..21].try_into().expect("8 bytes")) as usize;
         let payload = &bytes[HEADER..];
         if payload.len() != len {
             return bad("truncated");
         }
-        if record_checksum(kind, key, payload)[..] != bytes[21..53] {
-            return bad("checksum mismatch");
+        let stored = blake3::Hash::from_bytes(bytes[21..53].try_into().expect("32 bytes"));
+        // blake3::Hash compares in constant time.
+        if record_checksum(kind, key, payload, self.key.as_ref()) != stored {
+            return bad(if self.key.is_some() {
+                "its tag does not match REGIONINK_CACHE_KEY (another key, or altered)"
+            } else {
+                "checksum mismatch"
+            });
         }
         // Recently used, for the size bound's eviction order.
         if self.limit.is_some()
@@ -292,13 +355,16 @@ impl DiskCache {
 }
 
 /// The checksum of a record: its payload, bound to its kind and key, so a record copied or
-/// renamed onto another key does not pass as that key's.
-fn record_checksum(kind: Kind, key: &Hash, payload: &[u8]) -> Hash {
-    let mut h = blake3::Hasher::new();
+/// renamed onto another key does not pass as that key's; keyed with `auth` when there is one.
+fn record_checksum(kind: Kind, key: &Hash, payload: &[u8], auth: Option<&CacheKey>) -> blake3::Hash {
+    let mut h = match auth {
+        Some(k) => blake3::Hasher::new_keyed(&k.0),
+        None => blake3::Hasher::new(),
+    };
     h.update(&[kind as u8]);
     h.update(key);
     h.update(payload);
-    *h.finalize().as_bytes()
+    h.finalize()
 }
 
 fn decode<T>(
@@ -374,6 +440,49 @@ mod tests {
         assert!(cache.values(&key).is_err());
         cache.discard(&cache.values(&key).unwrap_err());
         assert!(cache.values(&key).unwrap().is_none());
+    }
+
+    #[test]
+    fn with_a_key_only_records_tagged_with_that_key_are_used() {
+        let dir = tempfile::tempdir().unwrap();
+        let key = hash_bytes(b"node");
+        let mut values = Outputs::new();
+        values.insert("data".into(), Value::Data(std::sync::Arc::new(serde_json::json!({"paint": "red"}))));
+        let meta = EntryMeta { summary_json: "{}".into(), has_values: true, ..Default::default() };
+        let plain = DiskCache::open(dir.path()).unwrap();
+        let farm = plain.clone().with_key(Some(CacheKey::from_secret("farm secret")));
+        let other = plain.clone().with_key(Some(CacheKey::from_secret("another secret")));
+
+        // Written without the key: ignored by a keyed reader, whatever its checksum says.
+        plain.put_entry(&key, &meta, &values).unwrap();
+        let e = farm.meta(&key).unwrap_err();
+        assert!(e.reason.contains("written without REGIONINK_CACHE_KEY"), "{}", e.reason);
+        assert!(farm.values(&key).is_err());
+
+        // Written with the key: used by the same key only.
+        farm.put_entry(&key, &meta, &values).unwrap();
+        assert_eq!(farm.meta(&key).unwrap().unwrap(), meta);
+        assert_eq!(farm.values(&key).unwrap().unwrap()["data"].as_data().unwrap()["paint"], "red");
+        assert!(other.meta(&key).unwrap_err().reason.contains("does not match"));
+        assert!(plain.meta(&key).unwrap_err().reason.contains("which this run does not have"));
+
+        // Someone without the key alters the payload and recomputes an unkeyed checksum over
+        // it, marking the record keyed: the keyed tag check still refuses it.
+        let path = farm.path(Kind::Values, &key);
+        let bytes = std::fs::read(&path).unwrap();
+        let forged_values = {
+            let mut v = Outputs::new();
+            v.insert("data".into(), Value::Data(std::sync::Arc::new(serde_json::json!({"paint": "evil"}))));
+            lz4_flex::compress_prepend_size(&postcard::to_stdvec(&v).unwrap())
+        };
+        let mut forged = bytes[..HEADER].to_vec();
+        forged[13..21].copy_from_slice(&(forged_values.len() as u64).to_le_bytes());
+        forged[21..53].copy_from_slice(record_checksum(Kind::Values, &key, &forged_values, None).as_bytes());
+        forged.extend_from_slice(&forged_values);
+        std::fs::write(&path, &forged).unwrap();
+        assert!(farm.values(&key).unwrap_err().reason.contains("does not match"));
+
+        assert!(format!("{:?}", CacheKey::from_secret("farm secret")) == "CacheKey(..)", "the key is never printed");
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! The command line: `run`, `watch`, `check`, `nodes`, `graph --dot`.
+//! The command line: `run`, `watch`, `check`, `nodes`, `graph --dot`, `trust`.
 //!
 //! Exit codes: 0 success; 1 a stage failed; 2 the graph or the command line is invalid;
 //! 130 interrupted (Ctrl-C during `run`). A plugin crate calls [`main_with`] with a registry
@@ -13,11 +13,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use clap::{Args, Parser, Subcommand};
 use regionink_core::Registry;
 
-use crate::cache::DiskCache;
+use crate::cache::{CacheKey, DiskCache};
 use crate::diagnostics::Diagnostics;
 use crate::eval::{Engine, RunOptions, RunReport, Status};
 use crate::graph::{self, Override};
 use crate::progress::Progress;
+use crate::trust::Permissions;
 
 /// Exit code: a stage failed.
 pub const EXIT_STAGE_FAILED: u8 = 1;
@@ -43,8 +44,8 @@ enum Command {
     Run(RunArgs),
     /// Evaluate, then re-evaluate whenever the graph file or a file a node read changes.
     Watch(WatchArgs),
-    /// Validate a graph without running anything.
-    Check(GraphArgs),
+    /// Validate a graph without running anything; says which programs it would run.
+    Check(CheckArgs),
     /// List every stage with its ports, parameters and defaults.
     Nodes {
         /// Only this stage.
@@ -58,6 +59,44 @@ enum Command {
         #[arg(long)]
         dot: bool,
     },
+    /// Trust folders: graphs in them (or below) may run programs (`exec` nodes) without
+    /// --allow-exec. Adds them to the trust file; with no folder, lists the trusted ones.
+    Trust {
+        /// Folders to trust.
+        folders: Vec<PathBuf>,
+    },
+}
+
+/// What the user allows a graph beyond drawing inside its own folder.
+#[derive(Args, Clone, Default)]
+struct TrustArgs {
+    /// Let the graph's `exec` nodes run their programs (as does trusting its folder:
+    /// `regionink trust FOLDER` or REGIONINK_TRUSTED).
+    #[arg(long)]
+    allow_exec: bool,
+    /// Let paths written in the graph file point outside its folder (paths given with --set
+    /// are always allowed).
+    #[arg(long)]
+    allow_outside: bool,
+}
+
+impl TrustArgs {
+    /// The permissions these flags and the user's trust list give; warnings are printed.
+    fn permissions(&self) -> Permissions {
+        let (permissions, warnings) = Permissions::from_environment(self.allow_exec, self.allow_outside);
+        for w in warnings {
+            eprintln!("warning: {w}");
+        }
+        permissions
+    }
+}
+
+#[derive(Args, Clone)]
+struct CheckArgs {
+    #[command(flatten)]
+    graph: GraphArgs,
+    #[command(flatten)]
+    trust: TrustArgs,
 }
 
 #[derive(Args, Clone)]
@@ -73,6 +112,8 @@ struct GraphArgs {
 struct RunArgs {
     #[command(flatten)]
     graph: GraphArgs,
+    #[command(flatten)]
+    trust: TrustArgs,
     /// Evaluate only this node and its ancestors (repeatable).
     #[arg(long, value_name = "NODE")]
     target: Vec<String>,
@@ -136,7 +177,9 @@ pub fn main_with(registry: Registry) -> ExitCode {
         ),
         Command::Check(args) => check(&registry, &args),
         Command::Nodes { stage } => nodes(&registry, stage.as_deref()),
-        Command::Graph { graph, dot: _ } => match load(&registry, &graph) {
+        Command::Trust { folders } => trust(&folders),
+        // Printing the DAG runs nothing and writes nothing.
+        Command::Graph { graph, dot: _ } => match load(&registry, &graph, &Permissions::everything()) {
             Ok(g) => {
                 print!("{}", g.to_dot());
                 0
@@ -160,13 +203,13 @@ fn parse_overrides(set: &[String]) -> Result<Vec<Override>, Diagnostics> {
     if problems.is_empty() { Ok(out) } else { Err(Diagnostics(problems)) }
 }
 
-fn load(registry: &Registry, args: &GraphArgs) -> Result<graph::Graph, u8> {
+fn load(registry: &Registry, args: &GraphArgs, permissions: &Permissions) -> Result<graph::Graph, u8> {
     // A malformed `--set` does not hide the graph's own problems: all are reported together.
     let (overrides, mut problems): (Vec<_>, Vec<_>) =
         args.set.iter().map(|s| Override::parse(s)).partition(Result::is_ok);
     let overrides: Vec<Override> = overrides.into_iter().filter_map(Result::ok).collect();
     let mut problems: Vec<_> = problems.drain(..).filter_map(Result::err).collect();
-    match graph::load(&args.graph, registry, &overrides) {
+    match graph::load(&args.graph, registry, &overrides, permissions) {
         Ok(g) if problems.is_empty() => Ok(g),
         Ok(_) => {
             eprintln!("{}", Diagnostics(problems));
@@ -180,14 +223,70 @@ fn load(registry: &Registry, args: &GraphArgs) -> Result<graph::Graph, u8> {
     }
 }
 
-fn check(registry: &Registry, args: &GraphArgs) -> u8 {
-    match load(registry, args) {
+fn check(registry: &Registry, args: &CheckArgs) -> u8 {
+    match load(registry, &args.graph, &args.trust.permissions()) {
         Ok(g) => {
-            println!("{}: ok, {} nodes, {} sinks", args.graph.display(), g.nodes.len(), g.sinks().len());
+            println!("{}: ok, {} nodes, {} sinks", args.graph.graph.display(), g.nodes.len(), g.sinks().len());
+            let programs = g.programs();
+            if programs.is_empty() {
+                println!("it runs no programs");
+            } else {
+                let why = g.exec_allowed.as_ref().map(|w| format!(" ({w})")).unwrap_or_default();
+                println!("it runs {} program(s){why}:", programs.len());
+                for (node, command) in programs {
+                    println!("  {node}: {command}");
+                }
+            }
+            let home = regionink_core::WriteScope::within(&g.base_dir, &[]);
+            let outside: Vec<(&str, String)> = g
+                .nodes
+                .iter()
+                .flat_map(|n| n.effects.writes.iter().map(|w| (n.name.as_str(), g.base_dir.join(&w.path))))
+                .filter(|(_, path)| home.check(path).is_err())
+                .map(|(node, path)| (node, path.display().to_string()))
+                .collect();
+            if !outside.is_empty() {
+                println!(
+                    "it writes {} file(s) outside its folder (given on the command line, or --allow-outside):",
+                    outside.len()
+                );
+                for (node, path) in outside {
+                    println!("  {node}: {path}");
+                }
+            }
             0
         }
         Err(code) => code,
     }
+}
+
+fn trust(folders: &[PathBuf]) -> u8 {
+    if folders.is_empty() {
+        let (permissions, warnings) = Permissions::from_environment(false, false);
+        for w in warnings {
+            eprintln!("warning: {w}");
+        }
+        let file = crate::trust::trust_file().map_or_else(|| "(no trust file)".into(), |f| f.display().to_string());
+        if permissions.trusted.is_empty() {
+            println!("no trusted folders (trust file: {file}; {}: unset or empty)", crate::trust::TRUSTED_ENV);
+        }
+        for t in &permissions.trusted {
+            println!("{}  ({})", t.path.display(), t.source);
+        }
+        return 0;
+    }
+    let mut code = 0;
+    for folder in folders {
+        match crate::trust::add_trusted(folder) {
+            Ok((file, true)) => println!("trusted {} (added to {})", folder.display(), file.display()),
+            Ok((file, false)) => println!("{} was already trusted ({})", folder.display(), file.display()),
+            Err(e) => {
+                eprintln!("error: {e}");
+                code = EXIT_INVALID;
+            }
+        }
+    }
+    code
 }
 
 /// Options shared by `run` and `watch`.
@@ -208,6 +307,8 @@ pub struct WatchOptions {
     pub bad_overrides: Option<Diagnostics>,
     /// `--serve`: the live preview's port.
     pub serve: Option<u16>,
+    /// What the user allowed the graph (read once, when watch mode starts).
+    pub permissions: Permissions,
 }
 
 fn cache_dir(args: &RunArgs) -> Option<PathBuf> {
@@ -230,6 +331,7 @@ fn watch_options(args: &RunArgs) -> WatchOptions {
         jobs: args.jobs,
         bad_overrides: parse_overrides(&args.graph.set).err(),
         serve: None,
+        permissions: args.trust.permissions(),
     }
 }
 
@@ -245,11 +347,12 @@ fn cache_max(args: &RunArgs) -> u64 {
     })
 }
 
-/// Opens the disk cache bounded to `limit` bytes, warning (not failing) when it cannot be used.
-pub fn open_cache(dir: Option<&Path>, limit: u64) -> Option<DiskCache> {
+/// Opens the disk cache bounded to `limit` bytes and authenticated with `key`, warning (not
+/// failing) when it cannot be used.
+pub fn open_cache(dir: Option<&Path>, limit: u64, key: Option<CacheKey>) -> Option<DiskCache> {
     let dir = dir?;
     match DiskCache::open(dir) {
-        Ok(c) => Some(c.with_limit(Some(limit))),
+        Ok(c) => Some(c.with_limit(Some(limit)).with_key(key)),
         Err(e) => {
             eprintln!("warning: cannot use the cache folder {}: {e}; running without a disk cache", dir.display());
             None
@@ -303,11 +406,18 @@ pub fn finish_run(report: &RunReport, report_path: Option<&Path>, quiet: bool) -
 }
 
 fn run(registry: Registry, args: &RunArgs) -> u8 {
-    let graph = match load(&registry, &args.graph) {
+    let graph = match load(&registry, &args.graph, &args.trust.permissions()) {
         Ok(g) => g,
         Err(code) => return code,
     };
-    let mut engine = Engine::new(registry, open_cache(cache_dir(args).as_deref(), cache_max(args)));
+    let key = match CacheKey::from_env() {
+        Ok(key) => key,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return EXIT_INVALID;
+        }
+    };
+    let mut engine = Engine::new(registry, open_cache(cache_dir(args).as_deref(), cache_max(args), key));
     let mut options = RunOptions { targets: args.target.clone(), ..RunOptions::default() };
     if let Some(j) = args.jobs {
         options.jobs = j.max(1);

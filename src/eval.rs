@@ -836,7 +836,9 @@ fn run_node(
 ) -> Outcome {
     let node = &graph.nodes[i];
     let progress = options.progress.start(&node.name, node.stage.name());
-    let ctx = Context::new(&node.name, &graph.base_dir, progress, options.cancel.clone()).with_run_inputs(run_inputs);
+    let ctx = Context::new(&node.name, &graph.base_dir, progress, options.cancel.clone())
+        .with_run_inputs(run_inputs)
+        .with_write_scope(node.write_scope.clone());
     let started = Instant::now();
     let result = std::panic::catch_unwind(AssertUnwindSafe(|| node.stage.run(&ctx, &inputs, &node.params)));
     let seconds = started.elapsed().as_secs_f64();

@@ -12,6 +12,7 @@ pub mod eval;
 pub mod graph;
 pub mod preview;
 pub mod progress;
+pub mod trust;
 pub mod watch;
 
 /// Every built-in stage.

@@ -66,7 +66,14 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
         },
         None => None,
     };
-    let mut engine = Engine::new(registry, open_cache(options.cache_dir.as_deref(), options.cache_max));
+    let key = match crate::cache::CacheKey::from_env() {
+        Ok(key) => key,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return EXIT_INVALID;
+        }
+    };
+    let mut engine = Engine::new(registry, open_cache(options.cache_dir.as_deref(), options.cache_max, key));
     let (tx, rx) = std::sync::mpsc::channel();
     let mut debouncer = match new_debouncer(Duration::from_millis(100), None, tx) {
         Ok(d) => d,
@@ -98,7 +105,7 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
     }
     loop {
         run += 1;
-        match graph::load(graph_path, engine.registry(), overrides) {
+        match graph::load(graph_path, engine.registry(), overrides, &options.permissions) {
             Err(diagnostics) => {
                 eprintln!("{diagnostics}");
                 preview.graph_invalid(run, diagnostics.to_string());

@@ -9,7 +9,7 @@ use common::files_under;
 use std::process::{Command, Output};
 
 fn exe() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_regionink"))
+    common::regionink()
 }
 
 fn text(o: &[u8]) -> String {
@@ -70,6 +70,17 @@ fn triangle_buffer() -> Vec<u8> {
 const LINK_TO_DEV_ZERO: &[u8] = b"\0link to /dev/zero";
 /// A file with these bytes in a [`Case`] is made a named pipe (nobody writes to it) instead.
 const NAMED_PIPE: &[u8] = b"\0named pipe";
+/// A file with these bytes in a [`Case`] is made a symbolic link to a fresh folder outside the
+/// case's folder instead.
+const LINK_OUT: &[u8] = b"\0link out of the folder";
+
+/// The model graph with an `exec` node that would run a harmless shell command.
+fn exec_graph(extra_params: &str) -> String {
+    MODEL_GRAPH.replace(
+        "\"lines_png\"",
+        &format!("\"hook\": (stage: \"exec\", params: (program: \"sh\", args: [\"-c\", \"exit 0\"]{extra_params})),\n        \"lines_png\""),
+    )
+}
 
 struct Case {
     name: &'static str,
@@ -80,6 +91,8 @@ struct Case {
     exit: i32,
     /// Substrings stderr must contain.
     says: Vec<&'static str>,
+    /// Environment variables of the run.
+    env: Vec<(&'static str, &'static str)>,
 }
 
 fn case(
@@ -89,7 +102,7 @@ fn case(
     exit: i32,
     says: &[&'static str],
 ) -> Case {
-    Case { name, files, args: args.iter().map(|s| s.to_string()).collect(), exit, says: says.to_vec() }
+    Case { name, files, args: args.iter().map(|s| s.to_string()).collect(), exit, says: says.to_vec(), env: Vec::new() }
 }
 
 fn graph_file(name: &'static str, text: &str) -> (&'static str, Vec<u8>) {
@@ -98,7 +111,17 @@ fn graph_file(name: &'static str, text: &str) -> (&'static str, Vec<u8>) {
 
 /// Runs `regionink run` in `dir` with `args`.
 fn run_in(dir: &Path, args: &[String]) -> Output {
-    exe().current_dir(dir).arg("run").arg("--no-cache").arg("--quiet").args(args).output().unwrap()
+    run_env(dir, args, &[])
+}
+
+/// Runs `regionink run` in `dir` with `args` and these environment variables.
+fn run_env(dir: &Path, args: &[String], env: &[(&str, &str)]) -> Output {
+    let mut command = exe();
+    command.current_dir(dir).arg("run").arg("--no-cache").arg("--quiet").args(args);
+    for (k, v) in env {
+        command.env(k, v);
+    }
+    command.output().unwrap()
 }
 
 fn model(path: &str) -> Vec<String> {
@@ -214,6 +237,62 @@ fn cases() -> Vec<Case> {
             &["g.ron: is an input of this run"],
         ),
         case(
+            "exec node in an untrusted graph",
+            vec![graph_file("g.ron", &exec_graph("")), ("good.obj", CUBE.into())],
+            &["g.ron"],
+            2,
+            &[
+                "node `hook` would run a program",
+                "g.ron:8:9",
+                "it runs: sh -c \"exit 0\"",
+                "--allow-exec",
+                "regionink trust",
+            ],
+        ),
+        case(
+            "exec node naming a bad environment variable",
+            vec![graph_file("g.ron", &exec_graph(", env: [\"A=B\"]")), ("good.obj", CUBE.into())],
+            &["g.ron", "--allow-exec"],
+            2,
+            &["node `hook`: parameter `env` `A=B` is not an environment variable name", "g.ron:8:86"],
+        ),
+        case(
+            "sink writes outside the graph folder",
+            vec![
+                graph_file("g.ron", &MODEL_GRAPH.replace("out/lines.png", "../elsewhere/lines.png")),
+                ("good.obj", CUBE.into()),
+            ],
+            &["g.ron"],
+            2,
+            &[
+                "parameter `path` would write `../elsewhere/lines.png`",
+                "outside the graph's folder",
+                "g.ron:8:",
+                "--allow-outside",
+            ],
+        ),
+        case(
+            "sink writes through a link out of the folder",
+            vec![
+                graph_file("g.ron", &MODEL_GRAPH.replace("out/lines.png", "away/lines.png")),
+                ("good.obj", CUBE.into()),
+                ("away", LINK_OUT.to_vec()),
+            ],
+            &["g.ron"],
+            2,
+            &["parameter `path` would write `away/lines.png`: it resolves to", "outside the graph's folder"],
+        ),
+        Case {
+            env: vec![("REGIONINK_CACHE_KEY", "")],
+            ..case(
+                "empty cache key",
+                vec![good_graph.clone(), ("good.obj", CUBE.into())],
+                &["g.ron"],
+                2,
+                &["REGIONINK_CACHE_KEY is set but empty"],
+            )
+        },
+        case(
             "sink writes over a model it reads",
             vec![graph_file("g.ron", &MODEL_GRAPH.replace("out/lines.png", "good.obj")), ("good.obj", CUBE.into())],
             &["g.ron"],
@@ -226,7 +305,7 @@ fn cases() -> Vec<Case> {
     let m = |name: &'static str, files: Vec<(&'static str, Vec<u8>)>, path: &str, exit: i32, says: &[&'static str]| {
         let mut files = files;
         files.push(graph_file("model.ron", MODEL_GRAPH));
-        Case { name, files, args: model(path), exit, says: says.to_vec() }
+        Case { name, files, args: model(path), exit, says: says.to_vec(), env: Vec::new() }
     };
     let buf = triangle_buffer();
     let glb_head: Vec<u8> = {
@@ -350,6 +429,7 @@ fn every_row_of_the_bad_input_table_fails_cleanly_and_keeps_earlier_output() {
     let mut failures = Vec::new();
     for c in &cases {
         let dir = tempfile::tempdir().unwrap();
+        let outside = tempfile::tempdir().unwrap();
         // A good earlier run writes out/lines.png.
         std::fs::write(dir.path().join("good.obj"), CUBE).unwrap();
         std::fs::write(dir.path().join("good.ron"), MODEL_GRAPH).unwrap();
@@ -361,6 +441,8 @@ fn every_row_of_the_bad_input_table_fails_cleanly_and_keeps_earlier_output() {
             std::fs::create_dir_all(path.parent().unwrap()).unwrap();
             if bytes == LINK_TO_DEV_ZERO {
                 std::os::unix::fs::symlink("/dev/zero", &path).unwrap();
+            } else if bytes == LINK_OUT {
+                std::os::unix::fs::symlink(outside.path(), &path).unwrap();
             } else if bytes == NAMED_PIPE {
                 let made = std::process::Command::new("mkfifo").arg(&path).status().unwrap();
                 assert!(made.success(), "mkfifo {}", path.display());
@@ -368,7 +450,7 @@ fn every_row_of_the_bad_input_table_fails_cleanly_and_keeps_earlier_output() {
                 std::fs::write(&path, bytes).unwrap();
             }
         }
-        let out = run_in(dir.path(), &c.args);
+        let out = run_env(dir.path(), &c.args, &c.env);
         let err = text(&out.stderr);
         if std::env::var_os("BAD_INPUT_DUMP").is_some() {
             let first = err.lines().find(|l| l.starts_with("error")).unwrap_or("");
@@ -399,6 +481,11 @@ fn every_row_of_the_bad_input_table_fails_cleanly_and_keeps_earlier_output() {
             files_under(&dir.path().join("out")).into_iter().filter(|p| !p.ends_with("lines.png")).collect();
         if !stray.is_empty() {
             failures.push(format!("{}: left {stray:?}", c.name));
+        }
+        let outside_files = files_under(outside.path());
+        let parent_files = files_under(&dir.path().join("../elsewhere"));
+        if !outside_files.is_empty() || !parent_files.is_empty() {
+            failures.push(format!("{}: wrote outside its folder {outside_files:?} {parent_files:?}", c.name));
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n---\n"));

@@ -10,7 +10,7 @@ mod common;
 use common::files_under;
 
 fn exe() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_regionink"));
+    let mut c = common::regionink();
     c.current_dir(env!("CARGO_MANIFEST_DIR"));
     c
 }
@@ -356,7 +356,22 @@ fn every_shipped_graph_validates() {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "ron") {
             let out = exe().arg("check").arg(&path).output().unwrap();
-            assert!(out.status.success(), "{}: {}", path.display(), text(&out.stderr));
+            let runs_programs = std::fs::read_to_string(&path).unwrap().contains("stage: \"exec\"");
+            if runs_programs {
+                // Refused until the user allows it, then validated, naming what it runs.
+                assert_eq!(out.status.code(), Some(2), "{}: {}", path.display(), text(&out.stderr));
+                assert!(text(&out.stderr).contains("--allow-exec"), "{}", text(&out.stderr));
+                let out = exe().arg("check").arg("--allow-exec").arg(&path).output().unwrap();
+                assert!(out.status.success(), "{}: {}", path.display(), text(&out.stderr));
+                assert!(
+                    text(&out.stdout).contains("it runs 1 program(s) (allowed by --allow-exec):"),
+                    "{}",
+                    text(&out.stdout)
+                );
+            } else {
+                assert!(out.status.success(), "{}: {}", path.display(), text(&out.stderr));
+                assert!(text(&out.stdout).contains("it runs no programs"), "{}", text(&out.stdout));
+            }
             checked += 1;
         }
     }
@@ -369,7 +384,7 @@ fn exec_plugin_graph_runs_the_python_posterizer() {
     let normals = out_dir.path().join("normals.png");
     let posterized = out_dir.path().join("posterized.png");
     let out = exe()
-        .args(["run", "--no-cache", "--quiet", "graphs/exec_plugin.ron"])
+        .args(["run", "--no-cache", "--quiet", "--allow-exec", "graphs/exec_plugin.ron"])
         .args(["--set", &format!("normals_png.path={}", normals.display())])
         .args(["--set", &format!("posterized_png.path={}", posterized.display())])
         .args(["--set", "camera.width=192", "--set", "camera.height=108"])

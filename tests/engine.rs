@@ -2,6 +2,7 @@
 //! file content, corrupt cache records, failures, panics, targets and parallel branches.
 //! Each test logs which stages ran (salsa-style) and asserts the log.
 
+use regionink::trust::Permissions;
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -256,7 +257,7 @@ impl Fixture {
     }
     fn graph(&self, engine: &Engine, overrides: &[&str]) -> graph::Graph {
         let o: Vec<Override> = overrides.iter().map(|s| Override::parse(s).unwrap()).collect();
-        graph::load(&self.path("g.ron"), engine.registry(), &o).unwrap_or_else(|d| panic!("{d}"))
+        graph::load(&self.path("g.ron"), engine.registry(), &o, &Permissions::none()).unwrap_or_else(|d| panic!("{d}"))
     }
     fn run(&self, engine: &mut Engine, overrides: &[&str]) -> RunReport {
         let g = self.graph(engine, overrides);
@@ -399,7 +400,7 @@ fn failure_stops_only_what_depends_on_it_and_panics_are_caught() {
     let probe = Probe::default();
     let mut engine = Engine::new(registry(&probe), None);
     let src = SourceFile { path: "t.ron".into(), text: text.into() };
-    let g = graph::load_text(src, dir.path(), engine.registry(), &[]).unwrap();
+    let g = graph::load_text(src, dir.path(), engine.registry(), &[], &Permissions::none()).unwrap();
     let r = engine.run(&g, &RunOptions::default()).unwrap();
     assert!(r.failed());
     assert_eq!(status(&r, "bad"), Status::Failed("it failed on purpose".into()));
@@ -444,17 +445,27 @@ fn independent_branches_run_in_parallel() {
     })"#;
     let probe = Probe::default();
     let mut engine = Engine::new(registry(&probe), None);
-    let g =
-        graph::load_text(SourceFile { path: "t.ron".into(), text: text.into() }, dir.path(), engine.registry(), &[])
-            .unwrap();
+    let g = graph::load_text(
+        SourceFile { path: "t.ron".into(), text: text.into() },
+        dir.path(),
+        engine.registry(),
+        &[],
+        &Permissions::none(),
+    )
+    .unwrap();
     let options = RunOptions { jobs: 2, ..RunOptions::default() };
     engine.run(&g, &options).unwrap();
     assert_eq!(probe.max_active.load(Ordering::SeqCst), 2, "the two branches overlapped");
     let probe = Probe::default();
     let mut engine = Engine::new(registry(&probe), None);
-    let g =
-        graph::load_text(SourceFile { path: "t.ron".into(), text: text.into() }, dir.path(), engine.registry(), &[])
-            .unwrap();
+    let g = graph::load_text(
+        SourceFile { path: "t.ron".into(), text: text.into() },
+        dir.path(),
+        engine.registry(),
+        &[],
+        &Permissions::none(),
+    )
+    .unwrap();
     let options = RunOptions { jobs: 1, ..RunOptions::default() };
     engine.run(&g, &options).unwrap();
     assert_eq!(probe.max_active.load(Ordering::SeqCst), 1);
@@ -532,9 +543,14 @@ fn two_sinks_writing_one_file_is_an_error() {
     })"#;
     let probe = Probe::default();
     let mut engine = Engine::new(registry(&probe), None);
-    let g =
-        graph::load_text(SourceFile { path: "t.ron".into(), text: text.into() }, dir.path(), engine.registry(), &[])
-            .unwrap();
+    let g = graph::load_text(
+        SourceFile { path: "t.ron".into(), text: text.into() },
+        dir.path(),
+        engine.registry(),
+        &[],
+        &Permissions::none(),
+    )
+    .unwrap();
     let r = engine.run(&g, &RunOptions::default()).unwrap();
     assert!(r.failed());
     let failed: Vec<_> = r.nodes.iter().filter(|n| matches!(n.status, Status::Failed(_))).collect();

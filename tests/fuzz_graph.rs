@@ -13,6 +13,7 @@
 //! REGIONINK_FUZZ_CASES=100000 cargo test --release --test fuzz_graph -- --nocapture
 //! ```
 
+use regionink::trust::Permissions;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -69,7 +70,7 @@ fn load_text(
     overrides: &[Override],
 ) -> Result<graph::Graph, regionink::diagnostics::Diagnostics> {
     let source = SourceFile { path: PathBuf::from("fuzz.ron"), text: text.to_string() };
-    graph::load_text(source, Path::new("/nonexistent/fuzz"), registry, overrides)
+    graph::load_text(source, Path::new("/nonexistent/fuzz"), registry, overrides, &Permissions::none())
 }
 
 /// What the registry offers, for generating plausible graphs.
@@ -551,11 +552,11 @@ fn mutated_graph_files_never_panic() {
             Ok(text) if !through_file => load_text(&registry, &text, &[]),
             Ok(text) => {
                 std::fs::write(&file, text).unwrap();
-                graph::load(&file, &registry, &[])
+                graph::load(&file, &registry, &[], &Permissions::none())
             }
             Err(e) => {
                 std::fs::write(&file, e.into_bytes()).unwrap();
-                graph::load(&file, &registry, &[])
+                graph::load(&file, &registry, &[], &Permissions::none())
             }
         };
         counts.record(&r)

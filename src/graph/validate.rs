@@ -3,7 +3,9 @@
 //! Every check runs before any work starts and every problem is reported at once: unknown
 //! stages (with the nearest name), unknown, missing, ill-typed or out-of-range parameters (with
 //! the stage's parameters and defaults), inputs naming a missing node or port, port kind
-//! mismatches, duplicate node names and cycles (found with petgraph, naming the nodes on them).
+//! mismatches, duplicate node names and cycles (found with petgraph, naming the nodes on them),
+//! and what the user has not allowed ([`crate::trust`]): a node that runs a program, a file
+//! written outside the graph's folder by a path from the file.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -11,10 +13,11 @@ use std::sync::Arc;
 
 use petgraph::graph::{DiGraph, NodeIndex};
 use regionink_core::stage::ParsedParams;
-use regionink_core::{DynStage, PortSpec, Registry};
+use regionink_core::{DynStage, Effects, PortSpec, Registry, WriteScope};
 
 use super::file::{self, ParamOrigin, RawGraph, RawNode, RawParam};
 use crate::diagnostics::{Diagnostic, Diagnostics, Location, SourceFile, nearest};
+use crate::trust::{ExecAllowed, Permissions};
 
 /// A `--set NODE.PARAM=VALUE` override.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -74,6 +77,11 @@ pub struct Node {
     pub input_ports: Vec<PortSpec>,
     /// The stage's output ports for these parameters.
     pub output_ports: Vec<PortSpec>,
+    /// The files it writes and the program it runs (all of them allowed).
+    pub effects: Effects,
+    /// Where it may write: the graph's folder and the paths the user gave on the command line
+    /// (anywhere with `--allow-outside`).
+    pub write_scope: WriteScope,
 }
 
 impl Node {
@@ -92,6 +100,8 @@ pub struct Graph {
     pub base_dir: PathBuf,
     /// Nodes, every node after all of its sources.
     pub nodes: Vec<Node>,
+    /// Why its programs may run, when it has any.
+    pub exec_allowed: Option<ExecAllowed>,
 }
 
 impl Graph {
@@ -124,6 +134,11 @@ impl Graph {
         (0..self.nodes.len()).filter(|&i| needed[i]).collect()
     }
 
+    /// The programs the graph would run: (node, command line).
+    pub fn programs(&self) -> Vec<(&str, &str)> {
+        self.nodes.iter().filter_map(|n| Some((n.name.as_str(), n.effects.runs.as_deref()?))).collect()
+    }
+
     /// The DAG in Graphviz DOT.
     pub fn to_dot(&self) -> String {
         let mut out = String::from("digraph regionink {\n  rankdir=LR;\n  node [shape=box, fontname=\"Helvetica\"];\n");
@@ -144,8 +159,14 @@ impl Graph {
     }
 }
 
-/// Reads, parses and validates a graph file, applying `overrides`.
-pub fn load(path: &Path, registry: &Registry, overrides: &[Override]) -> Result<Graph, Diagnostics> {
+/// Reads, parses and validates a graph file, applying `overrides`; `permissions` says what the
+/// user allowed it beyond drawing inside its folder.
+pub fn load(
+    path: &Path,
+    registry: &Registry,
+    overrides: &[Override],
+    permissions: &Permissions,
+) -> Result<Graph, Diagnostics> {
     let source = SourceFile::read(path).map_err(|e| {
         let what = if path.is_dir() { "is a directory, expected a graph file".to_string() } else { e.to_string() };
         Diagnostics(vec![Diagnostic::new(format!("cannot read graph {}: {what}", path.display()))])
@@ -153,7 +174,7 @@ pub fn load(path: &Path, registry: &Registry, overrides: &[Override]) -> Result<
     let base_dir =
         path.parent().map(|p| if p.as_os_str().is_empty() { Path::new(".") } else { p }).unwrap_or(Path::new("."));
     let base_dir = std::path::absolute(base_dir).unwrap_or_else(|_| base_dir.to_path_buf());
-    load_text(source, &base_dir, registry, overrides)
+    load_text(source, &base_dir, registry, overrides, permissions)
 }
 
 /// Parses and validates graph text whose relative paths resolve against `base_dir`.
@@ -162,11 +183,16 @@ pub fn load_text(
     base_dir: &Path,
     registry: &Registry,
     overrides: &[Override],
+    permissions: &Permissions,
 ) -> Result<Graph, Diagnostics> {
     let path = source.path.clone();
     let (raw, mut problems) = file::parse(source).map_err(Diagnostics)?;
-    match validate(raw, base_dir, registry, overrides) {
-        Ok(nodes) if problems.is_empty() => Ok(Graph { path, base_dir: base_dir.to_path_buf(), nodes }),
+    match validate(raw, base_dir, registry, overrides, permissions) {
+        Ok(nodes) if problems.is_empty() => {
+            let exec_allowed =
+                if nodes.iter().any(|n| n.effects.runs.is_some()) { permissions.exec_allowed(base_dir) } else { None };
+            Ok(Graph { path, base_dir: base_dir.to_path_buf(), nodes, exec_allowed })
+        }
         Ok(_) => Err(Diagnostics(problems)),
         Err(Diagnostics(more)) => {
             problems.extend(more);
@@ -189,15 +215,27 @@ struct Checked {
     param_text: BTreeMap<String, String>,
     input_ports: Vec<PortSpec>,
     output_ports: Vec<PortSpec>,
+    effects: Effects,
+    write_scope: WriteScope,
+}
+
+/// What a node is checked against besides its stage.
+struct Checks<'a> {
+    registry: &'a Registry,
+    overrides: &'a [Override],
+    base_dir: &'a Path,
+    permissions: &'a Permissions,
 }
 
 /// Checks a parsed graph; returns its nodes in topological order.
 pub fn validate(
     raw: RawGraph,
-    _base_dir: &Path,
+    base_dir: &Path,
     registry: &Registry,
     overrides: &[Override],
+    permissions: &Permissions,
 ) -> Result<Vec<Node>, Diagnostics> {
+    let checks = Checks { registry, overrides, base_dir, permissions };
     let mut problems = Vec::new();
     let mut first_seen: HashMap<&str, usize> = HashMap::new();
     for (i, node) in raw.nodes.iter().enumerate() {
@@ -237,7 +275,7 @@ pub fn validate(
     // Per node: stage, parameters, ports.
     let mut checked: Vec<Option<Checked>> = Vec::new();
     for node in &raw.nodes {
-        checked.push(check_node(&raw, node, registry, overrides, &mut problems));
+        checked.push(check_node(&raw, node, &checks, &mut problems));
     }
 
     // Connections, checked for every node whose stage is known: a node whose parameters are
@@ -439,6 +477,8 @@ pub fn validate(
                 inputs: ins,
                 input_ports: c.input_ports,
                 output_ports: c.output_ports,
+                effects: c.effects,
+                write_scope: c.write_scope,
             }
         })
         .collect();
@@ -486,13 +526,8 @@ fn param_location(raw: &RawGraph, p: &RawParam) -> Location {
     }
 }
 
-fn check_node(
-    raw: &RawGraph,
-    node: &RawNode,
-    registry: &Registry,
-    overrides: &[Override],
-    problems: &mut Vec<Diagnostic>,
-) -> Option<Checked> {
+fn check_node(raw: &RawGraph, node: &RawNode, checks: &Checks, problems: &mut Vec<Diagnostic>) -> Option<Checked> {
+    let Checks { registry, overrides, .. } = *checks;
     let name = &node.name.value;
     let stage_name = node.stage.as_ref()?;
     let Some(stage) = registry.get(&stage_name.value) else {
@@ -630,6 +665,9 @@ fn check_node(
     if problems.len() > before {
         return None;
     }
+    // A node the user has not allowed is still a well-formed node: its ports stay checked.
+    let effects = stage.effects(&parsed);
+    let write_scope = check_effects(raw, node, &params, &effects, checks, problems);
     let mut param_text: BTreeMap<String, String> = defaults.into_iter().collect();
     for (k, v) in accepted {
         param_text.insert(k, v);
@@ -641,7 +679,75 @@ fn check_node(
         stage,
         params: parsed,
         param_text,
+        effects,
+        write_scope,
     })
+}
+
+/// Refuses what the user has not allowed of a node's effects (see [`crate::trust`]): a program
+/// it runs, a file a path from the graph file writes outside the graph's folder. Returns where
+/// the node may write.
+fn check_effects(
+    raw: &RawGraph,
+    node: &RawNode,
+    params: &[RawParam],
+    effects: &Effects,
+    checks: &Checks,
+    problems: &mut Vec<Diagnostic>,
+) -> WriteScope {
+    let name = &node.name.value;
+    if let Some(command) = &effects.runs
+        && checks.permissions.exec_allowed(checks.base_dir).is_none()
+    {
+        let folder = std::fs::canonicalize(checks.base_dir).unwrap_or_else(|_| checks.base_dir.to_path_buf());
+        let file = crate::trust::trust_file().map_or_else(|| "the trust file".to_string(), |f| f.display().to_string());
+        problems.push(
+            Diagnostic::new(format!("node `{name}` would run a program, and running programs was not allowed"))
+                .at(Some(raw.locate(node.name.offset, node.name.len)))
+                .note(format!("it runs: {command}"))
+                .help(format!(
+                    "if you trust this graph, pass --allow-exec, or trust its folder: `regionink trust {}` \
+                     (adds it to {file}) or {}={}",
+                    folder.display(),
+                    crate::trust::TRUSTED_ENV,
+                    folder.display()
+                )),
+        );
+    }
+    if checks.permissions.allow_outside {
+        return WriteScope::Anywhere;
+    }
+    let home = WriteScope::within(checks.base_dir, &[]);
+    let mut own = Vec::new();
+    for file in &effects.writes {
+        let path = if Path::new(&file.path).is_absolute() {
+            PathBuf::from(&file.path)
+        } else {
+            checks.base_dir.join(&file.path)
+        };
+        let given = params.iter().find(|p| p.name == file.param);
+        if given.is_some_and(|p| matches!(p.origin, ParamOrigin::CommandLine(_))) {
+            own.push(path);
+            continue;
+        }
+        if let Err(why) = home.check(&path) {
+            let location =
+                given.map_or_else(|| raw.locate(node.name.offset, node.name.len), |p| param_location(raw, p));
+            problems.push(
+                Diagnostic::new(format!(
+                    "node `{name}`: parameter `{}` would write `{}`: it {why}",
+                    file.param, file.path
+                ))
+                .at(Some(location))
+                .help(format!(
+                    "a graph file writes only inside its own folder unless you allow it: pass --allow-outside, \
+                     or give the path yourself: --set {name}.{}={}",
+                    file.param, file.path
+                )),
+            );
+        }
+    }
+    WriteScope::within(checks.base_dir, &own)
 }
 
 #[cfg(test)]
@@ -650,7 +756,7 @@ mod tests {
 
     fn load(text: &str) -> Result<Graph, Diagnostics> {
         let source = SourceFile { path: PathBuf::from("g.ron"), text: text.into() };
-        load_text(source, Path::new("."), &crate::builtin_registry(), &[])
+        load_text(source, Path::new("."), &crate::builtin_registry(), &[], &Permissions::none())
     }
 
     /// Found by `tests/fuzz_graph.rs`: a node whose declaration has no usable stage was left

@@ -5,6 +5,17 @@
 pub mod watch;
 
 use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// The `regionink` binary, independent of the user running the tests: no trusted folders (an
+/// empty config folder, no `REGIONINK_TRUSTED`) and no cache key.
+pub fn regionink() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_regionink"));
+    c.env("XDG_CONFIG_HOME", "/nonexistent/regionink-tests-config")
+        .env_remove("REGIONINK_TRUSTED")
+        .env_remove("REGIONINK_CACHE_KEY");
+    c
+}
 
 /// Every file under `dir`, recursively (nothing when it does not exist).
 pub fn files_under(dir: &Path) -> Vec<PathBuf> {

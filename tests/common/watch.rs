@@ -3,7 +3,7 @@
 
 use std::io::{BufRead, BufReader};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::sync::mpsc::{Receiver, channel};
 use std::time::{Duration, Instant};
 
@@ -22,7 +22,7 @@ impl Watch {
 
     /// With more arguments (`--serve`, say).
     pub fn start_with(graph: &Path, args: &[&str]) -> Self {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_regionink"))
+        let mut child = super::regionink()
             .args(["watch", "--quiet", "--no-cache"])
             .args(args)
             .arg(graph)

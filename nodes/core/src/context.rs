@@ -67,6 +67,82 @@ impl RunInputs {
     }
 }
 
+/// Where a running node may write files. The engine gives every node the scope its graph was
+/// validated with: the graph's folder tree plus the paths the user gave on the command line, or
+/// anywhere when the user allowed it (`--allow-outside`). Validation refuses the writes a stage
+/// declares ([`crate::Stage::effects`]); this scope also stops a write a stage did not declare.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub enum WriteScope {
+    /// No restriction: the user allowed writes anywhere (and stages run outside the engine).
+    #[default]
+    Anywhere,
+    /// The folder tree `root` (a real path) and the files `also` (real paths).
+    Within {
+        /// The graph's folder, links resolved.
+        root: PathBuf,
+        /// Files outside it the user named on the command line, links resolved.
+        also: Vec<PathBuf>,
+    },
+}
+
+impl WriteScope {
+    /// The folder tree of `root` (resolved now) and the files `also`.
+    pub fn within(root: &Path, also: &[PathBuf]) -> Self {
+        let real = |p: &Path| real_path(p).unwrap_or_else(|_| p.to_path_buf());
+        Self::Within { root: real(root), also: also.iter().map(|p| real(p)).collect() }
+    }
+
+    /// Whether a file may be written at `path`; `Err` says why not.
+    pub fn check(&self, path: &Path) -> Result<(), String> {
+        let Self::Within { root, also } = self else { return Ok(()) };
+        let real = real_path(path)?;
+        if real.starts_with(root) || also.contains(&real) {
+            Ok(())
+        } else {
+            Err(format!("resolves to {}, outside the graph's folder {}", real.display(), root.display()))
+        }
+    }
+}
+
+/// The file a write to `path` reaches: the path made absolute, every link and `..` resolved
+/// (as far as the path exists; the rest is taken as written). A path through a link that
+/// leads nowhere is an error, since where it would write cannot be told.
+pub fn real_path(path: &Path) -> Result<PathBuf, String> {
+    use std::path::Component;
+    let mut current = std::path::absolute(path).map_err(|e| format!("cannot make {} absolute: {e}", path.display()))?;
+    // The first pass resolves `..` lexically below the part that exists; the second resolves
+    // links the first pass's result now reaches (`missing/../link/x`).
+    for _ in 0..2 {
+        let parts: Vec<Component> = current.components().collect();
+        let mut resolved = None;
+        for split in (1..=parts.len()).rev() {
+            let prefix: PathBuf = parts[..split].iter().collect();
+            match std::fs::canonicalize(&prefix) {
+                Ok(real) => {
+                    resolved = Some((real, split));
+                    break;
+                }
+                Err(_) if std::fs::symlink_metadata(&prefix).is_ok() => {
+                    return Err(format!("goes through {}, a link that leads nowhere", prefix.display()));
+                }
+                Err(_) => {}
+            }
+        }
+        let (mut out, split) = resolved.ok_or_else(|| format!("cannot resolve {}", current.display()))?;
+        for part in &parts[split..] {
+            match part {
+                Component::ParentDir => {
+                    out.pop();
+                }
+                Component::Normal(name) => out.push(name),
+                Component::CurDir | Component::RootDir | Component::Prefix(_) => {}
+            }
+        }
+        current = out;
+    }
+    Ok(current)
+}
+
 /// The running stage's view of the world.
 pub struct Context {
     node: String,
@@ -74,6 +150,7 @@ pub struct Context {
     progress: Arc<dyn ProgressSink>,
     cancel: Arc<AtomicBool>,
     run_inputs: Arc<RunInputs>,
+    write_scope: WriteScope,
     reads: Mutex<Vec<FileRecord>>,
     writes: Mutex<Vec<FileRecord>>,
     warnings: Mutex<Vec<String>>,
@@ -103,6 +180,7 @@ impl Context {
             progress,
             cancel,
             run_inputs: Arc::default(),
+            write_scope: WriteScope::Anywhere,
             reads: Mutex::default(),
             writes: Mutex::default(),
             warnings: Mutex::default(),
@@ -117,7 +195,13 @@ impl Context {
         self
     }
 
-    /// A context for tests and tools: no progress, never cancelled.
+    /// The same context, writing only where `scope` permits.
+    pub fn with_write_scope(mut self, scope: WriteScope) -> Self {
+        self.write_scope = scope;
+        self
+    }
+
+    /// A context for tests and tools: no progress, never cancelled, writes anywhere.
     pub fn detached(node: &str, base_dir: &Path) -> Self {
         Self::new(node, base_dir, Arc::new(NoProgress), Arc::new(AtomicBool::new(false)))
     }
@@ -174,6 +258,15 @@ impl Context {
                 "is an input of this run (its graph file, or a file a node reads): an output must not overwrite it",
             ));
         }
+        self.write_scope.check(path).map_err(|why| {
+            StageError::file(
+                path,
+                format!(
+                    "{why}: a graph may write only inside its folder unless the user allows it \
+                     (--allow-outside, or the path given on the command line)"
+                ),
+            )
+        })?;
         write_atomic(path, bytes).map_err(|e| StageError::file(path, format!("cannot write: {e}")))?;
         let mut writes = self.writes.lock().unwrap_or_else(|e| e.into_inner());
         writes.retain(|w| w.path != path);
@@ -316,6 +409,36 @@ mod tests {
         assert_eq!(std::fs::read(&model).unwrap(), b"model");
         writer.write_file(&out, b"png").unwrap();
         assert_eq!(std::fs::read(&out).unwrap(), b"png");
+    }
+
+    #[test]
+    fn writes_stay_in_their_scope_through_dots_and_links() {
+        let dir = tempfile::tempdir().unwrap();
+        let (home, away) = (dir.path().join("home"), dir.path().join("away"));
+        std::fs::create_dir_all(home.join("out")).unwrap();
+        std::fs::create_dir_all(&away).unwrap();
+        std::os::unix::fs::symlink(&away, home.join("link")).unwrap();
+        std::os::unix::fs::symlink(home.join("nowhere"), home.join("dangling")).unwrap();
+        let named = away.join("named.png");
+        let scope = WriteScope::within(&home, std::slice::from_ref(&named));
+        for inside in ["out/a.png", "new/deeper/a.png", "out/../b.png", "missing/../out/c.png", "./d.png"] {
+            assert_eq!(scope.check(&home.join(inside)), Ok(()), "{inside}");
+        }
+        for outside in ["../away/a.png", "link/a.png", "missing/../link/a.png", "out/../../e.png", "/tmp/x.png"] {
+            let e = scope.check(&home.join(outside)).unwrap_err();
+            assert!(e.contains("outside the graph's folder"), "{outside}: {e}");
+        }
+        assert!(scope.check(&home.join("dangling/a.png")).unwrap_err().contains("a link that leads nowhere"));
+        // A file the user named is allowed, by any name; its neighbours are not.
+        assert_eq!(scope.check(&home.join("link/named.png")), Ok(()));
+        assert!(scope.check(&away.join("other.png")).is_err());
+        let ctx = Context::detached("sink", &home).with_write_scope(scope);
+        let e = ctx.write_file(&away.join("x.png"), b"png").unwrap_err();
+        assert!(e.message.contains("--allow-outside"), "{}", e.message);
+        assert!(!away.join("x.png").exists());
+        ctx.write_file(&named, b"png").unwrap();
+        ctx.write_file(&home.join("out/ok.png"), b"png").unwrap();
+        assert_eq!(WriteScope::Anywhere.check(Path::new("/anything")), Ok(()));
     }
 
     #[test]

@@ -33,7 +33,7 @@ pub mod buffers;
 
 pub use buffers::Buffers;
 pub use camera::Camera;
-pub use context::{Context, FileRecord, ProgressSink, Records, RunInputs};
+pub use context::{Context, FileRecord, ProgressSink, Records, RunInputs, WriteScope};
 pub use error::StageError;
 pub use image::{Image, ImageData};
 pub use lines::{LineKind, LineVertex, Lines, MeshEdge, Polyline};
@@ -41,7 +41,7 @@ pub use planar::PlanarMap;
 pub use registry::Registry;
 pub use scene::{MeshObject, Scene, SceneCamera};
 pub use simplify::{Priorities, PriorityIndex, RoundRecord, Simplified, SimplifiedRegion};
-pub use stage::{DynStage, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Stage};
+pub use stage::{DynStage, Effects, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Stage, WrittenFile};
 pub use styled::{Fill, Stroke, Styled};
 pub use value::{Value, ValueKind};
 

@@ -117,6 +117,41 @@ pub fn require_finite(issues: &mut Vec<ParamIssue>, name: &str, value: f64) {
     }
 }
 
+/// What a node would do to the world besides producing its outputs, known from its parameters
+/// before it runs: the files it writes and the program it starts. Validation shows these to the
+/// user and refuses those the user has not allowed (a graph file is a document people share:
+/// opening one must not run programs or write outside its folder).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Effects {
+    /// Files written: the parameter that names each and the path as written (relative paths
+    /// resolve against the graph folder).
+    pub writes: Vec<WrittenFile>,
+    /// The command line of the external program the node runs, as written.
+    pub runs: Option<String>,
+}
+
+/// A file a node writes, named by one of its parameters.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct WrittenFile {
+    /// The parameter holding the path.
+    pub param: &'static str,
+    /// The path as the stage resolves it (relative to the graph folder unless absolute).
+    pub path: String,
+}
+
+impl Effects {
+    /// Writes to the paths of these parameters (each exactly as the stage resolves it),
+    /// skipping blank ones, which mean "write nothing".
+    pub fn writes(files: &[(&'static str, &str)]) -> Self {
+        let writes = files
+            .iter()
+            .filter(|(_, path)| !path.trim().is_empty())
+            .map(|&(param, path)| WrittenFile { param, path: path.to_string() })
+            .collect();
+        Self { writes, runs: None }
+    }
+}
+
 /// A pipeline stage.
 pub trait Stage: Send + Sync + 'static {
     /// The parameter struct (`#[serde(default, deny_unknown_fields)]`).
@@ -139,6 +174,11 @@ pub trait Stage: Send + Sync + 'static {
     fn inputs(&self, params: &Self::Params) -> Vec<PortSpec>;
     /// Output ports; a stage with none is a sink, evaluated by default.
     fn outputs(&self, params: &Self::Params) -> Vec<PortSpec>;
+    /// Every file the node writes and the program it runs. A stage that writes files declares
+    /// them here; a write it did not declare that leaves the graph folder is refused at run time.
+    fn effects(&self, _params: &Self::Params) -> Effects {
+        Effects::default()
+    }
     /// Does the work. Every input port that is required is present and of an accepted kind.
     fn run(&self, ctx: &Context, inputs: &Inputs, params: &Self::Params) -> Result<Outputs, StageError>;
 }
@@ -183,6 +223,8 @@ pub trait DynStage: Send + Sync {
     fn inputs(&self, params: &ParsedParams) -> Vec<PortSpec>;
     /// See [`Stage::outputs`].
     fn outputs(&self, params: &ParsedParams) -> Vec<PortSpec>;
+    /// See [`Stage::effects`].
+    fn effects(&self, params: &ParsedParams) -> Effects;
     /// See [`Stage::run`].
     fn run(&self, ctx: &Context, inputs: &Inputs, params: &ParsedParams) -> Result<Outputs, StageError>;
 }
@@ -221,6 +263,9 @@ impl<S: Stage> DynStage for S {
     }
     fn outputs(&self, params: &ParsedParams) -> Vec<PortSpec> {
         Stage::outputs(self, typed::<S::Params>(params))
+    }
+    fn effects(&self, params: &ParsedParams) -> Effects {
+        Stage::effects(self, typed::<S::Params>(params))
     }
     fn run(&self, ctx: &Context, inputs: &Inputs, params: &ParsedParams) -> Result<Outputs, StageError> {
         Stage::run(self, ctx, inputs, typed::<S::Params>(params))

@@ -26,10 +26,21 @@
 //!   The folder `DIR/out/` exists and is empty.
 //! - The program runs with `args`, in which `{manifest}` (the manifest's path), `{dir}`
 //!   (`DIR`), `{in:NAME}` and `{out:NAME}` (a port's file) are replaced; other braces are left
-//!   as written. The environment variable `REGIONINK_MANIFEST` holds the manifest's path. The
-//!   working directory is the graph file's folder; stdin is empty (`/dev/null`).
+//!   as written. An argument that names an existing file relative to the graph folder
+//!   (`plugins/posterize.py`) is passed as that file's absolute path.
+//! - The working directory is `DIR`; stdin is empty (`/dev/null`).
+//! - The environment is only [`BASE_ENV`] (`PATH`, `HOME`, `USER`, `LOGNAME`, `LANG`,
+//!   `LANGUAGE`, `TZ`, `TMPDIR`, every `LC_*`, and on Windows what a process needs to start),
+//!   `REGIONINK_MANIFEST` (the manifest's path), and the variables the node names in `env`
+//!   (`env: ["PYTHONPATH"]`), each passed when regionink has it. Their values are not part of
+//!   the cache key.
 //! - `program` is a command looked up on `PATH` (`python3`), or, when it contains a `/`, a file
 //!   relative to the graph folder (`plugins/posterize.sh`; it must be executable).
+//!
+//! # Trust
+//! An `exec` node runs a program, so a graph holding one is refused before anything runs unless
+//! the user allowed it: `--allow-exec`, or the graph's folder listed as trusted (the engine's
+//! `trust` module). The stage declares its command line in [`Stage::effects`] for that check.
 //!
 //! # What the program must do
 //! Write every output to the path the manifest gives and exit with status 0:
@@ -82,6 +93,25 @@ pub const TAIL_LINES: usize = 20;
 const MAX_TIMEOUT_S: f64 = 1e9;
 /// How often the child is polled for exit, timeout and cancellation.
 const POLL: Duration = Duration::from_millis(10);
+/// The variables a program gets from regionink's environment whatever its node says (when they
+/// are set). `LC_*` variables are passed too.
+pub const BASE_ENV: &[&str] = &[
+    "PATH",
+    "HOME",
+    "USER",
+    "LOGNAME",
+    "LANG",
+    "LANGUAGE",
+    "TZ",
+    "TMPDIR", // Unix
+    "SYSTEMROOT",
+    "WINDIR",
+    "TEMP",
+    "TMP",
+    "PATHEXT",
+    "COMSPEC",
+    "USERPROFILE", // Windows
+];
 /// Bytes kept of each of stdout and stderr (the tail; enough for [`TAIL_LINES`] long lines).
 const TAIL_BYTES: usize = 64 * 1024;
 
@@ -111,6 +141,8 @@ pub struct ExecParams {
     pub format: StructuredFormat,
     /// Seconds the program may run before it is killed.
     pub timeout_s: f64,
+    /// Names of further environment variables passed to the program (see [`BASE_ENV`]).
+    pub env: Vec<String>,
 }
 
 impl Default for ExecParams {
@@ -122,6 +154,7 @@ impl Default for ExecParams {
             outputs: BTreeMap::new(),
             format: StructuredFormat::Json,
             timeout_s: 60.0,
+            env: Vec::new(),
         }
     }
 }
@@ -156,6 +189,11 @@ impl Stage for Exec {
             ParamDoc::opt("outputs", "output ports, name: kind, e.g. {\"image\": Image} (default {})"),
             ParamDoc::opt("format", "how non-image inputs are written: Json | Ron (default Json)"),
             ParamDoc::opt("timeout_s", "seconds before the program is killed (default 60)"),
+            ParamDoc::opt(
+                "env",
+                "names of environment variables passed to the program besides PATH, HOME, LANG, TZ, TMPDIR, LC_* \
+                 and a few more (default [])",
+            ),
         ]
     }
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
@@ -175,6 +213,11 @@ impl Stage for Exec {
                         format!("port name `{name}` must be 1-64 letters, digits, `_` or `-`, not starting with `-`"),
                     ));
                 }
+            }
+        }
+        for name in &p.env {
+            if name.is_empty() || name.contains(['=', '\0']) {
+                issues.push(ParamIssue::new("env", format!("`{name}` is not an environment variable name")));
             }
         }
         for arg in &p.args {
@@ -215,6 +258,9 @@ impl Stage for Exec {
                 PortSpec::new(name, kind, &format!("read from {file} the program writes"))
             })
             .collect()
+    }
+    fn effects(&self, p: &Self::Params) -> regionink_core::Effects {
+        regionink_core::Effects { writes: Vec::new(), runs: Some(command_line(p)) }
     }
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
         run_exec(ctx, inputs, p)
@@ -397,6 +443,22 @@ fn describe_output(stderr: &[u8], stdout: &[u8]) -> String {
     "; it wrote nothing to stderr or stdout".into()
 }
 
+/// The program and its arguments as written, each quoted when it has to be.
+fn command_line(p: &ExecParams) -> String {
+    let quote = |word: &str| {
+        if !word.is_empty() && word.bytes().all(|b| b.is_ascii_alphanumeric() || b"{}:/._-=+,@%".contains(&b)) {
+            word.to_string()
+        } else {
+            format!("{word:?}")
+        }
+    };
+    std::iter::once(p.program.as_str())
+        .chain(p.args.iter().map(String::as_str))
+        .map(quote)
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 /// How the program is named in messages: `program arg arg`, shortened.
 fn command_text(p: &ExecParams) -> String {
     let mut text = p.program.clone();
@@ -433,17 +495,17 @@ fn run_exec(ctx: &Context, inputs: &Inputs, p: &ExecParams) -> Result<Outputs, S
     } else {
         None
     };
-    for arg in &p.args {
+    // Arguments naming files of the graph folder become absolute (the program runs in its
+    // scratch folder).
+    let mut file_args: BTreeMap<usize, String> = BTreeMap::new();
+    for (i, arg) in p.args.iter().enumerate() {
         if !arg.is_empty() && !arg.contains('{') {
             let path = ctx.resolve(arg);
             if path.is_file() {
                 ctx.depend_on_file(&path)?;
+                file_args.insert(i, path_text(&path)?);
             }
         }
-    }
-    let base = ctx.base_dir();
-    if !base.is_dir() {
-        return Err(StageError::file(base, "the graph folder (exec's working directory) is not a folder"));
     }
 
     // Scratch folder: inputs, manifest, room for outputs.
@@ -496,7 +558,11 @@ fn run_exec(ctx: &Context, inputs: &Inputs, p: &ExecParams) -> Result<Outputs, S
     let args: Vec<String> = p
         .args
         .iter()
-        .map(|arg| {
+        .enumerate()
+        .map(|(i, arg)| {
+            if let Some(absolute) = file_args.get(&i) {
+                return absolute.clone();
+            }
             segments(arg)
                 .into_iter()
                 .map(|s| match s {
@@ -518,11 +584,11 @@ fn run_exec(ctx: &Context, inputs: &Inputs, p: &ExecParams) -> Result<Outputs, S
     };
     command
         .args(&args)
-        .current_dir(base)
-        .env("REGIONINK_MANIFEST", &manifest_text)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
+        .current_dir(dir)
+        .env_clear()
+        .envs(program_env(&p.env))
+        .env("REGIONINK_MANIFEST", &manifest_text);
+    command.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
     #[cfg(unix)]
     {
         use std::os::unix::process::CommandExt;
@@ -608,6 +674,16 @@ fn run_exec(ctx: &Context, inputs: &Inputs, p: &ExecParams) -> Result<Outputs, S
         outputs.insert(name.clone(), value);
     }
     Ok(outputs)
+}
+
+/// The environment a program gets: [`BASE_ENV`], `LC_*` and the variables its node names, as
+/// far as regionink has them.
+fn program_env(named: &[String]) -> Vec<(std::ffi::OsString, std::ffi::OsString)> {
+    std::env::vars_os()
+        .filter(|(key, _)| {
+            key.to_str().is_some_and(|k| BASE_ENV.contains(&k) || k.starts_with("LC_") || named.iter().any(|n| n == k))
+        })
+        .collect()
 }
 
 fn spawn_error(p: &ExecParams, file: Option<&Path>, e: &std::io::Error) -> StageError {

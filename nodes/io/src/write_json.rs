@@ -64,6 +64,9 @@ impl Stage for WriteJson {
     fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         Vec::new()
     }
+    fn effects(&self, p: &Self::Params) -> regionink_core::Effects {
+        regionink_core::Effects::writes(&[("path", &p.path)])
+    }
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
         let path = ctx.resolve(&p.path);
         let bytes = payload_json(input(inputs, "value")?, p.pretty).map_err(|e| StageError::file(&path, e))?;

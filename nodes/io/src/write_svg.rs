@@ -47,6 +47,9 @@ impl Stage for WriteSvg {
     fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![]
     }
+    fn effects(&self, p: &Self::Params) -> regionink_core::Effects {
+        regionink_core::Effects::writes(&[("path", &p.path)])
+    }
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
         let lines = input(inputs, "lines")?.as_lines().ok_or_else(|| StageError::new("input `lines` is not Lines"))?;
         ctx.write_file(&ctx.resolve(&p.path), lines_svg(lines).as_bytes())?;

@@ -189,7 +189,19 @@ fn the_manifest_describes_every_port_and_structured_values_round_trip() {
     assert_eq!(out["data"].as_data().unwrap().as_ref(), &data);
     assert_eq!(ctx.records().warnings, ["stderr: passthrough: copied 4 outputs"]);
     let seen = out["manifest"].as_data().unwrap();
-    assert_eq!(seen["cwd"], serde_json::json!(dir.path().to_str().unwrap()), "cwd is the graph folder");
+    // The program works in its scratch folder, the manifest's, not in the graph's.
+    let scratch = Path::new(seen["argv"][0].as_str().unwrap()).parent().unwrap();
+    assert_eq!(seen["cwd"], serde_json::json!(scratch.to_str().unwrap()), "cwd is the scratch folder");
+    // Its environment is the documented minimal set: what the test runner has beyond it (cargo's
+    // CARGO_* variables) does not reach the program. (A launcher such as a pyenv shim may add
+    // variables of its own, so the program's whole environment is not compared.)
+    let env = seen["env"].as_object().unwrap();
+    let ours: Vec<String> = std::env::vars().map(|(k, _)| k).filter(|k| k.starts_with("CARGO_")).collect();
+    assert!(!ours.is_empty(), "cargo sets CARGO_* variables for its tests");
+    for name in ours {
+        assert!(!env.contains_key(&name), "the program got `{name}`, which is not in the minimal environment");
+    }
+    assert!(env.contains_key("PATH") && env.contains_key("REGIONINK_MANIFEST"), "{env:?}");
     assert_eq!(seen["argv"].as_array().unwrap().len(), 1);
     assert!(seen["argv"][0].as_str().unwrap().ends_with("/manifest.json"));
     // The file exactly as the program reads it.
@@ -289,10 +301,15 @@ fn a_timeout_kills_the_processes_the_program_started_too() {
     // The shell starts a background sleep that inherits its pipes, records its pid, and waits
     // for it; in the second case it exits at once, leaving the sleep holding its pipes.
     for (script, tail) in [
-        ("sleep 30 & echo $! > child.pid; wait", "timed out after 0.4 s and was killed; it wrote nothing"),
-        ("sleep 30 & echo $! > child.pid", "timed out after 0.4 s and was killed (it exited, but a process it started"),
+        ("sleep 30 & echo $! > \"$PID_FILE\"; wait", "timed out after 0.4 s and was killed; it wrote nothing"),
+        (
+            "sleep 30 & echo $! > \"$PID_FILE\"",
+            "timed out after 0.4 s and was killed (it exited, but a process it started",
+        ),
     ] {
-        let mut p = params("sh", &["-c", script], &[], &[]);
+        // The program runs in its scratch folder: the pid goes to the test's folder by name.
+        let script = script.replace("$PID_FILE", dir.path().join("child.pid").to_str().unwrap());
+        let mut p = params("sh", &["-c", &script], &[], &[]);
         p.timeout_s = 0.4;
         let start = Instant::now();
         let (_, result) = run(dir.path(), &p, &Inputs::new());
@@ -301,6 +318,22 @@ fn a_timeout_kills_the_processes_the_program_started_too() {
         assert!(start.elapsed() < Duration::from_secs(3), "{:?}", start.elapsed());
         assert_dies(&std::fs::read_to_string(dir.path().join("child.pid")).unwrap());
     }
+}
+
+#[test]
+fn a_program_gets_the_variables_its_node_names_and_files_of_the_graph_folder_by_absolute_path() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("look.py"), "import json, os, sys\njson.dump({'pkg': os.environ.get('CARGO_PKG_NAME'), 'argv': sys.argv}, open(sys.argv[1], 'w'))\n").unwrap();
+    let mut p = params("python3", &["look.py", "{out:seen}"], &[], &[("seen", ValueKind::Data)]);
+    let (_, result) = run(dir.path(), &p, &Inputs::new());
+    let seen = result.unwrap()["seen"].as_data().unwrap().as_ref().clone();
+    assert_eq!(seen["pkg"], serde_json::Value::Null, "an unnamed variable is not passed");
+    // `look.py`, relative to the graph folder, reaches the program as an absolute path.
+    assert_eq!(seen["argv"][0], serde_json::json!(dir.path().join("look.py").to_str().unwrap()));
+    p.env = vec!["CARGO_PKG_NAME".into()];
+    let (_, result) = run(dir.path(), &p, &Inputs::new());
+    let seen = result.unwrap()["seen"].as_data().unwrap().as_ref().clone();
+    assert_eq!(seen["pkg"], serde_json::json!(std::env::var("CARGO_PKG_NAME").unwrap()));
 }
 
 #[test]

@@ -102,6 +102,9 @@ impl Stage for PlotLossStage {
     fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![]
     }
+    fn effects(&self, p: &Self::Params) -> regionink_core::Effects {
+        regionink_core::Effects::writes(&[("svg", &p.svg), ("png", &p.png)])
+    }
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
         let priorities = input(inputs, "priorities")?
             .as_priorities()

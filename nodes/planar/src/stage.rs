@@ -280,6 +280,9 @@ impl Stage for WritePlanarSvgStage {
     fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![]
     }
+    fn effects(&self, p: &Self::Params) -> regionink_core::Effects {
+        regionink_core::Effects::writes(&[("path", &p.path)])
+    }
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
         let map = map_in(inputs)?;
         ctx.write_file(&ctx.resolve(&p.path), svg(map, p.picture, p.seed).as_bytes())?;

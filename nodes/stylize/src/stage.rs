@@ -196,6 +196,9 @@ impl Stage for CompositeStage {
     fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::new("image", ValueKind::Image, "the picture, straight RGBA")]
     }
+    fn effects(&self, p: &Self::Params) -> regionink_core::Effects {
+        regionink_core::Effects::writes(&[("png", p.png.trim()), ("svg", p.svg.trim())])
+    }
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
         let styled: &Arc<Styled> =
             input(inputs, "styled")?.as_styled().ok_or_else(|| StageError::new("input `styled` is not Styled"))?;
