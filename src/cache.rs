@@ -1,11 +1,13 @@
-//! The node cache: in memory (for watch mode) and on disk (for repeated runs).
+//! The disk cache: the records that let a later run reuse a node's work. (The in-memory level
+//! and the policy of using both live in the engine's store, [`crate::engine`].)
 //!
 //! Three kinds of record, each keyed by a 32-byte hash:
 //! - a **manifest**, keyed by a node's *pre-key* (stage, version, parameters, input keys):
 //!   the files the node read last time. Re-hashing those files gives the node's full key
 //!   without running it.
-//! - an entry's **meta**, keyed by the full key: the report summary, warnings, and the files a
-//!   sink wrote (a cached sink is only a hit while those files are unchanged).
+//! - an entry's **meta**, keyed by the full key: the report summary, warnings, the files a
+//!   sink wrote (a cached sink is only a hit while those files are unchanged) and the content
+//!   hash of each output, which the keys of the nodes reading it are made of.
 //! - an entry's **values**, keyed by the full key: the node's outputs.
 //!
 //! On disk every record is one file, framed as `magic, kind, format version, payload length,
@@ -22,7 +24,7 @@
 //! recently used entries (a record's modification time is refreshed whenever it is read) are
 //! deleted until the folder fits.
 
-use std::collections::HashMap;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use regionink_core::context::{sweep_stale_temp_files, write_atomic};
@@ -30,7 +32,7 @@ use regionink_core::{FileRecord, Hash, Outputs, hex};
 use serde::{Deserialize, Serialize};
 
 const MAGIC: &[u8; 8] = b"RINKCACH";
-const FORMAT: u32 = 1;
+const FORMAT: u32 = 2;
 const HEADER: usize = 8 + 1 + 4 + 8 + 32;
 /// Set in the kind byte of a record whose checksum is keyed.
 const KEYED: u8 = 0x80;
@@ -75,11 +77,12 @@ pub struct Manifest {
     pub reads: Vec<FileRecord>,
 }
 
-/// What the report needs of a cached node without loading its values.
+/// What the report and the keys downstream need of a cached node without loading its values.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct EntryMeta {
-    /// The report summary, as JSON text.
-    pub summary_json: String,
+    /// The report summary (stored as JSON text: postcard cannot hold free-form JSON).
+    #[serde(with = "json_text")]
+    pub summary: serde_json::Map<String, serde_json::Value>,
     /// Warnings the run gave.
     pub warnings: Vec<String>,
     /// Files the node wrote (sinks).
@@ -88,6 +91,24 @@ pub struct EntryMeta {
     pub has_values: bool,
     /// Seconds the node took when it ran.
     pub seconds: f64,
+    /// The content hash of each output, by port.
+    pub port_hashes: BTreeMap<String, Hash>,
+}
+
+/// A JSON map stored as its text.
+mod json_text {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(map: &serde_json::Map<String, serde_json::Value>, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&serde_json::to_string(map).map_err(serde::ser::Error::custom)?)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(
+        d: D,
+    ) -> Result<serde_json::Map<String, serde_json::Value>, D::Error> {
+        let text = String::deserialize(d)?;
+        serde_json::from_str(&text).map_err(serde::de::Error::custom)
+    }
 }
 
 /// A cache record whose frame or checksum is wrong.
@@ -381,33 +402,6 @@ fn decode<T>(
     }
 }
 
-/// An in-memory entry.
-#[derive(Clone)]
-pub struct MemEntry {
-    /// Its meta.
-    pub meta: EntryMeta,
-    /// Its values, once computed or loaded.
-    pub values: Option<std::sync::Arc<Outputs>>,
-    /// The run generation that last used it.
-    pub last_used: u64,
-}
-
-/// The in-memory cache that lives as long as the engine (watch mode keeps it across runs).
-#[derive(Default)]
-pub struct MemoryCache {
-    /// Manifests by pre-key.
-    pub manifests: HashMap<Hash, Manifest>,
-    /// Entries by key.
-    pub entries: HashMap<Hash, MemEntry>,
-}
-
-impl MemoryCache {
-    /// Drops entries not used in the last `keep` generations (typst's `evict(10)`).
-    pub fn evict(&mut self, generation: u64, keep: u64) {
-        self.entries.retain(|_, e| e.last_used + keep >= generation);
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -420,7 +414,9 @@ mod tests {
         let key = hash_bytes(b"k");
         let mut values = Outputs::new();
         values.insert("data".into(), Value::Data(std::sync::Arc::new(serde_json::json!({"a": [1, 2.5]}))));
-        let meta = EntryMeta { summary_json: "{}".into(), has_values: true, seconds: 1.5, ..Default::default() };
+        let mut summary = serde_json::Map::new();
+        summary.insert("width".into(), serde_json::json!(64));
+        let meta = EntryMeta { summary, has_values: true, seconds: 1.5, ..Default::default() };
         cache.put_entry(&key, &meta, &values).unwrap();
         assert_eq!(cache.meta(&key).unwrap().unwrap(), meta);
         let back = cache.values(&key).unwrap().unwrap();
@@ -448,7 +444,7 @@ mod tests {
         let key = hash_bytes(b"node");
         let mut values = Outputs::new();
         values.insert("data".into(), Value::Data(std::sync::Arc::new(serde_json::json!({"paint": "red"}))));
-        let meta = EntryMeta { summary_json: "{}".into(), has_values: true, ..Default::default() };
+        let meta = EntryMeta { has_values: true, ..Default::default() };
         let plain = DiskCache::open(dir.path()).unwrap();
         let farm = plain.clone().with_key(Some(CacheKey::from_secret("farm secret")));
         let other = plain.clone().with_key(Some(CacheKey::from_secret("another secret")));

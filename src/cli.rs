@@ -7,25 +7,18 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 
 use clap::{Args, Parser, Subcommand};
 use regionink_core::Registry;
 
-use crate::cache::{CacheKey, DiskCache};
+use crate::cache::CacheKey;
+use crate::console::{EXIT_INVALID, finish_run, interrupt_flag, open_cache};
 use crate::diagnostics::Diagnostics;
-use crate::eval::{Engine, RunOptions, RunReport, Status};
+use crate::engine::{Engine, RunOptions};
 use crate::graph::{self, Override};
 use crate::progress::Progress;
 use crate::trust::Permissions;
-
-/// Exit code: a stage failed.
-pub const EXIT_STAGE_FAILED: u8 = 1;
-/// Exit code: the graph or the command line is invalid.
-pub const EXIT_INVALID: u8 = 2;
-/// Exit code: interrupted.
-pub const EXIT_INTERRUPTED: u8 = 130;
+use crate::watch::WatchOptions;
 
 #[derive(Parser)]
 #[command(
@@ -289,28 +282,6 @@ fn trust(folders: &[PathBuf]) -> u8 {
     code
 }
 
-/// Options shared by `run` and `watch`.
-pub struct WatchOptions {
-    /// `--target` nodes.
-    pub targets: Vec<String>,
-    /// `--report` file.
-    pub report: Option<PathBuf>,
-    /// Disk cache folder, `None` for none.
-    pub cache_dir: Option<PathBuf>,
-    /// Disk cache size bound (bytes).
-    pub cache_max: u64,
-    /// `--quiet`.
-    pub quiet: bool,
-    /// Worker threads.
-    pub jobs: Option<usize>,
-    /// `--set` arguments that did not parse (reported by watch on start).
-    pub bad_overrides: Option<Diagnostics>,
-    /// `--serve`: the live preview's port.
-    pub serve: Option<u16>,
-    /// What the user allowed the graph (read once, when watch mode starts).
-    pub permissions: Permissions,
-}
-
 fn cache_dir(args: &RunArgs) -> Option<PathBuf> {
     if args.no_cache {
         return None;
@@ -345,64 +316,6 @@ fn cache_max(args: &RunArgs) -> u64 {
         }),
         Err(_) => crate::cache::DEFAULT_LIMIT,
     })
-}
-
-/// Opens the disk cache bounded to `limit` bytes and authenticated with `key`, warning (not
-/// failing) when it cannot be used.
-pub fn open_cache(dir: Option<&Path>, limit: u64, key: Option<CacheKey>) -> Option<DiskCache> {
-    let dir = dir?;
-    match DiskCache::open(dir) {
-        Ok(c) => Some(c.with_limit(Some(limit)).with_key(key)),
-        Err(e) => {
-            eprintln!("warning: cannot use the cache folder {}: {e}; running without a disk cache", dir.display());
-            None
-        }
-    }
-}
-
-/// A cancel flag set by Ctrl-C (installed once per process).
-pub fn interrupt_flag() -> Arc<AtomicBool> {
-    static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
-    FLAG.get_or_init(|| {
-        let flag = Arc::new(AtomicBool::new(false));
-        let f = flag.clone();
-        let _ = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst));
-        flag
-    })
-    .clone()
-}
-
-/// Prints a run's warnings and failures to stderr and, unless quiet, its table to stdout;
-/// writes the report file. Returns the exit code the run deserves.
-pub fn finish_run(report: &RunReport, report_path: Option<&Path>, quiet: bool) -> u8 {
-    for w in &report.cache_warnings {
-        eprintln!("warning: {w}");
-    }
-    for n in &report.nodes {
-        for w in &n.warnings {
-            eprintln!("warning: node `{}` ({}): {w}", n.name, n.stage);
-        }
-        if let Status::Failed(e) = &n.status {
-            eprintln!("error: node `{}` ({}) failed: {e}", n.name, n.stage);
-        }
-    }
-    if !quiet {
-        println!("{}", report.table());
-    }
-    if let Some(path) = report_path {
-        let text = serde_json::to_string_pretty(&report.to_json()).unwrap_or_default();
-        if let Err(e) = regionink_core::context::write_atomic(path, text.as_bytes()) {
-            eprintln!("error: cannot write the report {}: {e}", path.display());
-            return EXIT_STAGE_FAILED;
-        }
-    }
-    if report.cancelled() {
-        EXIT_INTERRUPTED
-    } else if report.failed() {
-        EXIT_STAGE_FAILED
-    } else {
-        0
-    }
 }
 
 fn run(registry: Registry, args: &RunArgs) -> u8 {

@@ -1,14 +1,15 @@
 //! regionink: the engine and the CLI.
 //!
 //! A graph file (RON) names nodes, each a [`regionink_core::Stage`] with parameters and inputs.
-//! [`graph`] turns the file into a validated DAG, [`eval`] evaluates it lazily with
-//! content-keyed caching ([`cache`]), [`watch`] re-runs it when its files change ([`preview`]
+//! [`graph`] turns the file into a validated DAG, [`engine`] evaluates it lazily with
+//! content-keyed caching ([`cache`] on disk), [`watch`] re-runs it when its files change ([`preview`]
 //! shows it live in the browser), and [`cli`] is the command line. Stages live in the `nodes/` crates; [`builtin_registry`] collects them.
 
 pub mod cache;
 pub mod cli;
+pub mod console;
 pub mod diagnostics;
-pub mod eval;
+pub mod engine;
 pub mod graph;
 pub mod preview;
 pub mod progress;

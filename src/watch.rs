@@ -19,12 +19,36 @@ use notify::RecursiveMode;
 use notify_debouncer_full::new_debouncer;
 use regionink_core::Registry;
 
-use crate::cli::{EXIT_INVALID, WatchOptions, finish_run, interrupt_flag, open_cache};
-use crate::eval::{Engine, RunOptions};
+use crate::console::{EXIT_INVALID, finish_run, interrupt_flag, open_cache};
+use crate::diagnostics::Diagnostics;
+use crate::engine::{Engine, RunOptions};
 use crate::graph::{self, Override};
 use crate::preview::Preview;
 use crate::preview::server::PreviewServer;
 use crate::progress::Progress;
+use crate::trust::Permissions;
+
+/// What watch mode runs, and how (the options of `run`, and the preview).
+pub struct WatchOptions {
+    /// `--target` nodes.
+    pub targets: Vec<String>,
+    /// `--report` file.
+    pub report: Option<PathBuf>,
+    /// Disk cache folder, `None` for none.
+    pub cache_dir: Option<PathBuf>,
+    /// Disk cache size bound (bytes).
+    pub cache_max: u64,
+    /// `--quiet`.
+    pub quiet: bool,
+    /// Worker threads.
+    pub jobs: Option<usize>,
+    /// `--set` arguments that did not parse (reported by watch on start).
+    pub bad_overrides: Option<Diagnostics>,
+    /// `--serve`: the live preview's port.
+    pub serve: Option<u16>,
+    /// What the user allowed the graph (read once, when watch mode starts).
+    pub permissions: Permissions,
+}
 
 /// A path with its folder resolved (symlinks, `..`), so event paths and dependency paths compare.
 fn normalize(path: &Path) -> PathBuf {
@@ -96,7 +120,7 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
         run_options.on_start = Some(std::sync::Arc::new(move |node: &str| p.node_started(node)));
     }
     let mut run = 0u64;
-    let mut last_reads: Vec<regionink_core::FileRecord> = Vec::new();
+    let mut last_report: Option<crate::engine::RunReport> = None;
     // The graph's folder is watched from the start, so edits during the first run are seen.
     if let Some(dir) = watch_dir(&graph_file)
         && debouncer.watch(&dir, RecursiveMode::NonRecursive).is_ok()
@@ -133,8 +157,8 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
                             report.seconds
                         );
                         deps = report.watched.iter().map(|p| normalize(p)).collect();
-                        last_reads = report.reads.clone();
                         deps.insert(graph_file.clone());
+                        last_report = Some(report);
                     }
                 }
             }
@@ -154,14 +178,9 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
         dirs = wanted;
         println!("[watch] watching {} file(s); Ctrl-C to stop", deps.len());
         // A file that changed while the run read it (before its folder was watched) is a change.
-        let stale: BTreeSet<PathBuf> = last_reads
-            .iter()
-            .filter(|r| {
-                regionink_core::context::read_regular_file(&r.path).ok().map(|b| regionink_core::hash_bytes(&b))
-                    != Some(r.hash)
-            })
-            .map(|r| normalize(&r.path))
-            .collect();
+        let stale: BTreeSet<PathBuf> = last_report
+            .as_ref()
+            .map_or_else(BTreeSet::new, |report| Engine::changed_reads(report).iter().map(|p| normalize(p)).collect());
         // Wait for a change to one of the files.
         let changed = if !stale.is_empty() {
             Some(stale)

@@ -9,7 +9,7 @@ use std::sync::{Arc, Mutex};
 
 use regionink::cache::DiskCache;
 use regionink::diagnostics::SourceFile;
-use regionink::eval::{Engine, RunOptions, RunReport, Status};
+use regionink::engine::{Engine, RunOptions, RunReport, Status};
 use regionink::graph::{self, Override};
 use regionink_core::stage::{input, outputs};
 use regionink_core::{Context, Inputs, Outputs, ParamDoc, PortSpec, Registry, Stage, StageError, Value, ValueKind};
@@ -318,13 +318,38 @@ fn an_unchanged_output_keeps_downstream_cached() {
     let mut engine = f.engine(false);
     f.run(&mut engine, &[]);
     f.probe.take();
-    // Same number, different text: `file` re-runs (its input changed), its output did not,
-    // but the key of `total` follows `file`'s key, so it re-runs too; the sink compares bytes.
+    // Same number, different text: `file` re-runs (the file it read changed), but its output
+    // is byte-identical, and keys are made of input contents: nothing after it runs.
     std::fs::write(f.path("input.txt"), "10.0").unwrap();
-    f.run(&mut engine, &[]);
-    let ran = f.probe.take();
-    assert!(ran.contains(&"file".to_string()));
-    assert!(!ran.contains(&"x".to_string()) && !ran.contains(&"side".to_string()));
+    let r = f.run(&mut engine, &[]);
+    assert_eq!(f.probe.take(), ["file"]);
+    assert_eq!(status(&r, "total"), Status::Cached);
+    assert_eq!(status(&r, "out"), Status::Cached);
+}
+
+#[test]
+fn early_cutoff_an_edit_that_leaves_a_node_output_unchanged_reruns_nothing_after_it() {
+    for disk in [false, true] {
+        let f = Fixture::new();
+        let mut engine = f.engine(disk);
+        let first = f.run(&mut engine, &[]);
+        f.probe.take();
+        // `sleep_ms` is a parameter of `x` that does not change its output: `x` runs (its
+        // parameters changed), `sum`, `total` and the sink `out` do not.
+        let r = f.run(&mut engine, &["x.sleep_ms=1"]);
+        assert_eq!(f.probe.take(), ["x"], "disk cache: {disk}");
+        for name in ["sum", "total", "out"] {
+            assert_eq!(status(&r, name), Status::Cached, "{name}, disk cache: {disk}");
+            let key = |report: &RunReport| report.nodes.iter().find(|n| n.name == name).unwrap().key;
+            assert_eq!(key(&r), key(&first), "{name} keeps its key");
+        }
+        // A fresh engine on the same disk cache sees the same.
+        if disk {
+            let mut fresh = f.engine(true);
+            f.run(&mut fresh, &["x.sleep_ms=2"]);
+            assert_eq!(f.probe.take(), ["x"]);
+        }
+    }
 }
 
 #[test]

@@ -14,10 +14,10 @@ use std::collections::{BTreeMap, HashMap};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::Duration;
 
-use regionink_core::{Value, ValueKind};
+use regionink_core::{Hash, Value, ValueKind, hex};
 use serde::Serialize;
 
-use crate::eval::{Engine, RunReport, Status};
+use crate::engine::{Engine, RunReport, Status};
 use crate::graph::Graph;
 
 /// What a node is doing, as the page colours it.
@@ -142,9 +142,9 @@ struct Inner {
     /// Current pictures by (node, port).
     images: HashMap<(String, String), Png>,
     /// Encoded pictures by (key, port), so an unchanged output is not encoded again.
-    encoded: HashMap<(String, String), Png>,
+    encoded: HashMap<(Hash, String), Png>,
     /// Stage seconds by key, from runs this preview saw.
-    computed: HashMap<String, f64>,
+    computed: HashMap<Hash, f64>,
     closed: bool,
 }
 
@@ -284,8 +284,7 @@ impl Preview {
         }
         // Encoding happens outside the lock: the page keeps being served meanwhile.
         let mut encoded = self.lock().encoded.clone();
-        let wanted: Vec<(String, String)> =
-            report.nodes.iter().filter_map(|r| Some((r.name.clone(), r.key.clone()?))).collect();
+        let wanted: Vec<(String, Hash)> = report.nodes.iter().filter_map(|r| Some((r.name.clone(), r.key?))).collect();
         let mut pictures: HashMap<String, Vec<(ImageView, Png)>> = HashMap::new();
         for (name, key) in &wanted {
             let report_node = report.nodes.iter().find(|n| &n.name == name);
@@ -298,7 +297,7 @@ impl Preview {
                 if !is_picture(value.kind()) {
                     continue;
                 }
-                let id = (key.clone(), port.clone());
+                let id = (*key, port.clone());
                 let png = match encoded.get(&id) {
                     Some(p) => p.clone(),
                     None => match encode(value) {
@@ -311,7 +310,7 @@ impl Preview {
                 };
                 let view = ImageView {
                     port: port.clone(),
-                    url: format!("/image/{}/{}?v={}", url_segment(name), url_segment(port), &key[..16]),
+                    url: format!("/image/{}/{}?v={}", url_segment(name), url_segment(port), &hex(key)[..16]),
                     width: png.width,
                     height: png.height,
                 };
@@ -320,14 +319,14 @@ impl Preview {
             pictures.insert(name.clone(), list);
         }
         self.update(|inner| {
-            let live: std::collections::HashSet<&String> = wanted.iter().map(|(_, k)| k).collect();
+            let live: std::collections::HashSet<&Hash> = wanted.iter().map(|(_, k)| k).collect();
             encoded.retain(|(k, _), _| live.contains(k));
             inner.encoded = encoded;
             for r in &report.nodes {
                 if r.status == Status::Ran
                     && let Some(k) = &r.key
                 {
-                    inner.computed.insert(k.clone(), r.seconds);
+                    inner.computed.insert(*k, r.seconds);
                 }
             }
             let computed = inner.computed.clone();

@@ -1,0 +1,63 @@
+//! Cache keys.
+//!
+//! A node's **pre-key** hashes what it is before it runs: its stage name and version, its
+//! canonical parameters, the graph's folder (relative paths name other files elsewhere) and, for
+//! each input, the **content hash** of the output it reads. The manifest stored under the
+//! pre-key lists the files the node read last time; the pre-key and those files' current
+//! hashes give its full **key**, under which its outputs are cached.
+//!
+//! Because inputs enter by content and not by their producers' keys, a node that re-runs and
+//! gives byte-identical outputs leaves every key downstream as it was, so nothing downstream
+//! re-runs (salsa's "backdating", the early cutoff of build systems).
+
+use std::collections::BTreeMap;
+
+use regionink_core::{FileRecord, Hash, Outputs, Value};
+
+use crate::graph::{Graph, Node};
+
+/// A node's pre-key, given the content hash of each of its inputs (`None` while one is unknown).
+pub fn prekey(graph: &Graph, node: &Node, input_hash: impl Fn(usize, &str) -> Option<Hash>) -> Option<Hash> {
+    let mut h = blake3::Hasher::new();
+    h.update(b"regionink-prekey-v2\0");
+    h.update(&regionink_core::VALUE_SCHEMA.to_le_bytes());
+    h.update(graph.base_dir.to_string_lossy().as_bytes());
+    h.update(&[0]);
+    h.update(node.stage.name().as_bytes());
+    h.update(&[0]);
+    h.update(&node.stage.version().to_le_bytes());
+    h.update(node.params.canonical().as_bytes());
+    h.update(&[0]);
+    for inp in &node.inputs {
+        let content = input_hash(inp.source, &inp.source_port)?;
+        h.update(inp.port.as_bytes());
+        h.update(&[0]);
+        h.update(&content);
+    }
+    Some(*h.finalize().as_bytes())
+}
+
+/// A node's key: its pre-key and the files it read, with their content hashes.
+pub fn full_key(prekey: &Hash, reads: &[FileRecord]) -> Hash {
+    let mut h = blake3::Hasher::new();
+    h.update(b"regionink-key-v1\0");
+    h.update(prekey);
+    for r in reads {
+        h.update(r.path.to_string_lossy().as_bytes());
+        h.update(&[0]);
+        h.update(&r.hash);
+    }
+    *h.finalize().as_bytes()
+}
+
+/// The content hash of each output: blake3 over the value's serialised bytes, streamed (no copy).
+pub fn port_hashes(outputs: &Outputs) -> Result<BTreeMap<String, Hash>, String> {
+    outputs.iter().map(|(port, value)| Ok((port.clone(), value_hash(value)?))).collect()
+}
+
+fn value_hash(value: &Value) -> Result<Hash, String> {
+    let mut h = blake3::Hasher::new();
+    h.update(b"regionink-value-v1\0");
+    postcard::to_io(value, &mut h).map_err(|e| format!("cannot hash an output: {e}"))?;
+    Ok(*h.finalize().as_bytes())
+}

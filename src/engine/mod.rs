@@ -1,0 +1,132 @@
+//! The engine: evaluates a validated graph lazily (only the targets and their ancestors),
+//! content-keyed (a node whose inputs, parameters and files are unchanged is not run again),
+//! in parallel.
+//!
+//! By job:
+//! - [`keys`]: pre-keys and keys, and the content hashes of outputs they are made of (so an
+//!   edit that leaves a node's outputs as they were re-runs nothing after it);
+//! - [`store`]: the cache front, owning the in-memory level and the disk cache;
+//! - [`schedule`]: one run's plan and its worker pool;
+//! - [`invoke`]: one stage's run, from its context to its stored entry;
+//! - [`report`]: what the run tells the user.
+//!
+//! **Invariant:** the engine reads or writes no file itself except cache records and the
+//! hashing of files stages recorded; stages do their I/O through their `Context`.
+
+pub mod keys;
+pub mod report;
+
+mod invoke;
+mod schedule;
+mod store;
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+use regionink_core::{FileRecord, Hash, Outputs, Registry, hash_bytes};
+
+pub use report::{NodeReport, RunReport, Status};
+
+use crate::cache::DiskCache;
+use crate::graph::Graph;
+use crate::progress::Progress;
+
+/// Problems that stop a run before it starts.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// `--target` named a node that is not in the graph.
+    #[error("there is no node `{0}` to target{1}")]
+    UnknownTarget(String, String),
+}
+
+/// Options of one run.
+#[derive(Clone)]
+pub struct RunOptions {
+    /// Nodes to evaluate; empty means every sink.
+    pub targets: Vec<String>,
+    /// Worker threads.
+    pub jobs: usize,
+    /// Progress display.
+    pub progress: Progress,
+    /// Set to cancel the run.
+    pub cancel: Arc<AtomicBool>,
+    /// Called with a node's name when its stage starts (the live preview shows it computing).
+    pub on_start: Option<Arc<dyn Fn(&str) + Send + Sync>>,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            targets: Vec::new(),
+            jobs: std::thread::available_parallelism().map_or(2, |n| n.get()).min(8),
+            progress: Progress::Hidden,
+            cancel: Arc::new(AtomicBool::new(false)),
+            on_start: None,
+        }
+    }
+}
+
+/// The most worker threads a run starts, whatever `--jobs` says.
+pub const MAX_JOBS: usize = 64;
+
+/// The engine: a registry of stages and the caches that outlive a single run.
+pub struct Engine {
+    registry: Registry,
+    store: store::Store,
+    /// Runs so far (the in-memory cache forgets what recent runs did not use).
+    generation: u64,
+}
+
+impl Engine {
+    /// An engine with the given stages and an optional disk cache.
+    pub fn new(registry: Registry, disk: Option<DiskCache>) -> Self {
+        Self { registry, store: store::Store::new(disk), generation: 0 }
+    }
+
+    /// The stages this engine knows.
+    pub fn registry(&self) -> &Registry {
+        &self.registry
+    }
+
+    /// The outputs cached under `key` (a [`NodeReport::key`]), from memory or disk; `None`
+    /// when the entry is gone or unreadable.
+    pub fn cached_outputs(&self, key: &Hash) -> Option<Arc<Outputs>> {
+        self.store.values(key).ok()
+    }
+
+    /// The files among a run's reads whose content is no longer what the run used (changed
+    /// while it ran, or since): the run's results are stale.
+    pub fn changed_reads(report: &RunReport) -> Vec<PathBuf> {
+        let current = |r: &FileRecord| regionink_core::context::read_regular_file(&r.path).ok().map(|b| hash_bytes(&b));
+        report.reads.iter().filter(|r| current(r) != Some(r.hash)).map(|r| r.path.clone()).collect()
+    }
+
+    /// Evaluates `graph`'s targets.
+    pub fn run(&mut self, graph: &Graph, options: &RunOptions) -> Result<RunReport, EvalError> {
+        self.generation += 1;
+        let started = Instant::now();
+        let targets: Vec<usize> = if options.targets.is_empty() {
+            graph.sinks()
+        } else {
+            options
+                .targets
+                .iter()
+                .map(|t| {
+                    graph.index_of(t).ok_or_else(|| {
+                        let hint = crate::diagnostics::nearest(t, graph.nodes.iter().map(|n| n.name.as_str()))
+                            .map(|n| format!("; did you mean `{n}`?"))
+                            .unwrap_or_default();
+                        EvalError::UnknownTarget(t.clone(), hint)
+                    })
+                })
+                .collect::<Result<_, _>>()?
+        };
+        let needed = graph.ancestors(&targets);
+        let mut report = schedule::RunState::new(self, graph, options).run(&targets, &needed);
+        report.seconds = started.elapsed().as_secs_f64();
+        self.store.finish_run(self.generation);
+        Ok(report)
+    }
+}
