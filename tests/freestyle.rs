@@ -6,7 +6,7 @@
 //! exactly what `../shared/tools/linecmp.py` computes: ink = grey < 200 (grey as PIL's
 //! `convert("L")`), precision = share of our ink pixels within Euclidean distance 2 of
 //! Freestyle's ink, recall = the reverse. Both must be >= 0.9 on every model. Prints the table.
-//! Skips with a note when `../shared` is absent.
+//! Skips with a note when `../shared` is absent (fails under CI).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -63,14 +63,10 @@ fn share_within(a: &Ink, b: &Ink) -> f64 {
     if total == 0 { 0.0 } else { near as f64 / total as f64 }
 }
 
+/// `../shared`, when its models and Freestyle drawings are there (under CI they must be).
 fn shared() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared");
-    if dir.join("freestyle").is_dir() && dir.join("models").is_dir() {
-        Some(dir)
-    } else {
-        println!("note: {} is absent; skipping the Freestyle comparison", dir.display());
-        None
-    }
+    regionink_scene::reference::models_dir()?;
+    Some(regionink_scene::reference::freestyle_dir()?.parent()?.to_path_buf())
 }
 
 #[test]

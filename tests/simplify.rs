@@ -1,7 +1,7 @@
 //! `graphs/simplify.ron` through the binary, as the command runs it on a model file:
 //! the report gives the counts before and after, the drawing gets simpler, the pictures and the
 //! loss plot are written, and a second run with the same seed reproduces the priorities' bytes.
-//! Needs `../shared/models` (skipped when absent).
+//! Needs `../shared/models` (skipped when absent, a failure under CI).
 
 use std::path::Path;
 use std::process::Command;
