@@ -12,7 +12,9 @@ use clap::{Args, Parser, Subcommand};
 use regionink_core::Registry;
 
 use crate::cache::CacheKey;
-use crate::console::{EXIT_INVALID, finish_run, interrupt_flag, open_cache};
+use crate::console::{
+    ColourChoice, EXIT_INVALID, MessageFormat, finish_run, interrupt_flag, open_cache, print_diagnostics,
+};
 use crate::diagnostics::Diagnostics;
 use crate::engine::{Engine, RunOptions};
 use crate::graph::{self, Override};
@@ -29,6 +31,12 @@ use crate::watch::WatchOptions;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Colour in diagnostics: auto (on a terminal, unless NO_COLOR is set), always, never.
+    #[arg(long, global = true, value_enum, default_value_t = ColourChoice::Auto, value_name = "WHEN")]
+    color: ColourChoice,
+    /// How problems are printed: human, or json (one object a line on stderr, for editors).
+    #[arg(long, global = true, value_enum, default_value_t = MessageFormat::Human, value_name = "FORMAT")]
+    message_format: MessageFormat,
 }
 
 #[derive(Subcommand)]
@@ -160,6 +168,7 @@ pub fn main_with(registry: Registry) -> ExitCode {
             return ExitCode::from(if e.use_stderr() { EXIT_INVALID } else { 0 });
         }
     };
+    crate::console::set_output(cli.color, cli.message_format);
     let code = match cli.command {
         Command::Run(args) => run(registry, &args),
         Command::Watch(args) => crate::watch::watch(
@@ -205,12 +214,12 @@ fn load(registry: &Registry, args: &GraphArgs, permissions: &Permissions) -> Res
     match graph::load(&args.graph, registry, &overrides, permissions) {
         Ok(g) if problems.is_empty() => Ok(g),
         Ok(_) => {
-            eprintln!("{}", Diagnostics(problems));
+            print_diagnostics(&Diagnostics(problems));
             Err(EXIT_INVALID)
         }
         Err(Diagnostics(more)) => {
             problems.extend(more);
-            eprintln!("{}", Diagnostics(problems));
+            print_diagnostics(&Diagnostics(problems));
             Err(EXIT_INVALID)
         }
     }

@@ -6,8 +6,85 @@ use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use std::io::IsTerminal;
+use std::sync::OnceLock;
+
 use crate::cache::{CacheKey, DiskCache};
+use crate::diagnostics::Diagnostics;
 use crate::engine::{RunReport, Status};
+
+/// When diagnostics are in colour (`--color`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum ColourChoice {
+    /// On a terminal, unless `NO_COLOR` is set.
+    #[default]
+    Auto,
+    /// Always.
+    Always,
+    /// Never.
+    Never,
+}
+
+/// How problems are printed (`--message-format`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum MessageFormat {
+    /// For people: located, with the source line.
+    #[default]
+    Human,
+    /// For editors: one JSON object a line on stderr (`severity`, `message`, `file`, `line`,
+    /// `column`, ...).
+    Json,
+}
+
+static OUTPUT: OnceLock<(ColourChoice, MessageFormat)> = OnceLock::new();
+
+/// Sets how this process prints problems (once, from the command line).
+pub fn set_output(colour: ColourChoice, format: MessageFormat) {
+    let _ = OUTPUT.set((colour, format));
+}
+
+fn output() -> (ColourChoice, MessageFormat) {
+    OUTPUT.get().copied().unwrap_or_default()
+}
+
+/// Whether stderr gets colour.
+fn colour() -> bool {
+    match output().0 {
+        ColourChoice::Always => true,
+        ColourChoice::Never => false,
+        ColourChoice::Auto => {
+            std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty()) && std::io::stderr().is_terminal()
+        }
+    }
+}
+
+/// Prints problems to stderr, as `--color` and `--message-format` say.
+pub fn print_diagnostics(problems: &Diagnostics) {
+    match output().1 {
+        MessageFormat::Human => eprintln!("{}", problems.render(colour())),
+        MessageFormat::Json => eprintln!("{}", problems.to_json_lines()),
+    }
+}
+
+/// Prints a problem that has no place in a file (a failed node, a warning) to stderr; `node`
+/// names the node it is about, if any.
+fn print_event(severity: &str, node: Option<(&str, &str)>, message: &str) {
+    match output().1 {
+        MessageFormat::Human => match node {
+            Some((name, stage)) if severity == "error" => eprintln!("error: node `{name}` ({stage}) failed: {message}"),
+            Some((name, stage)) => eprintln!("{severity}: node `{name}` ({stage}): {message}"),
+            None => eprintln!("{severity}: {message}"),
+        },
+        MessageFormat::Json => {
+            let mut o = serde_json::json!({ "severity": severity, "message": message });
+            if let Some((name, stage)) = node {
+                o["node"] = serde_json::json!(name);
+                o["stage"] = serde_json::json!(stage);
+            }
+            eprintln!("{o}");
+        }
+    }
+}
 
 /// Exit code: a stage failed.
 pub const EXIT_STAGE_FAILED: u8 = 1;
@@ -45,14 +122,14 @@ pub fn interrupt_flag() -> Arc<AtomicBool> {
 /// writes the report file. Returns the exit code the run deserves.
 pub fn finish_run(report: &RunReport, report_path: Option<&Path>, quiet: bool) -> u8 {
     for w in &report.cache_warnings {
-        eprintln!("warning: {w}");
+        print_event("warning", None, w);
     }
     for n in &report.nodes {
         for w in &n.warnings {
-            eprintln!("warning: node `{}` ({}): {w}", n.name, n.stage);
+            print_event("warning", Some((&n.name, &n.stage)), w);
         }
         if let Status::Failed(e) = &n.status {
-            eprintln!("error: node `{}` ({}) failed: {e}", n.name, n.stage);
+            print_event("error", Some((&n.name, &n.stage)), e);
         }
     }
     if !quiet {

@@ -2,10 +2,13 @@
 //! itself), and what would fix it.
 //!
 //! Graph loading collects every [`Diagnostic`] it finds before any work starts; the CLI prints
-//! them all at once and exits with code 2.
+//! them all at once and exits with code 2: rendered by `annotate-snippets` (in colour when asked
+//! for), or as one JSON object a line for editors ([`Diagnostic::to_json`]).
 
 use std::fmt;
 use std::path::{Path, PathBuf};
+
+use annotate_snippets::{AnnotationKind, Element, Group, Level, Origin, Renderer, Snippet};
 
 /// A graph or command-line file's text, for turning byte offsets into positions.
 #[derive(Clone, Debug)]
@@ -33,6 +36,10 @@ pub struct Diagnostic {
     pub message: String,
     /// Where, when known.
     pub location: Option<Location>,
+    /// What is at that place, when it needs saying (empty: nothing).
+    pub label: String,
+    /// Other places the problem involves (every node on a cycle), each with what it is there.
+    pub also: Vec<(Location, String)>,
     /// Further lines: suggestions (`help: ...`) and context (`note: ...`).
     pub notes: Vec<String>,
 }
@@ -40,12 +47,24 @@ pub struct Diagnostic {
 impl Diagnostic {
     /// A problem with no location.
     pub fn new(message: impl Into<String>) -> Self {
-        Self { message: message.into(), location: None, notes: Vec::new() }
+        Self { message: message.into(), location: None, label: String::new(), also: Vec::new(), notes: Vec::new() }
     }
 
     /// Sets the location.
     pub fn at(mut self, location: Option<Location>) -> Self {
         self.location = location;
+        self
+    }
+
+    /// Says what is at its location.
+    pub fn label(mut self, label: impl Into<String>) -> Self {
+        self.label = label.into();
+        self
+    }
+
+    /// Adds another place the problem involves.
+    pub fn also_at(mut self, location: Location, label: impl Into<String>) -> Self {
+        self.also.push((location, label.into()));
         self
     }
 
@@ -110,62 +129,73 @@ fn floor_char_boundary(s: &str, mut i: usize) -> usize {
     i
 }
 
-/// The most characters of a source line a diagnostic shows.
-const SNIPPET_CHARS: usize = 120;
+/// One place as an annotate-snippets element: a file's line with its span marked, or the
+/// command-line argument.
+fn place<'a>(location: &'a Location, label: &'a str, primary: bool) -> Element<'a> {
+    match location {
+        Location::File { path, line, col, line_text, len } => {
+            let start: usize = line_text.chars().take(col.saturating_sub(1)).map(char::len_utf8).sum();
+            let end: usize = start + line_text[start..].chars().take(*len).map(char::len_utf8).sum::<usize>();
+            let kind = if primary { AnnotationKind::Primary } else { AnnotationKind::Context };
+            let label = (!label.is_empty()).then_some(label);
+            Snippet::source(line_text.as_str())
+                .line_start(*line)
+                .path(path.to_string_lossy())
+                .annotation(kind.span(start..end.max(start)).label(label))
+                .into()
+        }
+        Location::CommandLine(arg) => Origin::path(format!("command line: {arg}")).into(),
+    }
+}
 
-/// The part of `line` shown under a diagnostic: all of it when short, else a window of
-/// [`SNIPPET_CHARS`] around the 0-based character column `col` with `…` where it was cut.
-/// Returns the text, the column within it and the caret length.
-fn snippet(line: &str, col: usize, len: usize) -> (String, usize, usize) {
-    let total = line.chars().count();
-    if total <= SNIPPET_CHARS {
-        return (line.to_string(), col, len);
+impl Diagnostic {
+    /// The problem rendered for a terminal, in colour or not.
+    pub fn render(&self, colour: bool) -> String {
+        let renderer = if colour { Renderer::styled() } else { Renderer::plain() };
+        let mut group = Group::with_title(Level::ERROR.primary_title(&self.message));
+        if let Some(location) = &self.location {
+            group = group.element(place(location, &self.label, true));
+        }
+        for (location, label) in &self.also {
+            group = group.element(place(location, label, false));
+        }
+        for note in &self.notes {
+            group = group.element(match note.split_once(": ") {
+                Some(("help", text)) => Level::HELP.message(text),
+                Some(("note", text)) => Level::NOTE.message(text),
+                _ => Level::NOTE.message(note.as_str()),
+            });
+        }
+        renderer.render(&[group])
     }
-    // A column may point just past the line's end (an error at the end of the input).
-    let col = col.min(total);
-    let start = col.saturating_sub(SNIPPET_CHARS / 2).min(total - SNIPPET_CHARS);
-    let end = start + SNIPPET_CHARS;
-    let mut shown: String = line.chars().skip(start).take(SNIPPET_CHARS).collect();
-    let mut at = col - start;
-    if start > 0 {
-        shown.insert(0, '…');
-        at += 1;
+
+    /// The problem as one JSON object, for editors: `severity`, `message`, `file`, `line`,
+    /// `column` (1-based, in characters; absent when it is not in a file), `command_line` when it
+    /// is in an argument, `notes`, and the other places it involves as `related`.
+    pub fn to_json(&self) -> serde_json::Value {
+        fn place(location: &Location, message: &str) -> serde_json::Value {
+            match location {
+                Location::File { path, line, col, len, .. } => serde_json::json!({
+                    "file": path.display().to_string(), "line": line, "column": col, "length": len, "message": message,
+                }),
+                Location::CommandLine(arg) => serde_json::json!({ "command_line": arg, "message": message }),
+            }
+        }
+        let mut out = serde_json::json!({ "severity": "error", "message": self.message, "notes": self.notes });
+        if let Some(location) = &self.location
+            && let (serde_json::Value::Object(o), serde_json::Value::Object(at)) =
+                (&mut out, place(location, &self.message))
+        {
+            o.extend(at.into_iter().filter(|(k, _)| k != "message"));
+        }
+        out["related"] = self.also.iter().map(|(l, m)| place(l, m)).collect();
+        out
     }
-    if end < total {
-        shown.push('…');
-    }
-    (shown, at, len.min(end.saturating_sub(col)).max(1))
 }
 
 impl fmt::Display for Diagnostic {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        writeln!(f, "error: {}", self.message)?;
-        match &self.location {
-            Some(Location::File { path, line, col, line_text, len }) => {
-                let gutter = line.to_string().len();
-                writeln!(f, "{:gutter$}--> {}:{line}:{col}", "", path.display())?;
-                writeln!(f, "{:gutter$} |", "")?;
-                let (shown, at, len) = snippet(line_text, col.saturating_sub(1), *len);
-                writeln!(f, "{line} | {shown}")?;
-                let pad: String = shown.chars().take(at).map(|c| if c == '\t' { '\t' } else { ' ' }).collect();
-                writeln!(f, "{:gutter$} | {pad}{}", "", "^".repeat(len))?;
-                for note in &self.notes {
-                    writeln!(f, "{:gutter$} = {note}", "")?;
-                }
-            }
-            Some(Location::CommandLine(arg)) => {
-                writeln!(f, "  --> command line: {arg}")?;
-                for note in &self.notes {
-                    writeln!(f, "   = {note}")?;
-                }
-            }
-            None => {
-                for note in &self.notes {
-                    writeln!(f, "   = {note}")?;
-                }
-            }
-        }
-        Ok(())
+        writeln!(f, "{}", self.render(false))
     }
 }
 
@@ -173,13 +203,28 @@ impl fmt::Display for Diagnostic {
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Diagnostics(pub Vec<Diagnostic>);
 
-impl fmt::Display for Diagnostics {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+impl Diagnostics {
+    /// Every problem rendered for a terminal, then how many there were.
+    pub fn render(&self, colour: bool) -> String {
+        let mut out = String::new();
         for d in &self.0 {
-            writeln!(f, "{d}")?;
+            out.push_str(&d.render(colour));
+            out.push_str("\n\n");
         }
         let n = self.0.len();
-        write!(f, "{n} problem{} found", if n == 1 { "" } else { "s" })
+        out.push_str(&format!("{n} problem{} found", if n == 1 { "" } else { "s" }));
+        out
+    }
+
+    /// One JSON object a line, one per problem.
+    pub fn to_json_lines(&self) -> String {
+        self.0.iter().map(|d| d.to_json().to_string()).collect::<Vec<_>>().join("\n")
+    }
+}
+
+impl fmt::Display for Diagnostics {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.render(false))
     }
 }
 
@@ -221,18 +266,42 @@ mod tests {
         let shown = Diagnostic::new("bad").at(Some(src.locate(at, 1))).to_string();
         let lines: Vec<&str> = shown.lines().collect();
         assert!(lines[1].ends_with("g.ron:1:5008"), "{shown}");
-        let (code, caret) = (lines[3].strip_prefix("1 | ").unwrap(), lines[4].strip_prefix("  | ").unwrap());
-        assert_eq!(code.chars().count(), SNIPPET_CHARS + 2, "{code}");
-        assert!(code.starts_with("…[") && code.ends_with("]…"), "{code}");
-        // The caret is under the `!`.
+        // The 10,000-character line is cut to a window around the column, the caret under `!`.
+        let code = lines[3].strip_prefix("1 | ").unwrap();
+        let caret = lines[4].strip_prefix("  | ").unwrap();
+        assert!(code.chars().count() < 200, "{code}");
+        assert!(code.contains('!') && code.contains("..."), "{code}");
         assert_eq!(code.chars().nth(caret.chars().count() - 1), Some('!'), "{shown}");
-        // A column past the end of a long line (an error at the end of the input).
-        let (shown, at, len) = snippet(&"x".repeat(500), 900, 3);
-        assert_eq!((shown.chars().count(), at, len), (SNIPPET_CHARS + 1, SNIPPET_CHARS + 1, 1));
         // A short line is shown whole.
         let short = SourceFile { path: "g.ron".into(), text: "(seed: x)".into() };
         let shown = Diagnostic::new("bad").at(Some(short.locate(7, 1))).to_string();
         assert!(shown.contains("1 | (seed: x)\n  |        ^\n"), "{shown}");
+    }
+
+    #[test]
+    fn every_place_of_a_problem_is_shown_and_given_to_editors_as_json() {
+        let src = SourceFile { path: "g.ron".into(), text: "(\n  a: b,\n  b: a,\n)".into() };
+        let d = Diagnostic::new("cycle between nodes `a`, `b`")
+            .at(Some(src.locate(4, 1)))
+            .label("reads `b`")
+            .also_at(src.locate(12, 1), "reads `a`")
+            .help("remove one of the connections");
+        let text = d.to_string();
+        assert!(text.contains("2 |   a: b,\n  |   ^ reads `b`"), "{text}");
+        assert!(text.contains("::: g.ron:3:3") && text.contains("- reads `a`"), "{text}");
+        assert!(text.contains("= help: remove one of the connections"), "{text}");
+        assert!(!text.contains('\u{1b}'), "no colour unless asked for");
+        assert!(d.render(true).contains('\u{1b}'), "colour when asked for");
+        let json = d.to_json();
+        assert_eq!(
+            (json["file"].as_str(), json["line"].as_u64(), json["column"].as_u64()),
+            (Some("g.ron"), Some(2), Some(3))
+        );
+        assert_eq!(json["message"], "cycle between nodes `a`, `b`");
+        assert_eq!(json["related"][0]["line"], 3);
+        let on_command_line = Diagnostic::new("bad").at(Some(Location::CommandLine("--set a.b=c".into())));
+        assert!(on_command_line.to_string().contains("--> command line: --set a.b=c"));
+        assert_eq!(on_command_line.to_json()["command_line"], "--set a.b=c");
     }
 
     #[test]

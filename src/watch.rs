@@ -19,7 +19,7 @@ use notify::RecursiveMode;
 use notify_debouncer_full::new_debouncer;
 use regionink_core::Registry;
 
-use crate::console::{EXIT_INVALID, finish_run, interrupt_flag, open_cache};
+use crate::console::{EXIT_INVALID, finish_run, interrupt_flag, open_cache, print_diagnostics};
 use crate::diagnostics::Diagnostics;
 use crate::engine::{Engine, RunOptions};
 use crate::graph::{self, Override};
@@ -71,7 +71,7 @@ fn watch_dir(path: &Path) -> Option<PathBuf> {
 /// Runs watch mode; returns the exit code (0 after Ctrl-C).
 pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], options: &WatchOptions) -> u8 {
     if let Some(d) = &options.bad_overrides {
-        eprintln!("{d}");
+        print_diagnostics(d);
         return EXIT_INVALID;
     }
     let interrupted = interrupt_flag();
@@ -131,7 +131,7 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
         run += 1;
         match graph::load(graph_path, engine.registry(), overrides, &options.permissions) {
             Err(diagnostics) => {
-                eprintln!("{diagnostics}");
+                print_diagnostics(&diagnostics);
                 preview.graph_invalid(run, diagnostics.to_string());
                 println!("[watch] run {run}: the graph is invalid; the last good outputs stay; waiting for a fix");
             }

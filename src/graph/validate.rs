@@ -413,11 +413,26 @@ pub fn validate(
             } else {
                 format!("cycle between nodes {}", names.join(", "))
             };
-            problems.push(
-                Diagnostic::new(msg)
-                    .at(Some(raw.locate(first.name.offset, first.name.len)))
-                    .help("a graph must be acyclic: remove one of the connections"),
-            );
+            // Every node on the cycle is marked, with the node on it whose output it reads.
+            let reads_on_cycle = |m: usize| {
+                inputs[m]
+                    .iter()
+                    .find(|inp| members.contains(&inp.source))
+                    .map(|inp| raw.nodes[inp.source].name.value.clone())
+            };
+            let mut d = Diagnostic::new(msg).at(Some(raw.locate(first.name.offset, first.name.len)));
+            if scc.len() > 1 {
+                for &m in &members {
+                    let node = &raw.nodes[m];
+                    let label = reads_on_cycle(m).map_or_else(String::new, |from| format!("reads `{from}`"));
+                    if m == members[0] {
+                        d = d.label(label);
+                    } else {
+                        d = d.also_at(raw.locate(node.name.offset, node.name.len), label);
+                    }
+                }
+            }
+            problems.push(d.help("a graph must be acyclic: remove one of the connections"));
         }
     }
 
@@ -507,7 +522,7 @@ pub fn params_listing(stage: &dyn DynStage) -> String {
     if lines.is_empty() {
         "it has no parameters".into()
     } else {
-        format!("parameters of `{}`:\n      {}", stage.name(), lines.join("\n      "))
+        format!("parameters of `{}`:\n  {}", stage.name(), lines.join("\n  "))
     }
 }
 
