@@ -261,6 +261,44 @@ impl DiskCache {
         out
     }
 
+    /// Every record file (and leftover temp file) of the cache, with its size.
+    fn record_files(&self) -> Vec<(PathBuf, u64)> {
+        let mut out = Vec::new();
+        for kind in [Kind::Manifest, Kind::Meta, Kind::Values] {
+            let Ok(dir) = std::fs::read_dir(self.root.join(kind.dir())) else { continue };
+            for item in dir.flatten() {
+                let name = item.file_name().to_string_lossy().into_owned();
+                let ours = (name.len() == 64 && name.bytes().all(|b| b.is_ascii_hexdigit()))
+                    || name.starts_with(regionink_core::context::TEMP_PREFIX);
+                if let Ok(meta) = item.metadata()
+                    && meta.is_file()
+                    && ours
+                {
+                    out.push((item.path(), meta.len()));
+                }
+            }
+        }
+        out
+    }
+
+    /// How many records the cache holds and their bytes.
+    pub fn usage(&self) -> (usize, u64) {
+        let files = self.record_files();
+        (files.len(), files.iter().map(|(_, n)| n).sum())
+    }
+
+    /// Deletes every record (nothing else in the folder); returns how many and their bytes.
+    pub fn clear(&self) -> (usize, u64) {
+        let mut removed = (0, 0);
+        for (path, bytes) in self.record_files() {
+            if std::fs::remove_file(&path).is_ok() {
+                removed.0 += 1;
+                removed.1 += bytes;
+            }
+        }
+        removed
+    }
+
     /// The cache folder.
     pub fn root(&self) -> &Path {
         &self.root

@@ -8,12 +8,13 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, CommandFactory, Parser, Subcommand};
 use regionink_core::Registry;
 
 use crate::cache::CacheKey;
 use crate::console::{
-    ColourChoice, EXIT_INVALID, MessageFormat, finish_run, interrupt_flag, open_cache, print_diagnostics,
+    ColourChoice, EXIT_INVALID, EXIT_STAGE_FAILED, MessageFormat, emit, finish_run, interrupt_flag, limit_threads,
+    open_cache, outln, print_diagnostics,
 };
 use crate::diagnostics::Diagnostics;
 use crate::engine::{Engine, RunOptions};
@@ -51,20 +52,61 @@ enum Command {
     Nodes {
         /// Only this stage.
         stage: Option<String>,
+        /// As JSON: one object per stage (name, version, doc, inputs, outputs, parameters).
+        #[arg(long)]
+        json: bool,
     },
-    /// Print the graph.
+    /// Print the graph: its nodes and their connections.
     Graph {
         #[command(flatten)]
         graph: GraphArgs,
-        /// As Graphviz DOT (the only format for now).
-        #[arg(long)]
+        /// Graphviz DOT, or JSON (nodes with stage, parameters as written, inputs, outputs).
+        #[arg(long, value_enum, default_value_t = GraphFormat::Dot)]
+        format: GraphFormat,
+        /// The same as `--format dot`.
+        #[arg(long, hide = true)]
         dot: bool,
     },
+    /// The disk cache: its size, or emptied.
+    Cache {
+        #[command(subcommand)]
+        action: CacheAction,
+    },
+    /// Print shell completions (bash, zsh, fish, elvish, powershell) to stdout.
+    Completions {
+        /// The shell.
+        shell: clap_complete::Shell,
+    },
+    /// Print the man page (roff) to stdout: `regionink manpage > regionink.1`.
+    Manpage,
     /// Trust folders: graphs in them (or below) may run programs (`exec` nodes) without
     /// --allow-exec. Adds them to the trust file; with no folder, lists the trusted ones.
     Trust {
         /// Folders to trust.
         folders: Vec<PathBuf>,
+    },
+}
+
+/// How `graph` prints a graph.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum GraphFormat {
+    Dot,
+    Json,
+}
+
+#[derive(Subcommand)]
+enum CacheAction {
+    /// How many records the cache holds and how many bytes.
+    Size {
+        /// The cache folder.
+        #[arg(long, value_name = "DIR", default_value = ".regionink-cache")]
+        cache_dir: PathBuf,
+    },
+    /// Delete every record of the cache (nothing else in the folder).
+    Clean {
+        /// The cache folder.
+        #[arg(long, value_name = "DIR", default_value = ".regionink-cache")]
+        cache_dir: PathBuf,
     },
 }
 
@@ -134,7 +176,8 @@ struct RunArgs {
     /// No progress bars and no table; errors and warnings still go to stderr.
     #[arg(long, short)]
     quiet: bool,
-    /// Worker threads [default: the number of cores].
+    /// Threads: how many nodes run at once, and how many threads a stage uses inside
+    /// [default: the number of cores].
     #[arg(long, short)]
     jobs: Option<usize>,
 }
@@ -178,16 +221,40 @@ pub fn main_with(registry: Registry) -> ExitCode {
             &WatchOptions { serve: args.serve.then_some(args.port), ..watch_options(&args.run) },
         ),
         Command::Check(args) => check(&registry, &args),
-        Command::Nodes { stage } => nodes(&registry, stage.as_deref()),
+        Command::Nodes { stage, json } => nodes(&registry, stage.as_deref(), json),
         Command::Trust { folders } => trust(&folders),
         // Printing the DAG runs nothing and writes nothing.
-        Command::Graph { graph, dot: _ } => match load(&registry, &graph, &Permissions::everything()) {
+        Command::Graph { graph, format, dot } => match load(&registry, &graph, &Permissions::everything()) {
+            Ok(g) if format == GraphFormat::Json && !dot => {
+                outln!("{}", serde_json::to_string_pretty(&graph_json(&g)).unwrap_or_default());
+                0
+            }
             Ok(g) => {
-                print!("{}", g.to_dot());
+                emit(&g.to_dot());
                 0
             }
             Err(code) => code,
         },
+        Command::Cache { action } => cache(&action),
+        Command::Completions { shell } => {
+            let mut script = Vec::new();
+            clap_complete::generate(shell, &mut Cli::command(), "regionink", &mut script);
+            emit(&String::from_utf8_lossy(&script));
+            0
+        }
+        Command::Manpage => {
+            let mut page = Vec::new();
+            match clap_mangen::Man::new(Cli::command()).render(&mut page) {
+                Ok(()) => {
+                    emit(&String::from_utf8_lossy(&page));
+                    0
+                }
+                Err(e) => {
+                    eprintln!("error: cannot make the man page: {e}");
+                    EXIT_STAGE_FAILED
+                }
+            }
+        }
     };
     let _ = std::io::stdout().flush();
     ExitCode::from(code)
@@ -228,15 +295,15 @@ fn load(registry: &Registry, args: &GraphArgs, permissions: &Permissions) -> Res
 fn check(registry: &Registry, args: &CheckArgs) -> u8 {
     match load(registry, &args.graph, &args.trust.permissions()) {
         Ok(g) => {
-            println!("{}: ok, {} nodes, {} sinks", args.graph.graph.display(), g.nodes.len(), g.sinks().len());
+            outln!("{}: ok, {} nodes, {} sinks", args.graph.graph.display(), g.nodes.len(), g.sinks().len());
             let programs = g.programs();
             if programs.is_empty() {
-                println!("it runs no programs");
+                outln!("it runs no programs");
             } else {
                 let why = g.exec_allowed.as_ref().map(|w| format!(" ({w})")).unwrap_or_default();
-                println!("it runs {} program(s){why}:", programs.len());
+                outln!("it runs {} program(s){why}:", programs.len());
                 for (node, command) in programs {
-                    println!("  {node}: {command}");
+                    outln!("  {node}: {command}");
                 }
             }
             let home = regionink_core::WriteScope::within(&g.base_dir, &[]);
@@ -248,12 +315,12 @@ fn check(registry: &Registry, args: &CheckArgs) -> u8 {
                 .map(|(node, path)| (node, path.display().to_string()))
                 .collect();
             if !outside.is_empty() {
-                println!(
+                outln!(
                     "it writes {} file(s) outside its folder (given on the command line, or --allow-outside):",
                     outside.len()
                 );
                 for (node, path) in outside {
-                    println!("  {node}: {path}");
+                    outln!("  {node}: {path}");
                 }
             }
             0
@@ -270,18 +337,18 @@ fn trust(folders: &[PathBuf]) -> u8 {
         }
         let file = crate::trust::trust_file().map_or_else(|| "(no trust file)".into(), |f| f.display().to_string());
         if permissions.trusted.is_empty() {
-            println!("no trusted folders (trust file: {file}; {}: unset or empty)", crate::trust::TRUSTED_ENV);
+            outln!("no trusted folders (trust file: {file}; {}: unset or empty)", crate::trust::TRUSTED_ENV);
         }
         for t in &permissions.trusted {
-            println!("{}  ({})", t.path.display(), t.source);
+            outln!("{}  ({})", t.path.display(), t.source);
         }
         return 0;
     }
     let mut code = 0;
     for folder in folders {
         match crate::trust::add_trusted(folder) {
-            Ok((file, true)) => println!("trusted {} (added to {})", folder.display(), file.display()),
-            Ok((file, false)) => println!("{} was already trusted ({})", folder.display(), file.display()),
+            Ok((file, true)) => outln!("trusted {} (added to {})", folder.display(), file.display()),
+            Ok((file, false)) => outln!("{} was already trusted ({})", folder.display(), file.display()),
             Err(e) => {
                 eprintln!("error: {e}");
                 code = EXIT_INVALID;
@@ -344,6 +411,7 @@ fn run(registry: Registry, args: &RunArgs) -> u8 {
     if let Some(j) = args.jobs {
         options.jobs = j.max(1);
     }
+    limit_threads(args.jobs);
     options.progress = Progress::for_terminal(args.quiet);
     options.cancel = interrupt_flag();
     match engine.run(&graph, &options) {
@@ -355,21 +423,110 @@ fn run(registry: Registry, args: &RunArgs) -> u8 {
     }
 }
 
-fn nodes(registry: &Registry, only: Option<&str>) -> u8 {
-    let mut any = false;
-    for stage in registry.iter() {
-        if only.is_some_and(|o| o != stage.name()) {
-            continue;
-        }
-        any = true;
-        print!("{}", describe_stage(stage.as_ref()));
-    }
-    if !any && let Some(o) = only {
+fn nodes(registry: &Registry, only: Option<&str>, json: bool) -> u8 {
+    let stages: Vec<_> = registry.iter().filter(|s| only.is_none_or(|o| o == s.name())).collect();
+    if stages.is_empty()
+        && let Some(o) = only
+    {
         let hint = crate::diagnostics::nearest(o, registry.names())
             .map(|n| format!("; did you mean `{n}`?"))
             .unwrap_or_default();
         eprintln!("error: unknown stage `{o}`{hint}\n  known stages: {}", registry.names().join(", "));
         return EXIT_INVALID;
+    }
+    if json {
+        let all: Vec<serde_json::Value> = stages.iter().map(|s| stage_json(s.as_ref())).collect();
+        outln!("{}", serde_json::to_string_pretty(&all).unwrap_or_default());
+    } else {
+        for stage in stages {
+            emit(&describe_stage(stage.as_ref()));
+        }
+    }
+    0
+}
+
+/// A port as JSON: name, kinds (empty: any), optional, doc.
+fn port_json(p: &regionink_core::PortSpec) -> serde_json::Value {
+    let kinds: Vec<&str> = p.kinds.iter().map(|k| k.name()).collect();
+    serde_json::json!({ "name": p.name, "kinds": kinds, "optional": p.optional, "doc": p.doc })
+}
+
+/// A stage as `nodes --json` gives it.
+fn stage_json(stage: &dyn regionink_core::DynStage) -> serde_json::Value {
+    let docs = stage.param_docs();
+    let defaults = stage.parse_params("()").ok();
+    let ports = |list: Option<Vec<regionink_core::PortSpec>>| -> Vec<serde_json::Value> {
+        list.unwrap_or_default().iter().map(port_json).collect()
+    };
+    let parameters: Vec<serde_json::Value> = crate::graph::validate::default_params(stage)
+        .into_iter()
+        .map(|(name, default)| {
+            let doc = docs.iter().find(|d| d.name == name);
+            serde_json::json!({
+                "name": name,
+                "default": default,
+                "required": doc.is_some_and(|d| d.required),
+                "doc": doc.map_or("", |d| d.doc),
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "name": stage.name(),
+        "version": stage.version(),
+        "doc": stage.doc(),
+        "inputs": ports(defaults.as_ref().map(|d| stage.inputs(d))),
+        "outputs": ports(defaults.as_ref().map(|d| stage.outputs(d))),
+        "parameters": parameters,
+    })
+}
+
+/// A validated graph as `graph --format json` gives it.
+fn graph_json(g: &graph::Graph) -> serde_json::Value {
+    let nodes: Vec<serde_json::Value> = g
+        .nodes
+        .iter()
+        .map(|n| {
+            let inputs: Vec<serde_json::Value> = n
+                .inputs
+                .iter()
+                .map(|i| serde_json::json!({ "port": i.port, "from": format!("{}.{}", g.nodes[i.source].name, i.source_port) }))
+                .collect();
+            serde_json::json!({
+                "name": n.name,
+                "stage": n.stage.name(),
+                "params": n.param_text,
+                "inputs": inputs,
+                "outputs": n.output_ports.iter().map(port_json).collect::<Vec<_>>(),
+                "sink": n.is_sink(),
+            })
+        })
+        .collect();
+    serde_json::json!({ "graph": g.path.display().to_string(), "nodes": nodes })
+}
+
+fn cache(action: &CacheAction) -> u8 {
+    let (CacheAction::Size { cache_dir } | CacheAction::Clean { cache_dir }) = action;
+    if !cache_dir.join("v1").is_dir() {
+        outln!("{}: no cache here", cache_dir.display());
+        return 0;
+    }
+    let cache = match crate::cache::DiskCache::open(cache_dir) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: cannot open the cache folder {}: {e}", cache_dir.display());
+            return EXIT_INVALID;
+        }
+    };
+    let mb = |bytes: u64| bytes as f64 / (1 << 20) as f64;
+    match action {
+        CacheAction::Size { .. } => {
+            let (records, bytes) = cache.usage();
+            outln!("{}: {records} records, {:.1} MB", cache_dir.display(), mb(bytes));
+        }
+        CacheAction::Clean { .. } => {
+            let (records, bytes) = cache.clear();
+            outln!("{}: deleted {records} records, {:.1} MB", cache_dir.display(), mb(bytes));
+        }
     }
     0
 }

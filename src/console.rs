@@ -106,13 +106,52 @@ pub fn open_cache(dir: Option<&Path>, limit: u64, key: Option<CacheKey>) -> Opti
     }
 }
 
-/// A cancel flag set by Ctrl-C (installed once per process).
+/// Writes to stdout. A closed pipe (`regionink nodes | head`) ends the process quietly, as
+/// Unix tools do, rather than in a panic.
+pub fn emit(text: &str) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("error: cannot write to stdout: {e}");
+        std::process::exit(i32::from(EXIT_STAGE_FAILED));
+    }
+}
+
+/// `println!` through [`emit`].
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        $crate::console::emit(&format!("{}\n", format_args!($($arg)*)))
+    };
+}
+pub(crate) use outln;
+
+/// Bounds the threads stages use inside (rayon's pool) to `jobs`, as `--jobs` promises; with
+/// `None`, rayon's own default (the number of cores).
+pub fn limit_threads(jobs: Option<usize>) {
+    if let Some(j) = jobs {
+        // Fails only when the pool already exists (a second call): the first bound stays.
+        let _ = rayon::ThreadPoolBuilder::new().num_threads(j.max(1)).build_global();
+    }
+}
+
+/// A cancel flag set by Ctrl-C (installed once per process). The first Ctrl-C asks the run to
+/// stop cleanly (stages see it between units of work, external programs are killed); a second
+/// one exits at once with [`EXIT_INTERRUPTED`].
 pub fn interrupt_flag() -> Arc<AtomicBool> {
     static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
     FLAG.get_or_init(|| {
         let flag = Arc::new(AtomicBool::new(false));
         let f = flag.clone();
-        let _ = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst));
+        let _ = ctrlc::set_handler(move || {
+            if f.swap(true, Ordering::SeqCst) {
+                eprintln!("interrupted twice: exiting now");
+                regionink_io::exec::kill_running_programs();
+                std::process::exit(i32::from(EXIT_INTERRUPTED));
+            }
+        });
         flag
     })
     .clone()
@@ -133,7 +172,7 @@ pub fn finish_run(report: &RunReport, report_path: Option<&Path>, quiet: bool) -
         }
     }
     if !quiet {
-        println!("{}", report.table());
+        outln!("{}", report.table());
     }
     if let Some(path) = report_path {
         let text = serde_json::to_string_pretty(&report.to_json()).unwrap_or_default();

@@ -28,6 +28,15 @@ use crate::preview::server::PreviewServer;
 use crate::progress::Progress;
 use crate::trust::Permissions;
 
+/// A status line of watch mode on stderr (stdout keeps the runs' tables), unless `--quiet`.
+macro_rules! status {
+    ($quiet:expr, $($arg:tt)*) => {
+        if !$quiet {
+            eprintln!($($arg)*);
+        }
+    };
+}
+
 /// What watch mode runs, and how (the options of `run`, and the preview).
 pub struct WatchOptions {
     /// `--target` nodes.
@@ -75,12 +84,13 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
         return EXIT_INVALID;
     }
     let interrupted = interrupt_flag();
+    crate::console::limit_threads(options.jobs);
     let preview = if options.serve.is_some() { Preview::new(graph_path) } else { Preview::off(graph_path) };
     // Dropped at the end of watch mode, which stops the server.
     let _server = match options.serve {
         Some(port) => match PreviewServer::start(preview.clone(), port) {
             Ok(server) => {
-                println!("[watch] preview: {}", server.url());
+                eprintln!("[watch] preview: {}", server.url());
                 Some(server)
             }
             Err(e) => {
@@ -133,7 +143,10 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
             Err(diagnostics) => {
                 print_diagnostics(&diagnostics);
                 preview.graph_invalid(run, diagnostics.to_string());
-                println!("[watch] run {run}: the graph is invalid; the last good outputs stay; waiting for a fix");
+                status!(
+                    options.quiet,
+                    "[watch] run {run}: the graph is invalid; the last good outputs stay; waiting for a fix"
+                );
             }
             Ok(g) => {
                 preview.run_started(run, &g);
@@ -141,7 +154,7 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
                     Err(e) => {
                         eprintln!("error: {e}");
                         preview.run_refused(run, e.to_string());
-                        println!("[watch] run {run}: cannot run; waiting for a fix");
+                        status!(options.quiet, "[watch] run {run}: cannot run; waiting for a fix");
                     }
                     Ok(report) => {
                         // Before the terminal's report, so the page is current once it is printed.
@@ -150,7 +163,8 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
                         let recomputed = report.recomputed();
                         let cached = report.nodes.len() - recomputed.len();
                         let outcome = if code == 0 { "ok" } else { "FAILED" };
-                        println!(
+                        status!(
+                            options.quiet,
                             "[watch] run {run}: {outcome}; recomputed {} node(s): [{}]; {cached} unchanged; {:.3} s",
                             recomputed.len(),
                             recomputed.join(", "),
@@ -176,7 +190,7 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
             }
         }
         dirs = wanted;
-        println!("[watch] watching {} file(s); Ctrl-C to stop", deps.len());
+        status!(options.quiet, "[watch] watching {} file(s); Ctrl-C to stop", deps.len());
         // A file that changed while the run read it (before its folder was watched) is a change.
         let stale: BTreeSet<PathBuf> = last_report
             .as_ref()
@@ -216,8 +230,8 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
         std::thread::sleep(Duration::from_millis(50));
         while rx.try_recv().is_ok() {}
         let names: Vec<String> = changed.iter().map(|p| p.display().to_string()).collect();
-        println!("[watch] changed: {}", names.join(", "));
+        status!(options.quiet, "[watch] changed: {}", names.join(", "));
     }
-    println!("[watch] stopped");
+    status!(options.quiet, "[watch] stopped");
     0
 }

@@ -236,6 +236,57 @@ fn dot_and_nodes_listings() {
     assert_eq!(unknown.status.code(), Some(2));
 }
 
+#[test]
+fn machine_readable_listings_completions_man_page_and_cache_commands() {
+    let json = |args: &[&str]| -> serde_json::Value {
+        let out = exe().args(args).output().unwrap();
+        assert!(out.status.success(), "{args:?}: {}", text(&out.stderr));
+        serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{args:?}: {e}"))
+    };
+    let graph = json(&["graph", "--format", "json", "tests/graphs/small.ron"]);
+    let nodes = graph["nodes"].as_array().unwrap();
+    assert!(nodes.iter().any(|n| n["stage"] == "render_buffers" && !n["inputs"].as_array().unwrap().is_empty()));
+    let stages = json(&["nodes", "--json"]);
+    let camera = stages.as_array().unwrap().iter().find(|s| s["name"] == "camera").unwrap();
+    let azimuth = camera["parameters"].as_array().unwrap().iter().find(|p| p["name"] == "azimuth").unwrap();
+    assert_eq!(azimuth["default"], "30.0");
+    assert_eq!(camera["outputs"][0]["kinds"][0], "Camera");
+
+    for shell in ["bash", "zsh", "fish"] {
+        let out = exe().args(["completions", shell]).output().unwrap();
+        assert!(out.status.success() && text(&out.stdout).contains("allow-exec"), "{shell}");
+    }
+    let man = exe().arg("manpage").output().unwrap();
+    assert!(text(&man.stdout).starts_with(".ie") && text(&man.stdout).contains(".TH regionink 1"));
+
+    // A closed pipe ends the listing quietly, without a panic.
+    let mut child =
+        exe().arg("nodes").stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    assert!(!text(&out.stderr).contains("panicked"), "{}", text(&out.stderr));
+
+    let dir = tempfile::tempdir().unwrap();
+    let cache = dir.path().join("cache");
+    let out = exe()
+        .args(["run", "-q", "tests/graphs/small.ron", "--cache-dir"])
+        .arg(&cache)
+        .args(["--set", "scene.detail=1"])
+        .arg("--target")
+        .arg("buffers")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let size = exe().args(["cache", "size", "--cache-dir"]).arg(&cache).output().unwrap();
+    assert!(!text(&size.stdout).contains(": 0 records"), "{}", text(&size.stdout));
+    std::fs::write(cache.join("keep.txt"), "mine").unwrap();
+    let clean = exe().args(["cache", "clean", "--cache-dir"]).arg(&cache).output().unwrap();
+    assert!(text(&clean.stdout).contains("deleted"), "{}", text(&clean.stdout));
+    let size = exe().args(["cache", "size", "--cache-dir"]).arg(&cache).output().unwrap();
+    assert!(text(&size.stdout).contains(": 0 records, 0.0 MB"), "{}", text(&size.stdout));
+    assert_eq!(std::fs::read_to_string(cache.join("keep.txt")).unwrap(), "mine", "only records are deleted");
+}
+
 /// splitmix64 (Steele, Lea and Flood): a few lines of deterministic pseudo-randomness.
 fn splitmix64(state: &mut u64) -> u64 {
     *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);

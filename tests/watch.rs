@@ -69,3 +69,30 @@ fn watch_recomputes_downstream_survives_errors_and_recovers() {
     let code = w.child.wait().unwrap();
     assert_eq!(code.code(), Some(0));
 }
+
+#[test]
+fn quiet_watch_mode_prints_no_status_lines() {
+    let dir = tempfile::tempdir().unwrap();
+    let graph = dir.path().join("g.ron");
+    std::fs::write(&graph, GRAPH).unwrap();
+    std::fs::write(dir.path().join("tri.obj"), MESH).unwrap();
+    let mut child = common::regionink()
+        .args(["watch", "--quiet", "--no-cache"])
+        .arg(&graph)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The first run's outputs appear; then it is stopped and its output read.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while !dir.path().join("out/mesh.json").exists() || !dir.path().join("out/depth.png").exists() {
+        assert!(std::time::Instant::now() < deadline, "the first run never finished");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    child.kill().unwrap();
+    let out = child.wait_with_output().unwrap();
+    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(!stdout.contains("[watch]") && !stderr.contains("[watch]"), "stdout: {stdout}\nstderr: {stderr}");
+    assert!(stdout.is_empty(), "no table either: {stdout}");
+}

@@ -23,7 +23,7 @@ impl Watch {
     /// With more arguments (`--serve`, say).
     pub fn start_with(graph: &Path, args: &[&str]) -> Self {
         let mut child = super::regionink()
-            .args(["watch", "--quiet", "--no-cache"])
+            .args(["watch", "--no-cache"])
             .args(args)
             .arg(graph)
             .stdout(Stdio::piped())

@@ -362,6 +362,30 @@ struct Running {
     finished: bool,
 }
 
+/// The process groups of the programs running now, so that a process about to exit at once
+/// (a second Ctrl-C) can kill them first: they are in groups of their own, which the terminal's
+/// Ctrl-C does not reach.
+static RUNNING_GROUPS: std::sync::Mutex<Vec<u32>> = std::sync::Mutex::new(Vec::new());
+
+/// Kills every program `exec` is running now, with the processes they started.
+pub fn kill_running_programs() {
+    #[cfg(unix)]
+    for &id in RUNNING_GROUPS.lock().unwrap_or_else(|e| e.into_inner()).iter() {
+        if let Some(pid) = i32::try_from(id).ok().and_then(rustix::process::Pid::from_raw)
+            && id > 1
+        {
+            let _ = rustix::process::kill_process_group(pid, rustix::process::Signal::KILL);
+        }
+    }
+}
+
+impl Running {
+    fn new(child: Child) -> Self {
+        RUNNING_GROUPS.lock().unwrap_or_else(|e| e.into_inner()).push(child.id());
+        Self { child, finished: false }
+    }
+}
+
 impl Running {
     /// Kills the program and every process of its group, and reaps the program.
     fn kill(&mut self) {
@@ -389,6 +413,8 @@ impl Drop for Running {
         if !self.finished {
             self.kill();
         }
+        let id = self.child.id();
+        RUNNING_GROUPS.lock().unwrap_or_else(|e| e.into_inner()).retain(|&g| g != id);
     }
 }
 
@@ -595,7 +621,7 @@ fn run_exec(ctx: &Context, inputs: &Inputs, p: &ExecParams) -> Result<Outputs, S
         command.process_group(0);
     }
     let child = command.spawn().map_err(|e| spawn_error(p, program_file.as_deref(), &e))?;
-    let mut running = Running { child, finished: false };
+    let mut running = Running::new(child);
     let (tx, rx) = mpsc::channel();
     if let Some(out) = running.child.stdout.take() {
         read_tail(out, 0, tx.clone());
