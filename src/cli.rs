@@ -458,7 +458,7 @@ fn stage_json(stage: &dyn regionink_core::DynStage) -> serde_json::Value {
     let ports = |list: Option<Vec<regionink_core::PortSpec>>| -> Vec<serde_json::Value> {
         list.unwrap_or_default().iter().map(port_json).collect()
     };
-    let parameters: Vec<serde_json::Value> = crate::graph::validate::default_params(stage)
+    let parameters: Vec<serde_json::Value> = crate::graph::default_params(stage)
         .into_iter()
         .map(|(name, default)| {
             let doc = docs.iter().find(|d| d.name == name);
@@ -550,7 +550,7 @@ pub fn describe_stage(stage: &dyn regionink_core::DynStage) -> String {
         out.push_str(&ports("outputs", stage.outputs(&defaults)));
     }
     let docs = stage.param_docs();
-    let defaults = crate::graph::validate::default_params(stage);
+    let defaults = crate::graph::default_params(stage);
     if defaults.is_empty() {
         out.push_str("  parameters: none\n");
     } else {

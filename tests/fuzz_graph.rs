@@ -100,7 +100,7 @@ fn vocabulary(registry: &Registry) -> Vocabulary {
     names.sort_unstable();
     for name in names {
         let stage = registry.get(name).unwrap();
-        let defaults = graph::validate::default_params(stage.as_ref());
+        let defaults = graph::default_params(stage.as_ref());
         let parsed = stage.parse_params("()").ok();
         v.inputs.push(parsed.as_ref().map_or_else(Vec::new, |p| stage.inputs(p).into_iter().map(|s| s.name).collect()));
         v.outputs

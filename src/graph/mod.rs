@@ -1,10 +1,14 @@
-//! Graph files: parsing ([`file`]), validation against a registry ([`validate`]), and the
-//! validated [`Graph`] the evaluator runs.
+//! Graph files: parsing ([`file`]), validation against a registry ([`validate`], each node's
+//! own checks in `node_check`), and the validated [`Graph`] the evaluator runs ([`model`]).
 //!
 //! **Invariant:** a [`Graph`] is only ever built by [`load`] or [`validate::validate`], after
 //! every check passed; the evaluator never re-checks ports, kinds or cycles.
 
 pub mod file;
+pub mod model;
+mod node_check;
 pub mod validate;
 
-pub use validate::{Graph, Node, NodeInput, Override, load, load_text};
+pub use model::{Graph, Node, NodeInput, Override};
+pub use node_check::{default_params, params_listing};
+pub use validate::{load, load_text};
