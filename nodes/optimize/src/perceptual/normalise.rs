@@ -1,0 +1,289 @@
+//! One pyramid level's divisive normalisation: `band / (sigma + conv2(|band|, F2, 'same'))` with the constants
+//! of `NLP_dist.m`, the difference to the reference's normalised band and its pointwise gradient, fused in one
+//! pass over a row away from the borders.
+
+use std::ops::Range;
+
+use super::nlpd::LEVELS;
+use super::taps::{MAX_TAPS, RowTaps, weighted_sum_map};
+
+/// The normalisation constants `sigma_b` of `NLP_dist.m`.
+pub(super) const SIGMAS: [f32; LEVELS] = [0.0248, 0.0185, 0.0179, 0.0191, 0.0220, 0.2782];
+
+/// The non-zero entries (row, column, weight), 0-based, of each level's 5x5 normalisation filter `F2`.
+pub(super) const DN_FILTERS: [&[(usize, usize, f32)]; LEVELS] = [
+    &[(1, 2, 0.1011), (2, 1, 0.1493), (2, 3, 0.1460), (2, 4, 0.0072), (3, 2, 0.1015)],
+    &[(1, 2, 0.0757), (2, 1, 0.1986), (2, 3, 0.1846), (3, 2, 0.0837)],
+    &[(1, 2, 0.0477), (2, 1, 0.2138), (2, 3, 0.2243), (3, 2, 0.0467)],
+    &[(2, 1, 0.2503), (2, 3, 0.2616)],
+    &[(2, 1, 0.2598), (2, 3, 0.2552)],
+    &[(2, 1, 0.2215), (2, 3, 0.0717)],
+];
+
+const _: () = {
+    let mut l = 0;
+    while l < LEVELS {
+        assert!(DN_FILTERS[l].len() <= MAX_TAPS);
+        l += 1;
+    }
+};
+
+/// One pyramid level: its size, its normalisation and the reference's normalised band.
+pub(super) struct Level {
+    pub(super) width: usize,
+    pub(super) height: usize,
+    pub(super) sigma: f32,
+    /// `A(y, x) = sum weight * |band(y + dy, x + dx)|`: `conv2(|band|, F2, 'same')` as (dy, dx, weight).
+    pub(super) kernel: Vec<(isize, isize, f32)>,
+    /// The adjoint of `kernel`: the same weights at the opposite offsets.
+    pub(super) kernel_t: Vec<(isize, isize, f32)>,
+    /// How many rows up or down `kernel` reaches.
+    pub(super) reach: usize,
+    /// How many columns left or right `kernel` reaches.
+    pub(super) reach_x: usize,
+    /// The count the level's squared differences are averaged over.
+    pub(super) count: f64,
+    /// The reference's normalised band.
+    pub(super) reference: Vec<f32>,
+}
+
+impl Level {
+    pub(super) fn pixels(&self) -> usize {
+        self.width * self.height
+    }
+
+    /// `sigma + conv2(|band|, F2, 'same')` along row `y` of `band` (`rows` rows, outside which it is 0), on the
+    /// columns `cols`.
+    pub(super) fn denominator(&self, band: &[f32], rows: usize, y: usize, cols: Range<usize>, out: &mut [f32]) {
+        let sigma = self.sigma;
+        shifted_sum::<true>(&self.kernel, band, self.width, rows, y, &[cols], None, out, |a, _, _| a + sigma);
+    }
+
+    /// Row `y` of `band` (`rows` rows, 0 outside) normalised on the columns `cols`, its denominator as
+    /// `denominator` computes it (in the same pass away from the borders): `d = v - r` (`(v, inv) =
+    /// normalised(band, den)`), and with `GRAD` `q = 2 d inv` and `g = -q v`, into the whole rows `d`, `q`, `g`
+    /// (`q` and `g` unused without `GRAD`); `den` is a whole row of scratch.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn normalise<const GRAD: bool>(
+        &self,
+        band: &[f32],
+        rows: usize,
+        y: usize,
+        spans: &[Range<usize>],
+        rrow: &[f32],
+        d: &mut [f32],
+        q: &mut [f32],
+        g: &mut [f32],
+        den: &mut [f32],
+    ) {
+        let w = self.width;
+        let brow = &band[y * w..][..w];
+        let mut taps: [(&[f32], isize, f32); MAX_TAPS] = [(&[], 0, 0.0); MAX_TAPS];
+        let mut len = 0;
+        for &(dy, dx, weight) in self.kernel.iter().take(MAX_TAPS) {
+            if (0..rows as isize).contains(&(y as isize + dy)) {
+                taps[len] = (&band[(y as isize + dy) as usize * w..][..w], dx, weight);
+                len += 1;
+            }
+        }
+        let taps = &taps[..len];
+        let reach_left = taps.iter().map(|t| -t.1).max().unwrap_or(0).max(0) as usize;
+        let reach_right = taps.iter().map(|t| t.1).max().unwrap_or(0).max(0) as usize;
+        let (x0, x1) = (reach_left.min(w), w.saturating_sub(reach_right).max(reach_left.min(w)));
+        let (q, g) = if GRAD { (q, g) } else { (&mut [][..], &mut [][..]) };
+        fn pick<const GRAD: bool>(v: &mut [f32], r: Range<usize>) -> &mut [f32] {
+            if GRAD { &mut v[r] } else { &mut v[..0] }
+        }
+        // Along the borders, and wherever the taps are too many for the fused pass: the denominator first.
+        let apart = |r: Range<usize>, den: &mut [f32], d: &mut [f32], q: &mut [f32], g: &mut [f32]| {
+            if r.is_empty() {
+                return;
+            }
+            self.denominator(band, rows, y, r.clone(), den);
+            pointwise::<GRAD>(
+                &brow[r.clone()],
+                &den[r.clone()],
+                &rrow[r.clone()],
+                &mut d[r.clone()],
+                pick::<GRAD>(q, r.clone()),
+                pick::<GRAD>(g, r),
+            );
+        };
+        let sigma = self.sigma;
+        for span in spans {
+            let (a, b) = (span.start, span.end.min(w));
+            let (ia, ib) = (a.max(x0), b.min(x1));
+            if ia >= ib || len == 0 || len > 5 {
+                apart(a..b, den, d, q, g);
+                continue;
+            }
+            apart(a..ia, den, d, q, g);
+            apart(ib..b, den, d, q, g);
+            let mut inner = RowTaps::new();
+            for &(row, dx, weight) in taps {
+                inner.push(&row[(ia as isize + dx) as usize..(ib as isize + dx) as usize], weight);
+            }
+            let inner = inner.as_slice();
+            let (bs, rs) = (&brow[ia..ib], &rrow[ia..ib]);
+            let (ds, qs, gs) = (&mut d[ia..ib], pick::<GRAD>(q, ia..ib), pick::<GRAD>(g, ia..ib));
+            match len {
+                1 => fused_normalise::<1, GRAD>(inner, sigma, bs, rs, ds, qs, gs),
+                2 => fused_normalise::<2, GRAD>(inner, sigma, bs, rs, ds, qs, gs),
+                3 => fused_normalise::<3, GRAD>(inner, sigma, bs, rs, ds, qs, gs),
+                4 => fused_normalise::<4, GRAD>(inner, sigma, bs, rs, ds, qs, gs),
+                _ => fused_normalise::<5, GRAD>(inner, sigma, bs, rs, ds, qs, gs),
+            }
+        }
+    }
+}
+
+/// `out[x] = op(sum_k weight * f(src[y + dy, x + dx]), extra[x], out[x])` for `x` in `cols` over `taps` (dy, dx,
+/// weight), zero outside the image; `f` the absolute value if `ABS`. `out` and `extra` are whole rows (the rest of
+/// `out` is left alone).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn shifted_sum<const ABS: bool>(
+    taps: &[(isize, isize, f32)],
+    src: &[f32],
+    width: usize,
+    height: usize,
+    y: usize,
+    spans: &[Range<usize>],
+    extra: Option<&[f32]>,
+    out: &mut [f32],
+    op: impl Fn(f32, f32, f32) -> f32 + Copy,
+) {
+    let w = width as isize;
+    let mut rows: [(&[f32], isize, f32); MAX_TAPS] = [(&[], 0, 0.0); MAX_TAPS];
+    let mut len = 0;
+    for &(dy, dx, weight) in taps.iter().take(MAX_TAPS) {
+        if (0..height as isize).contains(&(y as isize + dy)) {
+            rows[len] = (&src[(y as isize + dy) as usize * width..][..width], dx, weight);
+            len += 1;
+        }
+    }
+    let rows = &rows[..len];
+    let reach_left = rows.iter().map(|r| -r.1).max().unwrap_or(0).max(0);
+    let reach_right = rows.iter().map(|r| r.1).max().unwrap_or(0).max(0);
+    let (x0, x1) = (reach_left.min(w), (w - reach_right).max(reach_left.min(w)));
+    let edge = |x: isize| {
+        rows.iter().fold(0.0f32, |acc, &(row, dx, weight)| match row.get((x + dx) as usize) {
+            Some(&v) if x + dx >= 0 => acc + weight * if ABS { v.abs() } else { v },
+            _ => acc,
+        })
+    };
+    for cols in spans {
+        let (a, b) = (cols.start as isize, (cols.end as isize).min(w));
+        for x in (a..b.min(x0)).chain(a.max(x1)..b) {
+            let x = x as usize;
+            out[x] = op(edge(x as isize), extra.map_or(0.0, |e| e[x]), out[x]);
+        }
+        let (ia, ib) = (a.max(x0), b.min(x1));
+        if ia < ib {
+            let mut inner = RowTaps::new();
+            for &(row, dx, weight) in rows {
+                inner.push(&row[(ia + dx) as usize..(ib + dx) as usize], weight);
+            }
+            let (ia, ib) = (ia as usize, ib as usize);
+            weighted_sum_map::<ABS>(inner.as_slice(), extra.map(|e| &e[ia..ib]), &mut out[ia..ib], op);
+        }
+    }
+}
+
+/// The normalised coefficient `band / den` and `1 / den` (one division: the pass is bound by it).
+#[inline]
+pub(super) fn normalised(band: f32, den: f32) -> (f32, f32) {
+    let inv = 1.0 / den;
+    (band * inv, inv)
+}
+
+/// The sign of `b` as the gradient of `|b|` takes it (`sign(0) = 0`).
+#[inline]
+pub(super) fn sign(b: f32) -> f32 {
+    if b > 0.0 {
+        1.0
+    } else if b < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+/// `d = v - r` with `(v, inv) = normalised(b, den)`, and with `GRAD` `q = 2 d inv`, `g = -q v`.
+pub(super) fn pointwise<const GRAD: bool>(
+    b: &[f32],
+    den: &[f32],
+    r: &[f32],
+    d: &mut [f32],
+    q: &mut [f32],
+    g: &mut [f32],
+) {
+    let n = d.len();
+    let (b, den, r) = (&b[..n], &den[..n], &r[..n]);
+    if GRAD {
+        let (q, g) = (&mut q[..n], &mut g[..n]);
+        for x in 0..n {
+            let (v, inv) = normalised(b[x], den[x]);
+            d[x] = v - r[x];
+            q[x] = 2.0 * d[x] * inv;
+            g[x] = -q[x] * v;
+        }
+    } else {
+        for x in 0..n {
+            d[x] = normalised(b[x], den[x]).0 - r[x];
+        }
+    }
+}
+
+/// `pointwise` with `den = sigma + sum_k w_k |taps_k|` (in tap order, as `denominator` computes it) in the same
+/// pass.
+pub(super) fn fused_normalise<const N: usize, const GRAD: bool>(
+    taps: &[(&[f32], f32)],
+    sigma: f32,
+    b: &[f32],
+    r: &[f32],
+    d: &mut [f32],
+    q: &mut [f32],
+    g: &mut [f32],
+) {
+    let n = d.len();
+    let rows: [&[f32]; N] = std::array::from_fn(|k| &taps[k].0[..n]);
+    let w: [f32; N] = std::array::from_fn(|k| taps[k].1);
+    normalise_block::<N, GRAD>(rows, w, sigma, b, r, d, q, g);
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn normalise_block<const N: usize, const GRAD: bool>(
+    rows: [&[f32]; N],
+    w: [f32; N],
+    sigma: f32,
+    b: &[f32],
+    r: &[f32],
+    d: &mut [f32],
+    q: &mut [f32],
+    g: &mut [f32],
+) {
+    let n = d.len();
+    let rows: [&[f32]; N] = rows.map(|t| &t[..n]);
+    let (b, r) = (&b[..n], &r[..n]);
+    let den = |x: usize| {
+        let mut acc = w[0] * rows[0][x].abs();
+        for k in 1..N {
+            acc += w[k] * rows[k][x].abs();
+        }
+        acc + sigma
+    };
+    if GRAD {
+        let (q, g) = (&mut q[..n], &mut g[..n]);
+        for x in 0..n {
+            let (v, inv) = normalised(b[x], den(x));
+            d[x] = v - r[x];
+            q[x] = 2.0 * d[x] * inv;
+            g[x] = -q[x] * v;
+        }
+    } else {
+        for x in 0..n {
+            d[x] = normalised(b[x], den(x)).0 - r[x];
+        }
+    }
+}
