@@ -239,11 +239,11 @@ struct BandRows<'a> {
 /// `sum v^2` in `f64` along a row of `width` values given in spans (in order, the values outside them 0): lane
 /// `x % 8` for the first `8 * (width / 8)` columns, then the lanes summed, then the last columns one by one. The
 /// same bits as with the whole row (adding 0 changes nothing).
-pub(super) struct RowSum {
-    pub(super) lanes: [f64; 8],
+struct RowSum {
+    lanes: [f64; 8],
     pub(super) rest: [f64; 8],
-    pub(super) rest_len: usize,
-    pub(super) chunked: usize,
+    rest_len: usize,
+    chunked: usize,
 }
 
 impl RowSum {
@@ -252,7 +252,7 @@ impl RowSum {
     }
 
     /// The values `v` of columns `x0..x0 + v.len()`.
-    pub(super) fn add(&mut self, x0: usize, v: &[f32]) {
+    fn add(&mut self, x0: usize, v: &[f32]) {
         let sq = |x: f32| f64::from(x) * f64::from(x);
         let lanes_end = self.chunked.clamp(x0, x0 + v.len()) - x0;
         let (lanes, rest) = v.split_at(lanes_end);
@@ -279,7 +279,7 @@ impl RowSum {
         }
     }
 
-    pub(super) fn total(&self) -> f64 {
+    fn total(&self) -> f64 {
         let mut sum = self.lanes.iter().sum::<f64>();
         for &r in &self.rest[..self.rest_len] {
             sum += r;

@@ -38,7 +38,8 @@
 //! - `normalise`: one pyramid level's divisive normalisation (`sigma + F2 * |band|`), the normalised difference
 //!   to the reference and its pointwise gradient, fused in one pass.
 //! - `band`: a level's band pass: the band made, normalised, summed and differentiated row block by row block.
-//! - `nlpd`: [`Nlpd`] itself: the levels, the low-pass images, the reference's pyramid, the value.
+//! - `nlpd`: [`Nlpd`] itself: its levels and steps, the reference's normalised pyramid built once, the low-pass
+//!   images of a call, the value.
 //! - `adjoint`: the gradient back through the pyramid, finest level last.
 //! - `white_paper`: which columns of each row of each level may differ from what white paper gives there (the
 //!   rest is written as white paper gives it, the same bits as computing it).

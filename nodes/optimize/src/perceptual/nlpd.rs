@@ -1,20 +1,18 @@
-//! [`Nlpd`]: the levels and their operators, the reference's normalised pyramid built once, the low-pass images
-//! of a call, the value, and the gradient back through the pyramid.
+//! [`Nlpd`]: the levels and the operators between them, the reference's normalised pyramid built once, the
+//! low-pass images of a call and the value (the gradient is `adjoint`'s).
 
 use std::fmt;
 use std::ops::Range;
 use std::sync::Mutex;
 
-use rayon::prelude::*;
-
 use super::Perceptual;
 use super::band::GradOut;
 use super::buffer::Buffer;
-use super::normalise::{DN_FILTERS, Level, SIGMAS, normalised};
-use super::planes::{TASK_PIXELS, TASK_PIXELS_BAND, columns_first, expand_rows};
+use super::normalise::Level;
+use super::planes::{TASK_PIXELS_BAND, columns_first, expand_rows};
 use super::spans::RowSpans;
 use super::taps::Taps;
-use super::white_paper::{Activity, BOUNDED, SUM_BOUND, TILE, TileMap, keeps_white, row_mask, scan};
+use super::white_paper::{Activity, SUM_BOUND, TileMap};
 
 /// Pyramid levels (`N_levels` of `NLP_dist.m`).
 pub(super) const LEVELS: usize = 6;
@@ -79,25 +77,8 @@ impl Nlpd {
             return nlpd;
         }
         let (mut w, mut h) = (width, height);
-        for (l, filter) in DN_FILTERS.iter().enumerate() {
-            let kernel: Vec<(isize, isize, f32)> =
-                filter.iter().map(|&(r, c, v)| (2 - r as isize, 2 - c as isize, v)).collect();
-            let kernel_t = kernel.iter().map(|&(dy, dx, v)| (-dy, -dx, v)).collect();
-            let reach = kernel.iter().map(|&(dy, _, _)| dy.unsigned_abs()).max().unwrap_or(0);
-            let reach_x = kernel.iter().map(|&(_, dx, _)| dx.unsigned_abs()).max().unwrap_or(0);
-            let count = frame_pixels / 4f64.powi(l as i32);
-            let sigma = SIGMAS[l];
-            nlpd.levels.push(Level {
-                width: w,
-                height: h,
-                sigma,
-                kernel,
-                kernel_t,
-                reach,
-                reach_x,
-                count,
-                reference: Vec::new(),
-            });
+        for l in 0..LEVELS {
+            nlpd.levels.push(Level::new(l, w, h, frame_pixels));
             if l + 1 < LEVELS {
                 nlpd.steps.push(Step::new(w, h));
                 (w, h) = (w.div_ceil(2), h.div_ceil(2));
@@ -106,49 +87,25 @@ impl Nlpd {
         let reference = conform(reference, pixels);
         let mut scratch = Scratch::new(&nlpd.levels);
         let bands = nlpd.pyramid(&reference, &mut scratch);
-        for (l, band) in bands.iter().enumerate() {
-            let level = &nlpd.levels[l];
-            let (w, rows) = (level.width, (TASK_PIXELS / level.width).max(1));
-            let mut target = vec![0.0f32; level.pixels()];
-            target.par_chunks_mut(rows * w).enumerate().for_each(|(c, chunk)| {
-                let mut den = vec![0.0f32; w];
-                for (r, o) in chunk.chunks_exact_mut(w).enumerate() {
-                    let y = c * rows + r;
-                    level.denominator(band, level.height, y, 0..w, &mut den);
-                    for ((o, &b), &n) in o.iter_mut().zip(&band[y * w..][..w]).zip(den.iter()) {
-                        *o = normalised(b, n).0;
-                    }
-                }
-            });
-            nlpd.levels[l].reference = target;
+        for (level, band) in nlpd.levels.iter_mut().zip(&bands) {
+            level.reference = level.normalised_band(band);
         }
         nlpd.give_back(scratch);
-        // The maps assume that white paper gives exactly 1 through every operator, and (see SUM_BOUND) a bounded
-        // reference; the activity that the reference alone gives is kept for the calls whose image is white
-        // wherever the reference is.
-        let white = nlpd.steps.iter().all(|s| [&s.down_x, &s.down_y, &s.up_x, &s.up_y].into_iter().all(keeps_white));
-        let bounded = nlpd.levels.iter().all(|lv| lv.reference.iter().all(|r| r.abs() <= BOUNDED));
-        if white && bounded {
-            let (tiles, _) = scan(&reference, &TileMap::filled(width, height, TILE, false), None);
-            let chunks = row_mask(&reference, &tiles);
-            nlpd.reference_activity = Some(nlpd.activity_exact(&chunks));
-            let free = RowSpans::outside(&chunks, &tiles);
-            nlpd.reference_tiles = Some((tiles, free));
-        }
+        nlpd.prepare_white_paper(&reference);
         nlpd
     }
 
-    pub(super) fn take_scratch(&self) -> Scratch {
+    fn take_scratch(&self) -> Scratch {
         let cached = self.pool.lock().unwrap_or_else(|e| e.into_inner()).pop();
         cached.unwrap_or_else(|| Scratch::new(&self.levels))
     }
 
-    pub(super) fn give_back(&self, scratch: Scratch) {
+    fn give_back(&self, scratch: Scratch) {
         self.pool.lock().unwrap_or_else(|e| e.into_inner()).push(scratch);
     }
 
     /// The low-pass images `J_1..J_5` of `image` into `s`, on the columns of `act` (elsewhere they are 1).
-    pub(super) fn lowpass(&self, image: &[f32], s: &mut Scratch, act: &Activity) {
+    fn lowpass(&self, image: &[f32], s: &mut Scratch, act: &Activity) {
         for (l, step) in self.steps.iter().enumerate() {
             let (w, w2) = (self.levels[l].width, self.levels[l + 1].width);
             let (lower, upper) = s.low.split_at_mut(l + 1);
@@ -195,12 +152,12 @@ impl Nlpd {
     }
 
     /// The distance of `image` (`pixels` values), and its gradient into `grad` (same length) if asked.
-    pub(super) fn evaluate(&self, image: &[f32], grad: Option<&mut [f32]>) -> f64 {
+    fn evaluate(&self, image: &[f32], grad: Option<&mut [f32]>) -> f64 {
         // On a thread of the pool (its parallel loops then start there, not each from outside).
         rayon::scope(|_| self.evaluate_here(image, grad))
     }
 
-    pub(super) fn evaluate_here(&self, image: &[f32], grad: Option<&mut [f32]>) -> f64 {
+    fn evaluate_here(&self, image: &[f32], grad: Option<&mut [f32]>) -> f64 {
         let act = self.activity(image, grad.is_some());
         let mut grad = grad;
         match self.evaluate_on(image, grad.as_deref_mut(), &act, self.reference_tiles.is_some()) {
@@ -214,13 +171,7 @@ impl Nlpd {
 
     /// `evaluate` on the columns of `act`; with `check`, `None` (and no gradient) if a level's sum is past
     /// `SUM_BOUND` or not finite.
-    pub(super) fn evaluate_on(
-        &self,
-        image: &[f32],
-        mut grad: Option<&mut [f32]>,
-        act: &Activity,
-        check: bool,
-    ) -> Option<f64> {
+    fn evaluate_on(&self, image: &[f32], mut grad: Option<&mut [f32]>, act: &Activity, check: bool) -> Option<f64> {
         let mut s = self.take_scratch();
         self.lowpass(image, &mut s, act);
         let mut gs = std::mem::take(&mut s.grad);
@@ -258,7 +209,7 @@ impl Nlpd {
 }
 
 /// `image` cut or padded with white to `pixels` values.
-pub(super) fn conform(image: &[f32], pixels: usize) -> Vec<f32> {
+fn conform(image: &[f32], pixels: usize) -> Vec<f32> {
     let mut out = image[..image.len().min(pixels)].to_vec();
     out.resize(pixels, 1.0);
     out
@@ -334,7 +285,7 @@ impl Step {
 }
 
 /// How far an output of `up` applied after `down` lies from the inputs it reads (padding taps included).
-pub(super) fn composite_reach(down: &Taps, up: &Taps) -> usize {
+fn composite_reach(down: &Taps, up: &Taps) -> usize {
     let mut reach = 0;
     for x in 0..up.outputs() {
         for &s in up.of(x).0 {
@@ -351,7 +302,7 @@ pub(super) struct Scratch {
     /// Low-pass images `J_l` (index 0 unused: it is the image); 1 outside the columns of `seen`.
     pub(super) low: Vec<Vec<f32>>,
     /// The columns of each `low` image last computed.
-    pub(super) seen: Vec<Option<RowSpans>>,
+    seen: Vec<Option<RowSpans>>,
     /// Per level the gradient with respect to the band, then to the low-pass image (index 0 unused: it is the
     /// caller's output).
     pub(super) grad: Vec<Vec<f32>>,

@@ -4,7 +4,10 @@
 
 use std::ops::Range;
 
+use rayon::prelude::*;
+
 use super::nlpd::LEVELS;
+use super::planes::TASK_PIXELS;
 use super::taps::{MAX_TAPS, RowTaps, weighted_sum_map};
 
 /// The normalisation constants `sigma_b` of `NLP_dist.m`.
@@ -34,7 +37,7 @@ pub(super) struct Level {
     pub(super) height: usize,
     pub(super) sigma: f32,
     /// `A(y, x) = sum weight * |band(y + dy, x + dx)|`: `conv2(|band|, F2, 'same')` as (dy, dx, weight).
-    pub(super) kernel: Vec<(isize, isize, f32)>,
+    kernel: Vec<(isize, isize, f32)>,
     /// The adjoint of `kernel`: the same weights at the opposite offsets.
     pub(super) kernel_t: Vec<(isize, isize, f32)>,
     /// How many rows up or down `kernel` reaches.
@@ -48,13 +51,42 @@ pub(super) struct Level {
 }
 
 impl Level {
+    /// Level `l` (0-based) of `width x height` pixels, the mean of its squared differences taken over
+    /// `frame_pixels / 4^l`; its reference band is set later.
+    pub(super) fn new(l: usize, width: usize, height: usize, frame_pixels: f64) -> Self {
+        let kernel: Vec<(isize, isize, f32)> =
+            DN_FILTERS[l].iter().map(|&(r, c, v)| (2 - r as isize, 2 - c as isize, v)).collect();
+        let kernel_t = kernel.iter().map(|&(dy, dx, v)| (-dy, -dx, v)).collect();
+        let reach = kernel.iter().map(|&(dy, _, _)| dy.unsigned_abs()).max().unwrap_or(0);
+        let reach_x = kernel.iter().map(|&(_, dx, _)| dx.unsigned_abs()).max().unwrap_or(0);
+        let count = frame_pixels / 4f64.powi(l as i32);
+        Self { width, height, sigma: SIGMAS[l], kernel, kernel_t, reach, reach_x, count, reference: Vec::new() }
+    }
+
+    /// The whole `band` (this level's size) normalised.
+    pub(super) fn normalised_band(&self, band: &[f32]) -> Vec<f32> {
+        let (w, rows) = (self.width, (TASK_PIXELS / self.width).max(1));
+        let mut target = vec![0.0f32; self.pixels()];
+        target.par_chunks_mut(rows * w).enumerate().for_each(|(c, chunk)| {
+            let mut den = vec![0.0f32; w];
+            for (r, o) in chunk.chunks_exact_mut(w).enumerate() {
+                let y = c * rows + r;
+                self.denominator(band, self.height, y, 0..w, &mut den);
+                for ((o, &b), &n) in o.iter_mut().zip(&band[y * w..][..w]).zip(den.iter()) {
+                    *o = normalised(b, n).0;
+                }
+            }
+        });
+        target
+    }
+
     pub(super) fn pixels(&self) -> usize {
         self.width * self.height
     }
 
     /// `sigma + conv2(|band|, F2, 'same')` along row `y` of `band` (`rows` rows, outside which it is 0), on the
     /// columns `cols`.
-    pub(super) fn denominator(&self, band: &[f32], rows: usize, y: usize, cols: Range<usize>, out: &mut [f32]) {
+    fn denominator(&self, band: &[f32], rows: usize, y: usize, cols: Range<usize>, out: &mut [f32]) {
         let sigma = self.sigma;
         shifted_sum::<true>(&self.kernel, band, self.width, rows, y, &[cols], None, out, |a, _, _| a + sigma);
     }
@@ -236,7 +268,7 @@ pub(super) fn pointwise<const GRAD: bool>(
 
 /// `pointwise` with `den = sigma + sum_k w_k |taps_k|` (in tap order, as `denominator` computes it) in the same
 /// pass.
-pub(super) fn fused_normalise<const N: usize, const GRAD: bool>(
+fn fused_normalise<const N: usize, const GRAD: bool>(
     taps: &[(&[f32], f32)],
     sigma: f32,
     b: &[f32],
@@ -253,7 +285,7 @@ pub(super) fn fused_normalise<const N: usize, const GRAD: bool>(
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub(super) fn normalise_block<const N: usize, const GRAD: bool>(
+fn normalise_block<const N: usize, const GRAD: bool>(
     rows: [&[f32]; N],
     w: [f32; N],
     sigma: f32,

@@ -16,13 +16,13 @@ pub(super) const TASK_PIXELS: usize = 16 * 1024;
 
 /// Output pixels of one parallel task that first filters the rows it needs into a buffer of its own (more pixels
 /// a task, fewer rows filtered twice at the seams).
-pub(super) const TASK_PIXELS_ROWS_FIRST: usize = 64 * 1024;
+const TASK_PIXELS_ROWS_FIRST: usize = 64 * 1024;
 
 /// Pixels of one task of the normalisation pass, which recomputes a few rows at its seams.
 pub(super) const TASK_PIXELS_BAND: usize = 96 * 1024;
 
 /// Planes of fewer pixels are computed by one thread (sharing them would cost more than it saves).
-pub(super) const SMALL: usize = 64 * 1024;
+const SMALL: usize = 64 * 1024;
 
 /// The least number of items of a parallel loop over a plane of `pixels` pixels to give one thread.
 pub(super) fn min_len(pixels: usize) -> usize {

@@ -36,14 +36,14 @@ impl<'a> RowTaps<'a> {
 
 /// A 1-D linear operator: for each output index, `per_output` (source, weight) pairs, padded with weight 0.
 pub(super) struct Taps {
-    pub(super) per_output: usize,
+    per_output: usize,
     pub(super) sources: Vec<u32>,
     pub(super) weights: Vec<f32>,
     /// The outputs whose taps follow the pyramid's regular pattern, computed without the lists.
     pub(super) regular: Regular,
     /// Per output `i`, the smallest source of outputs `i..` and one past the largest of outputs `..=i`.
-    pub(super) first_source: Vec<u32>,
-    pub(super) last_source: Vec<u32>,
+    first_source: Vec<u32>,
+    last_source: Vec<u32>,
 }
 
 /// The interior of a pyramid operator, away from the boundary rules.
@@ -68,7 +68,7 @@ pub(super) enum Regular {
 
 impl Taps {
     /// From one list of (source, weight) per output; repeated sources are merged.
-    pub(super) fn from_lists(lists: &[Vec<(usize, f32)>]) -> Self {
+    fn from_lists(lists: &[Vec<(usize, f32)>]) -> Self {
         let merged: Vec<Vec<(usize, f32)>> = lists
             .iter()
             .map(|list| {
@@ -109,7 +109,7 @@ impl Taps {
     }
 
     /// Whether output `i` has exactly the taps `(first + k, w[k])` (and weight 0 after them).
-    pub(super) fn is_run(&self, i: usize, first: isize, w: &[f32]) -> bool {
+    fn is_run(&self, i: usize, first: isize, w: &[f32]) -> bool {
         let (s, ws) = self.of(i);
         w.len() <= s.len()
             && (0..s.len()).all(|k| match w.get(k) {
@@ -119,7 +119,7 @@ impl Taps {
     }
 
     /// The longest run of regular outputs around the middle one.
-    pub(super) fn find_regular(&self) -> Regular {
+    fn find_regular(&self) -> Regular {
         let n = self.outputs();
         let widest = |ok: &dyn Fn(usize) -> bool, middle: usize, len: usize| -> Option<(usize, usize)> {
             if middle >= len || !ok(middle) {
@@ -283,7 +283,7 @@ impl Taps {
     /// a time; `rows` holds rows `first..` of width `width`, `out` and `extra` are whole rows (the rest of `out` is
     /// left alone).
     #[allow(clippy::too_many_arguments)]
-    pub(super) fn combine_rows_map(
+    fn combine_rows_map(
         &self,
         i: usize,
         rows: &[f32],
@@ -359,7 +359,7 @@ pub(super) fn gather<const K: usize>(sources: &[u32], weights: &[f32], input: &[
 }
 
 /// `out[i] = sum_k w[k] * src[2i + k]`.
-pub(super) fn decimate(src: &[f32], w: [f32; 5], out: &mut [f32]) {
+fn decimate(src: &[f32], w: [f32; 5], out: &mut [f32]) {
     let src = &src[..2 * out.len() + 3];
     for (i, o) in out.iter_mut().enumerate() {
         let s = &src[2 * i..2 * i + 5];
@@ -368,7 +368,7 @@ pub(super) fn decimate(src: &[f32], w: [f32; 5], out: &mut [f32]) {
 }
 
 /// `out[2q] = even . src[q..q + 3]`, `out[2q + 1] = odd . src[q + 1..q + 3]`.
-pub(super) fn expand(src: &[f32], even: [f32; 3], odd: [f32; 2], out: &mut [f32]) {
+fn expand(src: &[f32], even: [f32; 3], odd: [f32; 2], out: &mut [f32]) {
     let src = &src[..out.len() / 2 + 2];
     for (q, pair) in out.chunks_exact_mut(2).enumerate() {
         let s = &src[q..q + 3];

@@ -1,6 +1,6 @@
 //! White paper costs nothing. Where the image and the reference are exactly 1 over an operator's whole support,
 //! every low-pass value is exactly 1, every band value exactly 0, and so is every normalised difference and every
-//! value of the gradient (`Nlpd::new` checks that the taps turn 1 into exactly 1). A call computes only the
+//! value of the gradient (`prepare_white_paper` checks that the taps turn 1 into exactly 1). A call computes only the
 //! columns, row by row, that may hold something else, and writes everything else as white paper gives it: the
 //! same bits as computing every pixel. Those columns ([`Activity`]) come from the reference alone, once and
 //! through every operator's taps pixel by pixel ([`Support`]), for an image that is 1 outside the chunks (8
@@ -21,19 +21,19 @@ use super::spans::{RowSpans, merge_spans};
 use super::taps::Taps;
 
 /// Side, in pixels of its level, of the square tiles of the activity maps built for each call.
-pub(super) const TILE: usize = 16;
+const TILE: usize = 16;
 
 /// Columns of the chunks of a row in the maps built once (a divisor of `TILE`).
-pub(super) const CHUNK: usize = 8;
+const CHUNK: usize = 8;
 
 /// Runs of active tiles or chunks along a row closer than this many pixels are computed as one (fewer, longer
 /// spans: each costs more than computing a few dozen pixels).
-pub(super) const MIN_GAP: usize = 96;
+const MIN_GAP: usize = 96;
 
 const _: () = assert!(TILE.is_multiple_of(CHUNK) && TILE >= 8);
 
 /// The largest magnitude of a value of the reference's normalised bands for which the activity maps are used...
-pub(super) const BOUNDED: f32 = 1e15;
+const BOUNDED: f32 = 1e15;
 
 /// ... and of a level's sum of squared differences for which their results are kept: below both, every value of the
 /// gradient with respect to a band is below 1e32 in magnitude, so that `0 * F2^T g` is 0 as the maps assume
@@ -73,6 +73,21 @@ pub(super) struct LevelSpans {
 }
 
 impl Nlpd {
+    /// Sets up the skip for `reference` (the whole window), if it holds: white paper must give exactly 1 through
+    /// every operator and the reference be bounded (see `SUM_BOUND`). The activity that the reference alone gives
+    /// is kept for the calls whose image is white wherever the reference is.
+    pub(super) fn prepare_white_paper(&mut self, reference: &[f32]) {
+        let white = self.steps.iter().all(|s| [&s.down_x, &s.down_y, &s.up_x, &s.up_y].into_iter().all(keeps_white));
+        let bounded = self.levels.iter().all(|lv| lv.reference.iter().all(|r| r.abs() <= BOUNDED));
+        if white && bounded {
+            let (tiles, _) = scan(reference, &TileMap::filled(self.width, self.height, TILE, false), None);
+            let chunks = row_mask(reference, &tiles);
+            self.reference_activity = Some(self.activity_exact(&chunks));
+            let free = RowSpans::outside(&chunks, &tiles);
+            self.reference_tiles = Some((tiles, free));
+        }
+    }
+
     /// The columns to compute for `image` (every one if the maps are off), for the value and, if `gradient`, for
     /// the gradient: the reference's if the image is 1 outside the reference's chunks holding something else,
     /// else from the tiles.
@@ -155,7 +170,7 @@ impl Nlpd {
     }
 
     /// The activity, pixel-exact, that follows from the chunks where the image or the reference is not white.
-    pub(super) fn activity_exact(&self, chunks: &RowMask) -> Activity {
+    fn activity_exact(&self, chunks: &RowMask) -> Activity {
         let lv = &self.levels;
         let window = |y: usize, k: usize| y.saturating_sub(k)..y + k + 1;
         let rows = |p: &Support| RowSpans::from_mask(&p.chunks(), p.height, |y| window(y, 0), 0);
@@ -211,7 +226,7 @@ impl Nlpd {
     /// Row windows of the tables of a level's band pass: the outputs' own row, the normalised values' rows within
     /// the normalisation's reach, the band's within twice; per row of the next level, its rows filtered for the
     /// band's expansion: those of the rows that read it.
-    pub(super) fn band_windows(&self, l: usize) -> (usize, usize, impl Fn(usize) -> Range<usize> + '_) {
+    fn band_windows(&self, l: usize) -> (usize, usize, impl Fn(usize) -> Range<usize> + '_) {
         let r = self.levels[l].reach;
         let coarse_rows = move |k: usize| match self.steps.get(l) {
             Some(step) => {
@@ -224,7 +239,7 @@ impl Nlpd {
     }
 
     /// The columns of level 0 that `U^T` reads for the columns `up[1]` (none without them).
-    pub(super) fn up_sources(&self, up: &[RowSpans]) -> RowSpans {
+    fn up_sources(&self, up: &[RowSpans]) -> RowSpans {
         let (Some(step), Some(up)) = (self.steps.first(), up.get(1)) else {
             return RowSpans::empty();
         };
@@ -254,7 +269,7 @@ impl Nlpd {
     }
 
     /// The rows of level `l` reading row `k` of level `l + 1` through `D^T`.
-    pub(super) fn readers(&self, l: usize, k: usize) -> Range<usize> {
+    fn readers(&self, l: usize, k: usize) -> Range<usize> {
         let (lo, hi) = self.steps[l].down_y.source_span(k..k + 1);
         lo..hi
     }
@@ -262,7 +277,7 @@ impl Nlpd {
 
 /// Whether `taps`, along rows (`apply`) and along columns (`combine_rows_in`), turns white paper (all 1) into
 /// exactly 1: what the activity maps assume outside their tiles.
-pub(super) fn keeps_white(taps: &Taps) -> bool {
+fn keeps_white(taps: &Taps) -> bool {
     let n = taps.outputs();
     let inputs = taps.sources.iter().map(|&s| s as usize + 1).max().unwrap_or(0);
     let ones = vec![1.0f32; inputs];
@@ -279,7 +294,7 @@ pub(super) fn keeps_white(taps: &Taps) -> bool {
 
 /// The tiles of `image` holding a value other than 1 (those of `known` are taken as holding one), and with `free`
 /// (columns of the rows of `known`'s tiles), whether the image is 1 there too.
-pub(super) fn scan(image: &[f32], known: &TileMap, free: Option<&RowSpans>) -> (TileMap, bool) {
+fn scan(image: &[f32], known: &TileMap, free: Option<&RowSpans>) -> (TileMap, bool) {
     const ONE: u32 = 0x3f80_0000;
     let (width, height, tile) = (known.width, known.height, known.tile);
     let mut on = known.on.clone();
@@ -340,7 +355,7 @@ pub(super) fn scan(image: &[f32], known: &TileMap, free: Option<&RowSpans>) -> (
 }
 
 /// The chunks of the rows of `image` on the tiles of `tiles` holding a value other than 1.
-pub(super) fn row_mask(image: &[f32], tiles: &TileMap) -> RowMask {
+fn row_mask(image: &[f32], tiles: &TileMap) -> RowMask {
     let (width, tile) = (tiles.width, tiles.tile);
     let mut mask = RowMask::empty(width, tiles.height);
     let words = mask.words;
@@ -356,7 +371,7 @@ pub(super) fn row_mask(image: &[f32], tiles: &TileMap) -> RowMask {
 
 impl RowSpans {
     /// For rows `0..n`, the spans of `mask` over the rows `window(row)`, grown by `grow` columns.
-    pub(super) fn from_mask(mask: &RowMask, n: usize, window: impl Fn(usize) -> Range<usize>, grow: usize) -> Self {
+    fn from_mask(mask: &RowMask, n: usize, window: impl Fn(usize) -> Range<usize>, grow: usize) -> Self {
         let mut spans = Vec::new();
         let mut acc = vec![0u64; mask.words];
         let mut row = Vec::new();
@@ -373,7 +388,7 @@ impl RowSpans {
     }
 
     /// Per row, the columns on the active tiles of `tiles` outside the active chunks of `mask`.
-    pub(super) fn outside(mask: &RowMask, tiles: &TileMap) -> Self {
+    fn outside(mask: &RowMask, tiles: &TileMap) -> Self {
         let mut spans = Vec::new();
         let mut free = Vec::new();
         let index = (0..mask.height)
@@ -404,7 +419,7 @@ impl RowSpans {
     }
 
     /// For rows `0..n`, the spans of `tiles` over the rows `window(row)`.
-    pub(super) fn from_tiles(tiles: &Spans, n: usize, window: impl Fn(usize) -> Range<usize>) -> Self {
+    fn from_tiles(tiles: &Spans, n: usize, window: impl Fn(usize) -> Range<usize>) -> Self {
         let mut spans = Vec::new();
         let index = (0..n)
             .map(|y| {
@@ -421,44 +436,44 @@ impl RowSpans {
 /// there.
 #[derive(Clone, Debug, PartialEq)]
 pub(super) struct TileMap {
-    pub(super) width: usize,
-    pub(super) height: usize,
-    pub(super) tile: usize,
-    pub(super) cols: usize,
-    pub(super) rows: usize,
-    pub(super) on: Vec<bool>,
+    width: usize,
+    height: usize,
+    tile: usize,
+    cols: usize,
+    rows: usize,
+    on: Vec<bool>,
 }
 
 impl TileMap {
-    pub(super) fn filled(width: usize, height: usize, tile: usize, on: bool) -> Self {
+    fn filled(width: usize, height: usize, tile: usize, on: bool) -> Self {
         let (cols, rows) = (width.div_ceil(tile), height.div_ceil(tile));
         Self::from_tiles(width, height, tile, vec![on; cols * rows])
     }
 
-    pub(super) fn from_tiles(width: usize, height: usize, tile: usize, on: Vec<bool>) -> Self {
+    fn from_tiles(width: usize, height: usize, tile: usize, on: Vec<bool>) -> Self {
         let (cols, rows) = (width.div_ceil(tile), height.div_ceil(tile));
         debug_assert_eq!(on.len(), cols * rows);
         Self { width, height, tile, cols, rows, on }
     }
 
-    pub(super) fn at(&self, ty: usize, tx: usize) -> bool {
+    fn at(&self, ty: usize, tx: usize) -> bool {
         self.on[ty * self.cols + tx]
     }
 
-    pub(super) fn union(&self, other: &Self) -> Self {
+    fn union(&self, other: &Self) -> Self {
         debug_assert_eq!((self.width, self.height, self.tile), (other.width, other.height, other.tile));
         let on = self.on.iter().zip(&other.on).map(|(&a, &b)| a | b).collect();
         Self::from_tiles(self.width, self.height, self.tile, on)
     }
 
     /// The tiles (of `n`) that pixels `lo..hi` meet.
-    pub(super) fn tiles(&self, lo: usize, hi: usize, n: usize) -> Range<usize> {
+    fn tiles(&self, lo: usize, hi: usize, n: usize) -> Range<usize> {
         if hi <= lo { 0..0 } else { (lo / self.tile).min(n)..((hi - 1) / self.tile + 1).min(n) }
     }
 
     /// The tiles (of `tile` pixels) of a `width x height` output whose rows read the rows of tiles `rows(t)` of
     /// `self` and whose columns read its columns of tiles `cols(c)`, if any of those is active.
-    pub(super) fn read_through(
+    fn read_through(
         &self,
         width: usize,
         height: usize,
@@ -486,7 +501,7 @@ impl TileMap {
 
     /// The tiles (of `tile` pixels) of the output (`width x height`) of `ty x tx` that read an active tile of
     /// `self`.
-    pub(super) fn through(&self, ty: &Taps, tx: &Taps, width: usize, height: usize, tile: usize) -> Self {
+    fn through(&self, ty: &Taps, tx: &Taps, width: usize, height: usize, tile: usize) -> Self {
         let span = |taps: &Taps, i: usize, n: usize, tiles: usize| {
             let (lo, hi) = taps.source_span(i * tile..((i + 1) * tile).min(n));
             self.tiles(lo, hi, tiles)
@@ -495,7 +510,7 @@ impl TileMap {
     }
 
     /// The tiles whose pixels, grown by `dy` rows and `dx` columns each side, meet an active tile.
-    pub(super) fn grown(&self, dy: usize, dx: usize) -> Self {
+    fn grown(&self, dy: usize, dx: usize) -> Self {
         let t = self.tile;
         let span = |i: usize, d: usize, n: usize, tiles: usize| {
             self.tiles((i * t).saturating_sub(d), ((i + 1) * t).min(n) + d, tiles)
@@ -514,17 +529,17 @@ impl TileMap {
 /// tiles of the rows of tiles they meet (runs closer than `MIN_GAP` as one), each grown by `grow` columns each side
 /// (within the plane), in order, merged. Kept for windows of up to two rows of tiles (any window of up to
 /// `tile + 1` rows); a wider window gets every column.
-pub(super) struct Spans {
-    pub(super) height: usize,
-    pub(super) tile: usize,
-    pub(super) spans: Vec<Range<usize>>,
+struct Spans {
+    height: usize,
+    tile: usize,
+    spans: Vec<Range<usize>>,
     /// Per row of tiles `t` and `k < 2`, where the spans of the window of rows of tiles `t..=t + k` lie.
-    pub(super) windows: Vec<[(u32, u32); 2]>,
-    pub(super) all: Range<usize>,
+    windows: Vec<[(u32, u32); 2]>,
+    all: Range<usize>,
 }
 
 impl Spans {
-    pub(super) fn new(map: &TileMap, grow: usize) -> Self {
+    fn new(map: &TileMap, grow: usize) -> Self {
         let t = map.tile;
         let mut runs: Vec<Range<usize>> = Vec::new();
         let mut first = Vec::with_capacity(map.rows + 1);
@@ -567,7 +582,7 @@ impl Spans {
         Self { height: map.height, tile: t, spans, windows, all: 0..map.width }
     }
 
-    pub(super) fn get(&self, rows: Range<usize>) -> &[Range<usize>] {
+    fn get(&self, rows: Range<usize>) -> &[Range<usize>] {
         let end = rows.end.min(self.height);
         if rows.start >= end {
             return &[];
@@ -583,21 +598,21 @@ impl Spans {
 /// Which chunks of `CHUNK` columns of each row of a `width x height` plane may hold something else than white paper
 /// gives there (a bit per chunk).
 #[derive(Clone, Debug)]
-pub(super) struct RowMask {
-    pub(super) width: usize,
-    pub(super) height: usize,
-    pub(super) words: usize,
-    pub(super) bits: Vec<u64>,
+struct RowMask {
+    width: usize,
+    height: usize,
+    words: usize,
+    bits: Vec<u64>,
 }
 
 impl RowMask {
-    pub(super) fn empty(width: usize, height: usize) -> Self {
+    fn empty(width: usize, height: usize) -> Self {
         let words = width.div_ceil(CHUNK).div_ceil(64);
         Self { width, height, words, bits: vec![0; words * height] }
     }
 
     /// Into `out`: the columns of row `y` outside its active chunks, in order.
-    pub(super) fn spans_inverse(&self, y: usize, out: &mut Vec<Range<usize>>) {
+    fn spans_inverse(&self, y: usize, out: &mut Vec<Range<usize>>) {
         let bits = &self.bits[y * self.words..][..self.words];
         let chunks = self.width.div_ceil(CHUNK);
         let mut i = 0;
@@ -626,7 +641,7 @@ impl RowMask {
 
     /// Into `out`: the runs of active chunks of rows `rows` (of any of them), each grown by `grow` columns each
     /// side (within the plane), runs closer than `MIN_GAP` as one; `acc` is scratch of `words` words.
-    pub(super) fn spans(&self, rows: Range<usize>, grow: usize, acc: &mut [u64], out: &mut Vec<Range<usize>>) {
+    fn spans(&self, rows: Range<usize>, grow: usize, acc: &mut [u64], out: &mut Vec<Range<usize>>) {
         acc.fill(0);
         for y in rows.start..rows.end.min(self.height) {
             for (a, &v) in acc.iter_mut().zip(&self.bits[y * self.words..][..self.words]) {
@@ -663,15 +678,15 @@ impl RowMask {
 
 /// Which pixels of a `width x height` plane may hold something else than white paper gives there, through the
 /// operators' taps exactly (the tiles' maps, pixel by pixel).
-pub(super) struct Support {
-    pub(super) width: usize,
-    pub(super) height: usize,
-    pub(super) on: Vec<bool>,
+struct Support {
+    width: usize,
+    height: usize,
+    on: Vec<bool>,
 }
 
 impl Support {
     /// Every pixel of the active chunks of `mask`.
-    pub(super) fn from_chunks(mask: &RowMask) -> Self {
+    fn from_chunks(mask: &RowMask) -> Self {
         let mut on = vec![false; mask.width * mask.height];
         for (y, row) in on.chunks_exact_mut(mask.width.max(1)).enumerate().take(mask.height) {
             let bits = &mask.bits[y * mask.words..][..mask.words];
@@ -682,12 +697,12 @@ impl Support {
         Self { width: mask.width, height: mask.height, on }
     }
 
-    pub(super) fn union(&self, other: &Self) -> Self {
+    fn union(&self, other: &Self) -> Self {
         Self { on: self.on.iter().zip(&other.on).map(|(&a, &b)| a | b).collect(), ..*self }
     }
 
     /// The pixels of the output (`width x height`) of `ty x tx` with an active source (padding taps included).
-    pub(super) fn through(&self, ty: &Taps, tx: &Taps, width: usize, height: usize) -> Self {
+    fn through(&self, ty: &Taps, tx: &Taps, width: usize, height: usize) -> Self {
         let mut on = vec![false; width * height];
         on.par_chunks_mut(width.max(1)).enumerate().take(height).for_each(|(i, out)| {
             let mut mid = vec![false; self.width];
@@ -711,7 +726,7 @@ impl Support {
     }
 
     /// Grown by `dy` rows and `dx` columns each side.
-    pub(super) fn grown(&self, dy: usize, dx: usize) -> Self {
+    fn grown(&self, dy: usize, dx: usize) -> Self {
         let (w, h) = (self.width, self.height);
         let mut on = vec![false; w * h];
         for y in 0..h {
@@ -727,7 +742,7 @@ impl Support {
     }
 
     /// The chunks holding an active pixel.
-    pub(super) fn chunks(&self) -> RowMask {
+    fn chunks(&self) -> RowMask {
         let mut mask = RowMask::empty(self.width, self.height);
         let words = mask.words;
         for (y, bits) in mask.bits.chunks_exact_mut(words.max(1)).enumerate().take(self.height) {
