@@ -37,7 +37,7 @@ impl Nlpd {
             for (y, row) in grad.chunks_exact_mut(self.levels[0].width).enumerate() {
                 gaps(own0.row(y), row.len(), |r| row[r].fill(0.0));
             }
-            dense = self.activity_tiles(self.all_tiles(), true);
+            dense = self.activity_dense(true);
             &dense
         } else {
             act

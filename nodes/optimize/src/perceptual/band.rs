@@ -88,8 +88,8 @@ impl Nlpd {
 struct BandTask<'a> {
     level: &'a Level,
     band: Band<'a>,
-    /// The columns of each row to compute: the outputs on the row's tiles; the normalised values where the
-    /// outputs of the rows within `reach` read them; the band where those read it.
+    /// The columns of each row to compute: of the outputs; of the normalised values, where the outputs of the rows
+    /// within `reach` read them; of the band, where those read it.
     spans: &'a LevelSpans,
     /// Level 0's columns that `U^T` reads, with the gradient (see `white_paper`).
     lazy: Option<&'a RowSpans>,

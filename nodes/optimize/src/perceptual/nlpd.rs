@@ -1,6 +1,7 @@
 //! [`Nlpd`]: the levels and the operators between them, the reference's normalised pyramid built once, the
 //! low-pass images of a call and the value (the gradient is `adjoint`'s).
 
+use std::borrow::Cow;
 use std::fmt;
 use std::ops::Range;
 use std::sync::Mutex;
@@ -12,7 +13,7 @@ use super::normalise::Level;
 use super::planes::{TASK_PIXELS_BAND, columns_first, expand_rows};
 use super::spans::RowSpans;
 use super::taps::Taps;
-use super::white_paper::{Activity, SUM_BOUND, TileMap};
+use super::white_paper::{Activity, SUM_BOUND};
 
 /// Pyramid levels (`N_levels` of `NLP_dist.m`).
 pub(super) const LEVELS: usize = 6;
@@ -25,10 +26,10 @@ pub struct Nlpd {
     pub(super) frame_pixels: f64,
     pub(super) levels: Vec<Level>,
     pub(super) steps: Vec<Step>,
-    /// The reference's tiles holding a value other than 1, and the columns of their rows outside the chunks
-    /// holding one; `None` if the activity maps are not to be used (every tile is then computed).
-    pub(super) reference_tiles: Option<(TileMap, RowSpans)>,
-    /// The columns to compute where the image is 1 outside those chunks (the reference's), pixel-exact.
+    /// The columns of each row outside the reference's chunks holding a value other than 1; `None` if the skip is
+    /// not to be used (every pixel is then computed).
+    pub(super) reference_free: Option<RowSpans>,
+    /// The columns to compute where the image is 1 at those columns, pixel-exact.
     pub(super) reference_activity: Option<Activity>,
     /// Pixels of one task of the normalisation pass (a field so that tests can put seams everywhere).
     pub(super) band_task_pixels: usize,
@@ -67,7 +68,7 @@ impl Nlpd {
             frame_pixels,
             levels: Vec::new(),
             steps: Vec::new(),
-            reference_tiles: None,
+            reference_free: None,
             reference_activity: None,
             band_task_pixels: TASK_PIXELS_BAND,
             band_task_rows: 0,
@@ -139,7 +140,7 @@ impl Nlpd {
 
     /// The whole pyramid of `image`: its bands, level by level (every tile computed).
     pub(super) fn pyramid(&self, image: &[f32], s: &mut Scratch) -> Vec<Vec<f32>> {
-        let all = self.activity_tiles(self.all_tiles(), false);
+        let all = self.activity_dense(false);
         self.lowpass(image, s, &all);
         (0..LEVELS)
             .map(|l| {
@@ -160,10 +161,11 @@ impl Nlpd {
     fn evaluate_here(&self, image: &[f32], grad: Option<&mut [f32]>) -> f64 {
         let act = self.activity(image, grad.is_some());
         let mut grad = grad;
-        match self.evaluate_on(image, grad.as_deref_mut(), &act, self.reference_tiles.is_some()) {
+        let check = matches!(act, Cow::Borrowed(_));
+        match self.evaluate_on(image, grad.as_deref_mut(), &act, check) {
             Some(distance) => distance,
             None => {
-                let dense = self.activity_tiles(self.all_tiles(), grad.is_some());
+                let dense = self.activity_dense(grad.is_some());
                 self.evaluate_on(image, grad, &dense, false).unwrap_or(f64::NAN)
             }
         }
@@ -258,9 +260,6 @@ pub(super) struct Step {
     pub(super) down_y_t: Taps,
     pub(super) up_x_t: Taps,
     pub(super) up_y_t: Taps,
-    /// How far (rows, columns) an output of `U D` reaches among its inputs.
-    pub(super) reach_y: usize,
-    pub(super) reach_x: usize,
 }
 
 impl Step {
@@ -269,9 +268,6 @@ impl Step {
         let (down_x, down_y) = (Taps::downsample(width), Taps::downsample(height));
         let (up_x, up_y) = (Taps::upsample(w2, width), Taps::upsample(h2, height));
         Self {
-            reach_y: composite_reach(&down_y, &up_y),
-            reach_x: composite_reach(&down_x, &up_x),
-
             down_x_t: down_x.transpose(width),
             down_y_t: down_y.transpose(height),
             up_x_t: up_x.transpose(w2),
@@ -282,19 +278,6 @@ impl Step {
             up_y,
         }
     }
-}
-
-/// How far an output of `up` applied after `down` lies from the inputs it reads (padding taps included).
-fn composite_reach(down: &Taps, up: &Taps) -> usize {
-    let mut reach = 0;
-    for x in 0..up.outputs() {
-        for &s in up.of(x).0 {
-            for &t in down.of(s as usize).0 {
-                reach = reach.max((t as usize).abs_diff(x));
-            }
-        }
-    }
-    reach
 }
 
 /// Per-call buffers, kept between calls.

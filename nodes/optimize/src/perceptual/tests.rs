@@ -276,7 +276,7 @@ fn same_value(a: f64, b: f64) -> bool {
 /// `nlpd` with every pixel computed.
 fn dense(w: usize, h: usize, reference: &[f32], frame: f64) -> Nlpd {
     let mut nlpd = Nlpd::new(w, h, reference, frame);
-    nlpd.reference_tiles = None;
+    nlpd.reference_free = None;
     nlpd.reference_activity = None;
     nlpd
 }

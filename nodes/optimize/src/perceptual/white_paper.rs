@@ -1,15 +1,15 @@
 //! White paper costs nothing. Where the image and the reference are exactly 1 over an operator's whole support,
 //! every low-pass value is exactly 1, every band value exactly 0, and so is every normalised difference and every
-//! value of the gradient (`prepare_white_paper` checks that the taps turn 1 into exactly 1). A call computes only the
-//! columns, row by row, that may hold something else, and writes everything else as white paper gives it: the
+//! value of the gradient (`prepare_white_paper` checks that the taps turn 1 into exactly 1). A call computes only
+//! the columns, row by row, that may hold something else, and writes everything else as white paper gives it: the
 //! same bits as computing every pixel. Those columns ([`Activity`]) come from the reference alone, once and
-//! through every operator's taps pixel by pixel ([`Support`]), for an image that is 1 outside the chunks (8
-//! columns of a row) where the reference is not (a scan of the image checks it: in the pipeline strokes only
-//! fade), else from the 16x16 tiles ([`TileMap`]) where the image or the reference is not 1. Runs of columns
-//! closer than 96 px are computed as one. This holds while every value computed is finite: a reference with a
-//! normalised value past 1e15, a level's sum of squared differences past 1e30, or an infinite scale of a level's
-//! gradient, and every pixel is computed. Level 0's output is written by its band pass on its band's columns and
-//! where `U^T` reads, the rest by the last adjoint pass.
+//! through every operator's taps pixel by pixel ([`Support`]); they serve every image that is 1 outside the
+//! chunks (8 columns of a row) where the reference is not, as in the pipeline, where strokes only fade (a scan of
+//! the image checks it). Any other image has every pixel computed. Runs of columns closer than 96 px are computed
+//! as one. This holds while every value computed is finite: a reference with a normalised value past 1e15, a
+//! level's sum of squared differences past 1e30, or an infinite scale of a level's gradient, and every pixel is
+//! computed. Level 0's output is written by its band pass on its band's columns and where `U^T` reads, the rest by
+//! the last adjoint pass.
 
 use std::borrow::Cow;
 use std::ops::Range;
@@ -20,24 +20,19 @@ use super::nlpd::{LEVELS, Nlpd};
 use super::spans::{RowSpans, merge_spans};
 use super::taps::Taps;
 
-/// Side, in pixels of its level, of the square tiles of the activity maps built for each call.
-const TILE: usize = 16;
-
-/// Columns of the chunks of a row in the maps built once (a divisor of `TILE`).
+/// Columns of the chunks of a row in the reference's map.
 const CHUNK: usize = 8;
 
-/// Runs of active tiles or chunks along a row closer than this many pixels are computed as one (fewer, longer
+/// Runs of active chunks along a row closer than this many pixels are computed as one (fewer, longer
 /// spans: each costs more than computing a few dozen pixels).
 const MIN_GAP: usize = 96;
-
-const _: () = assert!(TILE.is_multiple_of(CHUNK) && TILE >= 8);
 
 /// The largest magnitude of a value of the reference's normalised bands for which the activity maps are used...
 const BOUNDED: f32 = 1e15;
 
 /// ... and of a level's sum of squared differences for which their results are kept: below both, every value of the
 /// gradient with respect to a band is below 1e32 in magnitude, so that `0 * F2^T g` is 0 as the maps assume
-/// (past them the call is computed again with every tile).
+/// (past them the call is computed again with every pixel).
 pub(super) const SUM_BOUND: f64 = 1e30;
 
 /// Per level, the columns a call computes; everywhere else white paper's values hold.
@@ -61,7 +56,7 @@ pub(super) struct Activity {
 /// The columns to compute at one level.
 #[derive(Clone)]
 pub(super) struct LevelSpans {
-    /// Of the band pass's outputs (its `work` tiles).
+    /// Of the band pass's outputs (its `work` pixels).
     pub(super) own: RowSpans,
     /// Of its normalised values: the outputs' within the normalisation's reach.
     pub(super) normalised: RowSpans,
@@ -80,91 +75,51 @@ impl Nlpd {
         let white = self.steps.iter().all(|s| [&s.down_x, &s.down_y, &s.up_x, &s.up_y].into_iter().all(keeps_white));
         let bounded = self.levels.iter().all(|lv| lv.reference.iter().all(|r| r.abs() <= BOUNDED));
         if white && bounded {
-            let (tiles, _) = scan(reference, &TileMap::filled(self.width, self.height, TILE, false), None);
-            let chunks = row_mask(reference, &tiles);
+            let chunks = row_mask(reference, self.width, self.height);
             self.reference_activity = Some(self.activity_exact(&chunks));
-            let free = RowSpans::outside(&chunks, &tiles);
-            self.reference_tiles = Some((tiles, free));
+            self.reference_free = Some(RowSpans::outside(&chunks));
         }
     }
 
-    /// The columns to compute for `image` (every one if the maps are off), for the value and, if `gradient`, for
-    /// the gradient: the reference's if the image is 1 outside the reference's chunks holding something else,
-    /// else from the tiles.
+    /// The columns to compute for `image`, for the value and, if `gradient`, for the gradient: the reference's if
+    /// the image is 1 outside the reference's chunks holding something else, else every one; and whether they are
+    /// the reference's.
     pub(super) fn activity(&self, image: &[f32], gradient: bool) -> Cow<'_, Activity> {
-        let (tiles, within) = match &self.reference_tiles {
-            Some((tiles, free)) => scan(image, tiles, Some(free)),
-            None => (self.all_tiles(), false),
-        };
-        match &self.reference_activity {
-            Some(act) if within => Cow::Borrowed(act),
-            _ => Cow::Owned(self.activity_tiles(tiles, gradient)),
+        match (&self.reference_free, &self.reference_activity) {
+            (Some(free), Some(act)) if white_on(image, self.width, free) => Cow::Borrowed(act),
+            _ => Cow::Owned(self.activity_dense(gradient)),
         }
     }
 
-    /// Every tile of level 0.
-    pub(super) fn all_tiles(&self) -> TileMap {
-        let level0 = &self.levels[0];
-        TileMap::filled(level0.width, level0.height, TILE, true)
-    }
-
-    /// The activity that follows from the tiles where the image or the reference is not white.
-    pub(super) fn activity_tiles(&self, tiles: TileMap, gradient: bool) -> Activity {
+    /// Every column of every level (for the value only, without `gradient`).
+    pub(super) fn activity_dense(&self, gradient: bool) -> Activity {
         let lv = &self.levels;
-        let window = |y: usize, k: usize| y.saturating_sub(k)..y + k + 1;
-        let rows = |t: &TileMap, h: usize| RowSpans::from_tiles(&Spans::new(t, 0), h, |y| window(y, 0));
-        let mut low = vec![tiles];
-        for (l, step) in self.steps.iter().enumerate() {
-            let next = low[l].through(&step.down_y, &step.down_x, lv[l + 1].width, lv[l + 1].height, TILE);
-            low.push(next);
-        }
-        // Outside `work`, levels 0..4: J_l = 1 and U J_{l+1} = U D J_l = 1, the band 0, its normalised value 0
-        // for both images, the gradient with respect to it 0. Level 5: the band is J_5, 1 for both images past the
-        // normalisation's reach, twice (the gradient spreads back through it).
-        let top = &lv[LEVELS - 1];
-        let work: Vec<TileMap> = (0..LEVELS)
-            .map(|l| match self.steps.get(l) {
-                Some(step) => low[l].grown(step.reach_y, step.reach_x),
-                None => low[l].grown(2 * top.reach, 2 * top.reach_x),
+        let full = |rows: usize, width: usize| RowSpans {
+            spans: std::iter::once(0..width).collect(),
+            index: vec![(0, 1); rows],
+        };
+        let low = lv.iter().map(|level| full(level.height, level.width)).collect();
+        let work = (0..LEVELS)
+            .map(|l| {
+                let (w, h) = (lv[l].width, lv[l].height);
+                let next = lv.get(l + 1).map_or(0, |n| n.height);
+                LevelSpans { own: full(h, w), normalised: full(h, w), band: full(h, w), coarse: full(next, w) }
             })
             .collect();
         let (mut up, mut fine, mut fine_readers) = (Vec::new(), Vec::new(), Vec::new());
         if gradient {
-            let mut down = work[LEVELS - 1].clone();
-            fine.push(rows(&down, top.height));
-            fine_readers.push(RowSpans::empty());
-            for (l, step) in self.steps.iter().enumerate().rev() {
-                let (w2, h2) = (lv[l + 1].width, lv[l + 1].height);
-                let up_tiles = work[l].through(&step.up_y_t, &step.up_x_t, w2, h2, TILE);
-                let coarse = down.union(&up_tiles);
-                up.push(rows(&up_tiles, h2));
-                let (w, h) = (lv[l].width, lv[l].height);
-                down = work[l].union(&coarse.through(&step.down_y_t, &step.down_x_t, w, h, TILE));
-                let spans = Spans::new(&down, 0);
-                fine.push(RowSpans::from_tiles(&spans, h, |y| window(y, 0)));
-                fine_readers.push(RowSpans::from_tiles(&spans, h2, |k| self.readers(l, k)));
-            }
             up.push(RowSpans::empty());
-            up.reverse();
-            fine.reverse();
-            fine_readers.reverse();
-        }
-        let work = work
-            .iter()
-            .enumerate()
-            .map(|(l, t)| {
-                let (h, rx) = (lv[l].height, lv[l].reach_x);
-                let (r, next, coarse_rows) = self.band_windows(l);
-                let (own, normalised, band) = (Spans::new(t, 0), Spans::new(t, rx), Spans::new(t, 2 * rx));
-                LevelSpans {
-                    own: RowSpans::from_tiles(&own, h, |y| window(y, 0)),
-                    normalised: RowSpans::from_tiles(&normalised, h, |y| window(y, r)),
-                    band: RowSpans::from_tiles(&band, h, |y| window(y, 2 * r)),
-                    coarse: RowSpans::from_tiles(&band, next, coarse_rows),
+            for (l, level) in lv.iter().enumerate() {
+                fine.push(full(level.height, level.width));
+                match lv.get(l + 1) {
+                    Some(next) => {
+                        up.push(full(next.height, next.width));
+                        fine_readers.push(full(next.height, level.width));
+                    }
+                    None => fine_readers.push(RowSpans::empty()),
                 }
-            })
-            .collect();
-        let low = low.iter().zip(lv).map(|(t, level)| rows(t, level.height)).collect();
+            }
+        }
         let margin = self.up_sources(&up);
         Activity { low, work, up, fine, fine_readers, margin }
     }
@@ -179,7 +134,9 @@ impl Nlpd {
             let next = low[l].through(&step.down_y, &step.down_x, lv[l + 1].width, lv[l + 1].height);
             low.push(next);
         }
-        // As `activity_tiles`; the band of levels 0..4 is 0 unless J_l or U J_{l+1} differs from 1.
+        // Outside `work`, levels 0..4: J_l = 1 and U J_{l+1} = 1, the band 0, its normalised value 0 for both
+        // images, the gradient with respect to it 0. Level 5: the band is J_5, 1 for both images past the
+        // normalisation's reach, twice (the gradient spreads back through it).
         let top = &lv[LEVELS - 1];
         let work: Vec<Support> = (0..LEVELS)
             .map(|l| match self.steps.get(l) {
@@ -276,7 +233,7 @@ impl Nlpd {
 }
 
 /// Whether `taps`, along rows (`apply`) and along columns (`combine_rows_in`), turns white paper (all 1) into
-/// exactly 1: what the activity maps assume outside their tiles.
+/// exactly 1: what the skip assumes outside its columns.
 fn keeps_white(taps: &Taps) -> bool {
     let n = taps.outputs();
     let inputs = taps.sources.iter().map(|&s| s as usize + 1).max().unwrap_or(0);
@@ -292,76 +249,36 @@ fn keeps_white(taps: &Taps) -> bool {
     rows_ok && columns_ok
 }
 
-/// The tiles of `image` holding a value other than 1 (those of `known` are taken as holding one), and with `free`
-/// (columns of the rows of `known`'s tiles), whether the image is 1 there too.
-fn scan(image: &[f32], known: &TileMap, free: Option<&RowSpans>) -> (TileMap, bool) {
+/// Whether `image` (rows of `width`) is exactly 1 on the columns `free` gives each row.
+fn white_on(image: &[f32], width: usize, free: &RowSpans) -> bool {
     const ONE: u32 = 0x3f80_0000;
-    let (width, height, tile) = (known.width, known.height, known.tile);
-    let mut on = known.on.clone();
-    let outside = on
-        .par_chunks_mut(known.cols.max(1))
-        .enumerate()
-        .map(|(t, flags)| {
-            let rows = t * tile..((t + 1) * tile).min(height);
-            let mut outside = false;
-            for (c, f) in flags.iter_mut().enumerate() {
-                if *f {
-                    continue;
+    const ROWS: usize = 16;
+    image.par_chunks(ROWS * width.max(1)).enumerate().all(|(c, block)| {
+        let mut other = [0u32; CHUNK];
+        for (r, row) in block.chunks_exact(width.max(1)).enumerate() {
+            for span in free.row(c * ROWS + r) {
+                let chunks = row[span.clone()].chunks_exact(CHUNK);
+                for &v in chunks.remainder() {
+                    other[0] |= v.to_bits() ^ ONE;
                 }
-                let cols = c * tile..((c + 1) * tile).min(width);
-                let mut other = [0u32; TILE];
-                for y in rows.clone() {
-                    let row = &image[y * width..][cols.clone()];
-                    match <&[f32; TILE]>::try_from(row) {
-                        Ok(part) => {
-                            for k in 0..TILE {
-                                other[k] |= part[k].to_bits() ^ ONE;
-                            }
-                        }
-                        Err(_) => {
-                            for (o, &v) in other.iter_mut().zip(row) {
-                                *o |= v.to_bits() ^ ONE;
-                            }
-                        }
+                for chunk in chunks {
+                    for (o, &v) in other.iter_mut().zip(chunk) {
+                        *o |= v.to_bits() ^ ONE;
                     }
                 }
-                if other.iter().fold(0, |a, &o| a | o) != 0 {
-                    *f = true;
-                    outside = true;
-                }
             }
-            if let Some(free) = free {
-                let mut other = [0u32; CHUNK];
-                for y in rows {
-                    for r in free.row(y) {
-                        let part = &image[y * width..][r.clone()];
-                        let chunks = part.chunks_exact(CHUNK);
-                        for &v in chunks.remainder() {
-                            other[0] |= v.to_bits() ^ ONE;
-                        }
-                        for c in chunks {
-                            for (o, &v) in other.iter_mut().zip(c) {
-                                *o |= v.to_bits() ^ ONE;
-                            }
-                        }
-                    }
-                }
-                outside |= other.iter().fold(0, |a, &o| a | o) != 0;
-            }
-            outside
-        })
-        .reduce(|| false, |a, b| a | b);
-    (TileMap::from_tiles(width, height, tile, on), free.is_some() && !outside)
+        }
+        other.iter().fold(0, |a, &o| a | o) == 0
+    })
 }
 
-/// The chunks of the rows of `image` on the tiles of `tiles` holding a value other than 1.
-fn row_mask(image: &[f32], tiles: &TileMap) -> RowMask {
-    let (width, tile) = (tiles.width, tiles.tile);
-    let mut mask = RowMask::empty(width, tiles.height);
+/// The chunks of the rows of `image` (`width x height`) holding a value other than 1.
+fn row_mask(image: &[f32], width: usize, height: usize) -> RowMask {
+    let mut mask = RowMask::empty(width, height);
     let words = mask.words;
-    for (y, bits) in mask.bits.chunks_exact_mut(words.max(1)).enumerate().take(tiles.height) {
+    for (y, bits) in mask.bits.chunks_exact_mut(words.max(1)).enumerate().take(height) {
         for (k, chunk) in image[y * width..][..width].chunks(CHUNK).enumerate() {
-            if tiles.at(y / tile, k * CHUNK / tile) && chunk.iter().any(|&v| v != 1.0) {
+            if chunk.iter().any(|&v| v != 1.0) {
                 bits[k / 64] |= 1 << (k % 64);
             }
         }
@@ -387,211 +304,17 @@ impl RowSpans {
         Self { spans, index }
     }
 
-    /// Per row, the columns on the active tiles of `tiles` outside the active chunks of `mask`.
-    fn outside(mask: &RowMask, tiles: &TileMap) -> Self {
+    /// Per row, the columns outside the active chunks of `mask`.
+    fn outside(mask: &RowMask) -> Self {
         let mut spans = Vec::new();
-        let mut free = Vec::new();
         let index = (0..mask.height)
             .map(|y| {
                 let start = spans.len() as u32;
-                free.clear();
-                mask.spans_inverse(y, &mut free);
-                for r in &free {
-                    // Split along the tiles, keeping the active ones.
-                    let mut x = r.start;
-                    while x < r.end {
-                        let end = ((x / tiles.tile + 1) * tiles.tile).min(r.end);
-                        if tiles.at(y / tiles.tile, x / tiles.tile) {
-                            let joined =
-                                spans.len() as u32 > start && spans.last().is_some_and(|l: &Range<usize>| l.end == x);
-                            match spans.last_mut() {
-                                Some(last) if joined => last.end = end,
-                                _ => spans.push(x..end),
-                            }
-                        }
-                        x = end;
-                    }
-                }
+                mask.spans_inverse(y, &mut spans);
                 (start, spans.len() as u32)
             })
             .collect();
         Self { spans, index }
-    }
-
-    /// For rows `0..n`, the spans of `tiles` over the rows `window(row)`.
-    fn from_tiles(tiles: &Spans, n: usize, window: impl Fn(usize) -> Range<usize>) -> Self {
-        let mut spans = Vec::new();
-        let index = (0..n)
-            .map(|y| {
-                let start = spans.len() as u32;
-                spans.extend_from_slice(tiles.get(window(y)));
-                (start, spans.len() as u32)
-            })
-            .collect();
-        Self { spans, index }
-    }
-}
-
-/// Which tiles (`tile` x `tile` pixels) of a `width x height` plane may hold something else than white paper gives
-/// there.
-#[derive(Clone, Debug, PartialEq)]
-pub(super) struct TileMap {
-    width: usize,
-    height: usize,
-    tile: usize,
-    cols: usize,
-    rows: usize,
-    on: Vec<bool>,
-}
-
-impl TileMap {
-    fn filled(width: usize, height: usize, tile: usize, on: bool) -> Self {
-        let (cols, rows) = (width.div_ceil(tile), height.div_ceil(tile));
-        Self::from_tiles(width, height, tile, vec![on; cols * rows])
-    }
-
-    fn from_tiles(width: usize, height: usize, tile: usize, on: Vec<bool>) -> Self {
-        let (cols, rows) = (width.div_ceil(tile), height.div_ceil(tile));
-        debug_assert_eq!(on.len(), cols * rows);
-        Self { width, height, tile, cols, rows, on }
-    }
-
-    fn at(&self, ty: usize, tx: usize) -> bool {
-        self.on[ty * self.cols + tx]
-    }
-
-    fn union(&self, other: &Self) -> Self {
-        debug_assert_eq!((self.width, self.height, self.tile), (other.width, other.height, other.tile));
-        let on = self.on.iter().zip(&other.on).map(|(&a, &b)| a | b).collect();
-        Self::from_tiles(self.width, self.height, self.tile, on)
-    }
-
-    /// The tiles (of `n`) that pixels `lo..hi` meet.
-    fn tiles(&self, lo: usize, hi: usize, n: usize) -> Range<usize> {
-        if hi <= lo { 0..0 } else { (lo / self.tile).min(n)..((hi - 1) / self.tile + 1).min(n) }
-    }
-
-    /// The tiles (of `tile` pixels) of a `width x height` output whose rows read the rows of tiles `rows(t)` of
-    /// `self` and whose columns read its columns of tiles `cols(c)`, if any of those is active.
-    fn read_through(
-        &self,
-        width: usize,
-        height: usize,
-        tile: usize,
-        rows: impl Fn(usize) -> Range<usize>,
-        cols: impl Fn(usize) -> Range<usize>,
-    ) -> Self {
-        let (out_cols, out_rows) = (width.div_ceil(tile), height.div_ceil(tile));
-        let cols: Vec<Range<usize>> = (0..out_cols).map(cols).collect();
-        let mut on = vec![false; out_rows * out_cols];
-        let mut mid = vec![false; self.cols];
-        for (t, out) in on.chunks_exact_mut(out_cols.max(1)).take(out_rows).enumerate() {
-            mid.fill(false);
-            for s in rows(t) {
-                for (m, &a) in mid.iter_mut().zip(&self.on[s * self.cols..][..self.cols]) {
-                    *m |= a;
-                }
-            }
-            for (o, c) in out.iter_mut().zip(&cols) {
-                *o = mid[c.clone()].iter().fold(false, |a, &m| a | m);
-            }
-        }
-        Self::from_tiles(width, height, tile, on)
-    }
-
-    /// The tiles (of `tile` pixels) of the output (`width x height`) of `ty x tx` that read an active tile of
-    /// `self`.
-    fn through(&self, ty: &Taps, tx: &Taps, width: usize, height: usize, tile: usize) -> Self {
-        let span = |taps: &Taps, i: usize, n: usize, tiles: usize| {
-            let (lo, hi) = taps.source_span(i * tile..((i + 1) * tile).min(n));
-            self.tiles(lo, hi, tiles)
-        };
-        self.read_through(width, height, tile, |t| span(ty, t, height, self.rows), |c| span(tx, c, width, self.cols))
-    }
-
-    /// The tiles whose pixels, grown by `dy` rows and `dx` columns each side, meet an active tile.
-    fn grown(&self, dy: usize, dx: usize) -> Self {
-        let t = self.tile;
-        let span = |i: usize, d: usize, n: usize, tiles: usize| {
-            self.tiles((i * t).saturating_sub(d), ((i + 1) * t).min(n) + d, tiles)
-        };
-        self.read_through(
-            self.width,
-            self.height,
-            t,
-            |r| span(r, dy, self.height, self.rows),
-            |c| span(c, dx, self.width, self.cols),
-        )
-    }
-}
-
-/// The columns to compute along the rows of a plane, from a `TileMap`: for pixel rows `rows`, the runs of active
-/// tiles of the rows of tiles they meet (runs closer than `MIN_GAP` as one), each grown by `grow` columns each side
-/// (within the plane), in order, merged. Kept for windows of up to two rows of tiles (any window of up to
-/// `tile + 1` rows); a wider window gets every column.
-struct Spans {
-    height: usize,
-    tile: usize,
-    spans: Vec<Range<usize>>,
-    /// Per row of tiles `t` and `k < 2`, where the spans of the window of rows of tiles `t..=t + k` lie.
-    windows: Vec<[(u32, u32); 2]>,
-    all: Range<usize>,
-}
-
-impl Spans {
-    fn new(map: &TileMap, grow: usize) -> Self {
-        let t = map.tile;
-        let mut runs: Vec<Range<usize>> = Vec::new();
-        let mut first = Vec::with_capacity(map.rows + 1);
-        first.push(0);
-        for row in map.on.chunks(map.cols.max(1)).take(map.rows) {
-            let start = runs.len();
-            let mut c = 0;
-            while c < row.len() {
-                if row[c] {
-                    let from = c;
-                    while c < row.len() && row[c] {
-                        c += 1;
-                    }
-                    let run = (from * t).saturating_sub(grow)..(c * t + grow).min(map.width);
-                    match runs[start..].last_mut() {
-                        Some(last) if run.start < last.end + MIN_GAP => last.end = run.end,
-                        _ => runs.push(run),
-                    }
-                } else {
-                    c += 1;
-                }
-            }
-            first.push(runs.len());
-        }
-        let mut spans = Vec::with_capacity(runs.len() * 3);
-        let windows = (0..map.rows)
-            .map(|r| {
-                std::array::from_fn(|k| {
-                    let start = spans.len();
-                    spans.extend_from_slice(&runs[first[r]..first[(r + k + 1).min(map.rows)]]);
-                    if k > 0 {
-                        spans[start..].sort_unstable_by_key(|r| r.start);
-                    }
-                    let merged = merge_spans(&mut spans[start..]);
-                    spans.truncate(start + merged);
-                    (start as u32, spans.len() as u32)
-                })
-            })
-            .collect();
-        Self { height: map.height, tile: t, spans, windows, all: 0..map.width }
-    }
-
-    fn get(&self, rows: Range<usize>) -> &[Range<usize>] {
-        let end = rows.end.min(self.height);
-        if rows.start >= end {
-            return &[];
-        }
-        let (t0, t1) = (rows.start / self.tile, (end - 1) / self.tile);
-        match self.windows.get(t0).and_then(|w| w.get(t1 - t0)) {
-            Some(&(a, b)) => &self.spans[a as usize..b as usize],
-            None => std::slice::from_ref(&self.all),
-        }
     }
 }
 
@@ -677,7 +400,7 @@ impl RowMask {
 }
 
 /// Which pixels of a `width x height` plane may hold something else than white paper gives there, through the
-/// operators' taps exactly (the tiles' maps, pixel by pixel).
+/// operators' taps exactly.
 struct Support {
     width: usize,
     height: usize,
