@@ -307,7 +307,7 @@ fn skipping_white_paper_changes_no_bit() {
     let faded = draw(w, h, &strokes, |k| 0.15 + 0.85 * ((k * 7) % 10) as f32 / 10.0);
     let mut outside = faded.clone();
     stroke(&mut outside, w, (20.0, 200.0), (60.0, 215.0), 1.5, 0.4);
-    // Along a stroke of the reference, a few pixels off it: in its tiles, maybe not in its chunks.
+    // Along a stroke of the reference, a few pixels off it: near its chunks, maybe in none of them.
     let mut beside = faded.clone();
     let ((ax, ay), (bx, by), _) = strokes[0];
     stroke(&mut beside, w, (ax + 5.0, ay + 6.0), (bx + 5.0, by + 6.0), 1.0, 0.7);
