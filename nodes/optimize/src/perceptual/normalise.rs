@@ -132,14 +132,9 @@ impl Level {
                 return;
             }
             self.denominator(band, rows, y, r.clone(), den);
-            pointwise::<GRAD>(
-                &brow[r.clone()],
-                &den[r.clone()],
-                &rrow[r.clone()],
-                &mut d[r.clone()],
-                pick::<GRAD>(q, r.clone()),
-                pick::<GRAD>(g, r),
-            );
+            let den = &den[r.clone()];
+            let (b, rr) = (&brow[r.clone()], &rrow[r.clone()]);
+            pointwise::<GRAD>(|x| den[x], b, rr, &mut d[r.clone()], pick::<GRAD>(q, r.clone()), pick::<GRAD>(g, r));
         };
         let sigma = self.sigma;
         for span in spans {
@@ -240,28 +235,29 @@ pub(super) fn sign(b: f32) -> f32 {
     }
 }
 
-/// `d = v - r` with `(v, inv) = normalised(b, den)`, and with `GRAD` `q = 2 d inv`, `g = -q v`.
-pub(super) fn pointwise<const GRAD: bool>(
+/// `d = v - r` with `(v, inv) = normalised(b[x], den(x))`, and with `GRAD` `q = 2 d inv`, `g = -q v`.
+#[inline(always)]
+fn pointwise<const GRAD: bool>(
+    den: impl Fn(usize) -> f32,
     b: &[f32],
-    den: &[f32],
     r: &[f32],
     d: &mut [f32],
     q: &mut [f32],
     g: &mut [f32],
 ) {
     let n = d.len();
-    let (b, den, r) = (&b[..n], &den[..n], &r[..n]);
+    let (b, r) = (&b[..n], &r[..n]);
     if GRAD {
         let (q, g) = (&mut q[..n], &mut g[..n]);
         for x in 0..n {
-            let (v, inv) = normalised(b[x], den[x]);
+            let (v, inv) = normalised(b[x], den(x));
             d[x] = v - r[x];
             q[x] = 2.0 * d[x] * inv;
             g[x] = -q[x] * v;
         }
     } else {
         for x in 0..n {
-            d[x] = normalised(b[x], den[x]).0 - r[x];
+            d[x] = normalised(b[x], den(x)).0 - r[x];
         }
     }
 }
@@ -280,24 +276,6 @@ fn fused_normalise<const N: usize, const GRAD: bool>(
     let n = d.len();
     let rows: [&[f32]; N] = std::array::from_fn(|k| &taps[k].0[..n]);
     let w: [f32; N] = std::array::from_fn(|k| taps[k].1);
-    normalise_block::<N, GRAD>(rows, w, sigma, b, r, d, q, g);
-}
-
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn normalise_block<const N: usize, const GRAD: bool>(
-    rows: [&[f32]; N],
-    w: [f32; N],
-    sigma: f32,
-    b: &[f32],
-    r: &[f32],
-    d: &mut [f32],
-    q: &mut [f32],
-    g: &mut [f32],
-) {
-    let n = d.len();
-    let rows: [&[f32]; N] = rows.map(|t| &t[..n]);
-    let (b, r) = (&b[..n], &r[..n]);
     let den = |x: usize| {
         let mut acc = w[0] * rows[0][x].abs();
         for k in 1..N {
@@ -305,17 +283,5 @@ fn normalise_block<const N: usize, const GRAD: bool>(
         }
         acc + sigma
     };
-    if GRAD {
-        let (q, g) = (&mut q[..n], &mut g[..n]);
-        for x in 0..n {
-            let (v, inv) = normalised(b[x], den(x));
-            d[x] = v - r[x];
-            q[x] = 2.0 * d[x] * inv;
-            g[x] = -q[x] * v;
-        }
-    } else {
-        for x in 0..n {
-            d[x] = normalised(b[x], den(x)).0 - r[x];
-        }
-    }
+    pointwise::<GRAD>(den, b, r, d, q, g);
 }
