@@ -138,7 +138,7 @@ impl Nlpd {
         Band::Expanded { fine, coarse: &s.low[l + 1], coarse_width: self.levels[l + 1].width, step: &self.steps[l] }
     }
 
-    /// The whole pyramid of `image`: its bands, level by level (every tile computed).
+    /// The whole pyramid of `image`: its bands, level by level (every pixel computed).
     pub(super) fn pyramid(&self, image: &[f32], s: &mut Scratch) -> Vec<Vec<f32>> {
         let all = self.activity_dense(false);
         self.lowpass(image, s, &all);
