@@ -139,43 +139,14 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
     }
     loop {
         run += 1;
-        match graph::load(graph_path, engine.registry(), overrides, &options.permissions) {
-            Err(diagnostics) => {
-                print_diagnostics(&diagnostics);
-                preview.graph_invalid(run, diagnostics.to_string());
-                status!(
-                    options.quiet,
-                    "[watch] run {run}: the graph is invalid; the last good outputs stay; waiting for a fix"
-                );
-            }
-            Ok(g) => {
-                preview.run_started(run, &g);
-                match engine.run(&g, &run_options) {
-                    Err(e) => {
-                        eprintln!("error: {e}");
-                        preview.run_refused(run, e.to_string());
-                        status!(options.quiet, "[watch] run {run}: cannot run; waiting for a fix");
-                    }
-                    Ok(report) => {
-                        // Before the terminal's report, so the page is current once it is printed.
-                        preview.run_finished(&report, &engine);
-                        let code = finish_run(&report, options.report.as_deref(), options.quiet);
-                        let recomputed = report.recomputed();
-                        let cached = report.nodes.len() - recomputed.len();
-                        let outcome = if code == 0 { "ok" } else { "FAILED" };
-                        status!(
-                            options.quiet,
-                            "[watch] run {run}: {outcome}; recomputed {} node(s): [{}]; {cached} unchanged; {:.3} s",
-                            recomputed.len(),
-                            recomputed.join(", "),
-                            report.seconds
-                        );
-                        deps = report.watched.iter().map(|p| normalize(p)).collect();
-                        deps.insert(graph_file.clone());
-                        last_report = Some(report);
-                    }
-                }
-            }
+        if let Some(report) = run_once(
+            &mut engine,
+            &Step { graph_path, overrides, options, run_options: &run_options, preview: &preview },
+            run,
+        ) {
+            deps = report.watched.iter().map(|p| normalize(p)).collect();
+            deps.insert(graph_file.clone());
+            last_report = Some(report);
         }
         if interrupted.load(Ordering::SeqCst) {
             break;
@@ -196,35 +167,7 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
             .as_ref()
             .map_or_else(BTreeSet::new, |report| Engine::changed_reads(report).iter().map(|p| normalize(p)).collect());
         // Wait for a change to one of the files.
-        let changed = if !stale.is_empty() {
-            Some(stale)
-        } else {
-            loop {
-                if interrupted.load(Ordering::SeqCst) {
-                    break None;
-                }
-                match rx.recv_timeout(Duration::from_millis(200)) {
-                    Ok(Ok(events)) => {
-                        let hits: BTreeSet<PathBuf> = events
-                            .iter()
-                            .flat_map(|e| e.paths.iter())
-                            .map(|p| normalize(p))
-                            .filter(|p| deps.contains(p))
-                            .collect();
-                        if !hits.is_empty() {
-                            break Some(hits);
-                        }
-                    }
-                    Ok(Err(errors)) => {
-                        for e in errors {
-                            eprintln!("warning: file watcher: {e}");
-                        }
-                    }
-                    Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
-                    Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break None,
-                }
-            }
-        };
+        let changed = if !stale.is_empty() { Some(stale) } else { wait_for_change(&rx, &deps, &interrupted) };
         let Some(changed) = changed else { break };
         // Let a burst of saves settle, then take everything that arrived.
         std::thread::sleep(Duration::from_millis(50));
@@ -234,4 +177,89 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
     }
     status!(options.quiet, "[watch] stopped");
     0
+}
+
+/// What one step of watch mode runs.
+struct Step<'a> {
+    graph_path: &'a Path,
+    overrides: &'a [Override],
+    options: &'a WatchOptions,
+    run_options: &'a RunOptions,
+    preview: &'a Preview,
+}
+
+/// Loads the graph and runs it once, printing (and showing in the preview) how it went; the
+/// report when it ran.
+fn run_once(engine: &mut Engine, step: &Step, run: u64) -> Option<crate::engine::RunReport> {
+    let options = step.options;
+    match graph::load(step.graph_path, engine.registry(), step.overrides, &options.permissions) {
+        Err(diagnostics) => {
+            print_diagnostics(&diagnostics);
+            step.preview.graph_invalid(run, diagnostics.to_string());
+            status!(
+                options.quiet,
+                "[watch] run {run}: the graph is invalid; the last good outputs stay; waiting for a fix"
+            );
+        }
+        Ok(g) => {
+            step.preview.run_started(run, &g);
+            match engine.run(&g, step.run_options) {
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    step.preview.run_refused(run, e.to_string());
+                    status!(options.quiet, "[watch] run {run}: cannot run; waiting for a fix");
+                }
+                Ok(report) => {
+                    // Before the terminal's report, so the page is current once it is printed.
+                    step.preview.run_finished(&report, &engine);
+                    let code = finish_run(&report, options.report.as_deref(), options.quiet);
+                    let recomputed = report.recomputed();
+                    let cached = report.nodes.len() - recomputed.len();
+                    let outcome = if code == 0 { "ok" } else { "FAILED" };
+                    status!(
+                        options.quiet,
+                        "[watch] run {run}: {outcome}; recomputed {} node(s): [{}]; {cached} unchanged; {:.3} s",
+                        recomputed.len(),
+                        recomputed.join(", "),
+                        report.seconds
+                    );
+                    return Some(report);
+                }
+            }
+        }
+    }
+    None
+}
+
+/// Waits until a file among `deps` changes (its paths), or Ctrl-C (`None`).
+fn wait_for_change(
+    rx: &std::sync::mpsc::Receiver<notify_debouncer_full::DebounceEventResult>,
+    deps: &BTreeSet<PathBuf>,
+    interrupted: &std::sync::atomic::AtomicBool,
+) -> Option<BTreeSet<PathBuf>> {
+    loop {
+        if interrupted.load(Ordering::SeqCst) {
+            return None;
+        }
+        match rx.recv_timeout(Duration::from_millis(200)) {
+            Ok(Ok(events)) => {
+                let hits: BTreeSet<PathBuf> = events
+                    .iter()
+                    .flat_map(|e| e.paths.iter())
+                    .map(|p| normalize(p))
+                    .filter(|p| deps.contains(p))
+                    .collect();
+                if !hits.is_empty() {
+                    return Some(hits);
+                }
+            }
+            Ok(Err(errors)) => {
+                for e in errors {
+                    eprintln!("warning: file watcher: {e}");
+                }
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return None,
+        }
+    }
 }

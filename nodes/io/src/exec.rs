@@ -507,32 +507,7 @@ fn run_exec(ctx: &Context, inputs: &Inputs, p: &ExecParams) -> Result<Outputs, S
         .map_err(|_| StageError::param("timeout_s", format!("timeout_s: invalid value {}", p.timeout_s)))?;
     let cmd_text = command_text(p);
 
-    // The program and the files its arguments name are dependencies.
-    let program_file = if p.program.contains('/') {
-        let path = ctx.resolve(&p.program);
-        if !path.is_file() {
-            return Err(StageError::param(
-                "program",
-                format!("program `{}` not found: {} is not a file", p.program, path.display()),
-            ));
-        }
-        ctx.depend_on_file(&path)?;
-        Some(path)
-    } else {
-        None
-    };
-    // Arguments naming files of the graph folder become absolute (the program runs in its
-    // scratch folder).
-    let mut file_args: BTreeMap<usize, String> = BTreeMap::new();
-    for (i, arg) in p.args.iter().enumerate() {
-        if !arg.is_empty() && !arg.contains('{') {
-            let path = ctx.resolve(arg);
-            if path.is_file() {
-                ctx.depend_on_file(&path)?;
-                file_args.insert(i, path_text(&path)?);
-            }
-        }
-    }
+    let (program_file, file_args) = program_and_file_args(ctx, p)?;
 
     // Scratch folder: inputs, manifest, room for outputs.
     let scratch = tempfile::Builder::new()
@@ -540,46 +515,8 @@ fn run_exec(ctx: &Context, inputs: &Inputs, p: &ExecParams) -> Result<Outputs, S
         .tempdir()
         .map_err(|e| StageError::new(format!("exec: cannot create a temporary folder: {e}")))?;
     let dir = scratch.path();
-    let (in_dir, out_dir) = (dir.join("in"), dir.join("out"));
-    for d in [&in_dir, &out_dir] {
-        std::fs::create_dir(d).map_err(|e| StageError::file(d, format!("cannot create: {e}")))?;
-    }
-    let scratch_write = |path: &Path, bytes: &[u8]| {
-        std::fs::write(path, bytes).map_err(|e| StageError::file(path, format!("cannot write: {e}")))
-    };
-
-    let mut manifest = Manifest {
-        protocol: PROTOCOL_VERSION,
-        dir: path_text(dir)?,
-        inputs: BTreeMap::new(),
-        outputs: BTreeMap::new(),
-    };
-    let mut port_paths: BTreeMap<(bool, &str), String> = BTreeMap::new();
-    for (name, &kind) in &p.inputs {
-        let value = input(inputs, name)?;
-        if value.kind() != kind {
-            return Err(StageError::new(format!("input `{name}` is declared {kind} but received {}", value.kind())));
-        }
-        let (file, bytes) =
-            encode_input(value, name, p.format).map_err(|e| StageError::new(format!("input `{name}`: {e}")))?;
-        let path = in_dir.join(file);
-        scratch_write(&path, &bytes)?;
-        let text = path_text(&path)?;
-        port_paths.insert((true, name), text.clone());
-        manifest.inputs.insert(name.clone(), PortFile { kind, path: text });
-    }
-    for (name, &kind) in &p.outputs {
-        let ext = if kind == ValueKind::Image { "png" } else { "json" };
-        let text = path_text(&out_dir.join(format!("{name}.{ext}")))?;
-        port_paths.insert((false, name), text.clone());
-        manifest.outputs.insert(name.clone(), PortFile { kind, path: text });
-    }
-    let manifest_path = dir.join("manifest.json");
-    let mut manifest_bytes = serde_json::to_vec_pretty(&manifest)
-        .map_err(|e| StageError::new(format!("exec: cannot serialise the manifest: {e}")))?;
-    manifest_bytes.push(b'\n');
-    scratch_write(&manifest_path, &manifest_bytes)?;
-    let manifest_text = path_text(&manifest_path)?;
+    let out_dir = dir.join("out");
+    let Scratch { manifest, manifest_text, port_paths } = write_scratch(dir, inputs, p)?;
 
     let args: Vec<String> = p
         .args
@@ -631,6 +568,124 @@ fn run_exec(ctx: &Context, inputs: &Inputs, p: &ExecParams) -> Result<Outputs, S
     }
     drop(tx);
 
+    let (status, stdout, stderr) = wait_for(ctx, &mut running, &rx, timeout, p)?;
+    if !status.success() {
+        return Err(StageError::new(format!("`{cmd_text}` failed with {status}{}", describe_output(&stderr, &stdout))));
+    }
+    let (lines, total) = tail_lines(&stderr, TAIL_LINES);
+    if total > lines.len() {
+        ctx.warn(format!("stderr: ({} earlier lines not shown)", total - lines.len()));
+    }
+    for line in lines {
+        ctx.warn(format!("stderr: {line}"));
+    }
+
+    // Read the outputs back.
+    let mut outputs = Outputs::new();
+    for (name, &kind) in &p.outputs {
+        let value = read_output(ctx, &out_dir, name, kind)?;
+        outputs.insert(name.clone(), value);
+    }
+    Ok(outputs)
+}
+
+/// The program's file when it names one, and the arguments that name files of the graph
+/// folder, made absolute (the program runs in its scratch folder); all recorded as dependencies.
+fn program_and_file_args(
+    ctx: &Context,
+    p: &ExecParams,
+) -> Result<(Option<PathBuf>, BTreeMap<usize, String>), StageError> {
+    let program_file = if p.program.contains('/') {
+        let path = ctx.resolve(&p.program);
+        if !path.is_file() {
+            return Err(StageError::param(
+                "program",
+                format!("program `{}` not found: {} is not a file", p.program, path.display()),
+            ));
+        }
+        ctx.depend_on_file(&path)?;
+        Some(path)
+    } else {
+        None
+    };
+    // Arguments naming files of the graph folder become absolute (the program runs in its
+    // scratch folder).
+    let mut file_args: BTreeMap<usize, String> = BTreeMap::new();
+    for (i, arg) in p.args.iter().enumerate() {
+        if !arg.is_empty() && !arg.contains('{') {
+            let path = ctx.resolve(arg);
+            if path.is_file() {
+                ctx.depend_on_file(&path)?;
+                file_args.insert(i, path_text(&path)?);
+            }
+        }
+    }
+
+    Ok((program_file, file_args))
+}
+
+/// What the program is told: the manifest (and its path), and each port's file by (input?, name).
+struct Scratch<'p> {
+    manifest: Manifest,
+    manifest_text: String,
+    port_paths: BTreeMap<(bool, &'p str), String>,
+}
+
+/// Writes the inputs and the manifest into the scratch folder `dir`, with an empty `out/`.
+fn write_scratch<'p>(dir: &Path, inputs: &Inputs, p: &'p ExecParams) -> Result<Scratch<'p>, StageError> {
+    let (in_dir, out_dir) = (dir.join("in"), dir.join("out"));
+    for d in [&in_dir, &out_dir] {
+        std::fs::create_dir(d).map_err(|e| StageError::file(d, format!("cannot create: {e}")))?;
+    }
+    let scratch_write = |path: &Path, bytes: &[u8]| {
+        std::fs::write(path, bytes).map_err(|e| StageError::file(path, format!("cannot write: {e}")))
+    };
+
+    let mut manifest = Manifest {
+        protocol: PROTOCOL_VERSION,
+        dir: path_text(dir)?,
+        inputs: BTreeMap::new(),
+        outputs: BTreeMap::new(),
+    };
+    let mut port_paths: BTreeMap<(bool, &str), String> = BTreeMap::new();
+    for (name, &kind) in &p.inputs {
+        let value = input(inputs, name)?;
+        if value.kind() != kind {
+            return Err(StageError::new(format!("input `{name}` is declared {kind} but received {}", value.kind())));
+        }
+        let (file, bytes) =
+            encode_input(value, name, p.format).map_err(|e| StageError::new(format!("input `{name}`: {e}")))?;
+        let path = in_dir.join(file);
+        scratch_write(&path, &bytes)?;
+        let text = path_text(&path)?;
+        port_paths.insert((true, name), text.clone());
+        manifest.inputs.insert(name.clone(), PortFile { kind, path: text });
+    }
+    for (name, &kind) in &p.outputs {
+        let ext = if kind == ValueKind::Image { "png" } else { "json" };
+        let text = path_text(&out_dir.join(format!("{name}.{ext}")))?;
+        port_paths.insert((false, name), text.clone());
+        manifest.outputs.insert(name.clone(), PortFile { kind, path: text });
+    }
+    let manifest_path = dir.join("manifest.json");
+    let mut manifest_bytes = serde_json::to_vec_pretty(&manifest)
+        .map_err(|e| StageError::new(format!("exec: cannot serialise the manifest: {e}")))?;
+    manifest_bytes.push(b'\n');
+    scratch_write(&manifest_path, &manifest_bytes)?;
+    let manifest_text = path_text(&manifest_path)?;
+    Ok(Scratch { manifest, manifest_text, port_paths })
+}
+
+/// Waits for the program to exit and close its output, polling for cancellation and the
+/// timeout (both kill its whole group); its exit status and the tails of stdout and stderr.
+fn wait_for(
+    ctx: &Context,
+    running: &mut Running,
+    rx: &mpsc::Receiver<(usize, Vec<u8>)>,
+    timeout: Duration,
+    p: &ExecParams,
+) -> Result<(ExitStatus, Vec<u8>, Vec<u8>), StageError> {
+    let cmd_text = command_text(p);
     let started = Instant::now();
     let deadline = started + timeout;
     let mut captured: [Option<Vec<u8>>; 2] = [None, None];
@@ -681,25 +736,7 @@ fn run_exec(ctx: &Context, inputs: &Inputs, p: &ExecParams) -> Result<Outputs, S
         }
     }
     let [stdout, stderr] = captured.map(Option::unwrap_or_default);
-    let status = status.unwrap_or_default();
-    if !status.success() {
-        return Err(StageError::new(format!("`{cmd_text}` failed with {status}{}", describe_output(&stderr, &stdout))));
-    }
-    let (lines, total) = tail_lines(&stderr, TAIL_LINES);
-    if total > lines.len() {
-        ctx.warn(format!("stderr: ({} earlier lines not shown)", total - lines.len()));
-    }
-    for line in lines {
-        ctx.warn(format!("stderr: {line}"));
-    }
-
-    // Read the outputs back.
-    let mut outputs = Outputs::new();
-    for (name, &kind) in &p.outputs {
-        let value = read_output(ctx, &out_dir, name, kind)?;
-        outputs.insert(name.clone(), value);
-    }
-    Ok(outputs)
+    Ok((status.unwrap_or_default(), stdout, stderr))
 }
 
 /// The environment a program gets: [`BASE_ENV`], `LC_*` and the variables its node names, as
