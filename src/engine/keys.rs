@@ -58,6 +58,10 @@ pub fn port_hashes(outputs: &Outputs) -> Result<BTreeMap<String, Hash>, String> 
 fn value_hash(value: &Value) -> Result<Hash, String> {
     let mut h = blake3::Hasher::new();
     h.update(b"regionink-value-v1\0");
-    postcard::to_io(value, &mut h).map_err(|e| format!("cannot hash an output: {e}"))?;
+    // postcard writes a few bytes at a time; the buffer hands blake3 large blocks (which it
+    // hashes several times faster).
+    let mut buffered = std::io::BufWriter::with_capacity(1 << 16, &mut h);
+    postcard::to_io(value, &mut buffered).map_err(|e| format!("cannot hash an output: {e}"))?;
+    buffered.into_inner().map_err(|e| format!("cannot hash an output: {}", e.error()))?;
     Ok(*h.finalize().as_bytes())
 }
