@@ -13,38 +13,31 @@ fn text(o: &[u8]) -> String {
     String::from_utf8_lossy(o).into_owned()
 }
 
+/// A graph file holding these nodes (RON entries, each ending in a comma).
+fn graph_of(nodes: &str) -> String {
+    format!("(\n    version: 1,\n    nodes: {{\n{nodes}\n    }},\n)\n")
+}
+
 /// A graph whose `exec` node runs `sh -c "echo ran > MARKER"`.
 fn exec_graph(marker: &Path) -> String {
-    format!(
-        r#"(
-    version: 1,
-    nodes: {{
-        "scene": (stage: "procedural", params: (detail: 1, bolts: 0)),
+    graph_of(&format!(
+        r#"        "scene": (stage: "procedural", params: (detail: 1, bolts: 0)),
         "hook": (
             stage: "exec",
             params: (program: "sh", args: ["-c", "echo ran > {}"]),
-        ),
-    }},
-)
-"#,
+        ),"#,
         marker.display()
-    )
+    ))
 }
 
 /// A small graph writing the object-id picture to `path`.
 fn writing_graph(path: &str) -> String {
-    format!(
-        r#"(
-    version: 1,
-    nodes: {{
-        "scene": (stage: "procedural", params: (detail: 1, bolts: 0)),
+    graph_of(&format!(
+        r#"        "scene": (stage: "procedural", params: (detail: 1, bolts: 0)),
         "camera": (stage: "camera", inputs: (scene: "scene"), params: (width: 64, height: 48)),
         "buffers": (stage: "render_buffers", inputs: (scene: "scene", camera: "camera")),
-        "ids": (stage: "write_png", inputs: (image: "buffers"), params: (channel: Object, path: "{path}")),
-    }},
-)
-"#
-    )
+        "ids": (stage: "write_png", inputs: (image: "buffers"), params: (channel: Object, path: "{path}")),"#
+    ))
 }
 
 fn run(graph: &Path, args: &[&str]) -> Output {

@@ -20,12 +20,18 @@ const GRAPH: &str = r#"(
 
 const MESH: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n";
 
-#[test]
-fn watch_recomputes_downstream_survives_errors_and_recovers() {
+/// A temporary folder with the graph and its model; the graph's path.
+fn graph_folder() -> (tempfile::TempDir, std::path::PathBuf) {
     let dir = tempfile::tempdir().unwrap();
     let graph = dir.path().join("g.ron");
     std::fs::write(&graph, GRAPH).unwrap();
     std::fs::write(dir.path().join("tri.obj"), MESH).unwrap();
+    (dir, graph)
+}
+
+#[test]
+fn watch_recomputes_downstream_survives_errors_and_recovers() {
+    let (dir, graph) = graph_folder();
     let mut w = Watch::start(&graph);
     let first = w.expect("[watch] run 1:");
     assert!(first.contains("ok; recomputed 5 node(s)"), "{first}");
@@ -72,10 +78,7 @@ fn watch_recomputes_downstream_survives_errors_and_recovers() {
 
 #[test]
 fn quiet_watch_mode_prints_no_status_lines() {
-    let dir = tempfile::tempdir().unwrap();
-    let graph = dir.path().join("g.ron");
-    std::fs::write(&graph, GRAPH).unwrap();
-    std::fs::write(dir.path().join("tri.obj"), MESH).unwrap();
+    let (dir, graph) = graph_folder();
     let mut child = common::regionink()
         .args(["watch", "--quiet", "--no-cache"])
         .arg(&graph)
