@@ -370,11 +370,8 @@ fn raster(t: &Setup, row0: usize, rows: usize, width: usize, wbuf: &mut [f32], i
     }
 }
 
-/// Renders `scene` through `camera` at `scale` buffer pixels per image pixel.
-pub fn render(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32) -> Result<Buffers, StageError> {
-    if !(scale.is_finite() && scale > 0.0 && scale <= MAX_DEPTH_SCALE) {
-        return Err(StageError::param("depth_scale", format!("must be in (0, {MAX_DEPTH_SCALE}], got {scale}")));
-    }
+/// The buffers' size for `camera` at `scale`, refused when empty or too large.
+fn buffer_size(camera: &Camera, scale: f32) -> Result<(usize, usize), StageError> {
     let s = f64::from(scale);
     let bw = (f64::from(camera.width) * s).round();
     let bh = (f64::from(camera.height) * s).round();
@@ -392,52 +389,61 @@ pub fn render(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32) -> Resu
             ),
         ));
     }
-    let fov_ok = camera.vfov_deg.is_finite() && camera.vfov_deg > 0.0 && camera.vfov_deg < 180.0;
-    if !fov_ok
-        || !camera.eye.is_finite()
-        || camera.forward.try_normalize().is_none()
-        || camera.up.try_normalize().is_none()
-        || camera.right().try_normalize().is_none()
-    {
-        return Err(StageError::new(format!("invalid camera: {camera:?}")));
-    }
-    let (width, height) = (bw as usize, bh as usize);
-    let total_tris = scene.triangle_count();
-    if total_tris >= NONE as usize {
-        return Err(StageError::new(format!("too many triangles to render ({total_tris})")));
-    }
-    let forward = camera.forward.normalize();
-    let right = camera.right().normalize();
-    let up = right.cross(forward);
-    let mut view = View {
-        eye: camera.eye,
-        right,
-        up,
-        forward,
-        k: camera.focal_px() * s,
-        cx: f64::from(camera.width) * s / 2.0,
-        cy: f64::from(camera.height) * s / 2.0,
-        width,
-        height,
-        guard: width.max(height).max(64) as f64,
-        near: 0.0,
-    };
-    // near = 1e-5 of the farthest scene depth (and of the scene size), so precision stays good.
-    let mut far = 0.0f64;
-    if let Some((lo, hi)) = scene.bounds() {
-        let (lo, hi) = (lo.as_dvec3(), hi.as_dvec3());
-        for i in 0..8 {
-            let corner = DVec3::new(
-                if i & 1 == 0 { lo.x } else { hi.x },
-                if i & 2 == 0 { lo.y } else { hi.y },
-                if i & 4 == 0 { lo.z } else { hi.z },
-            );
-            far = far.max(view.to_camera(corner).z);
-        }
-        far = far.max((hi - lo).length());
-    }
-    view.near = if far.is_finite() && far > 0.0 { far * 1e-5 } else { 1e-6 };
+    Ok((bw as usize, bh as usize))
+}
 
+impl View {
+    /// The view of `camera` at `s` buffer pixels per image pixel, its near plane set from the
+    /// scene's extent; an invalid camera is an error.
+    fn new(scene: &Scene, camera: &Camera, s: f64, width: usize, height: usize) -> Result<Self, StageError> {
+        let fov_ok = camera.vfov_deg.is_finite() && camera.vfov_deg > 0.0 && camera.vfov_deg < 180.0;
+        if !fov_ok
+            || !camera.eye.is_finite()
+            || camera.forward.try_normalize().is_none()
+            || camera.up.try_normalize().is_none()
+            || camera.right().try_normalize().is_none()
+        {
+            return Err(StageError::new(format!("invalid camera: {camera:?}")));
+        }
+        let forward = camera.forward.normalize();
+        let right = camera.right().normalize();
+        let up = right.cross(forward);
+        let mut view = View {
+            eye: camera.eye,
+            right,
+            up,
+            forward,
+            k: camera.focal_px() * s,
+            cx: f64::from(camera.width) * s / 2.0,
+            cy: f64::from(camera.height) * s / 2.0,
+            width,
+            height,
+            guard: width.max(height).max(64) as f64,
+            near: 0.0,
+        };
+        // near = 1e-5 of the farthest scene depth (and of the scene size), so precision stays good.
+        let mut far = 0.0f64;
+        if let Some((lo, hi)) = scene.bounds() {
+            let (lo, hi) = (lo.as_dvec3(), hi.as_dvec3());
+            for i in 0..8 {
+                let corner = DVec3::new(
+                    if i & 1 == 0 { lo.x } else { hi.x },
+                    if i & 2 == 0 { lo.y } else { hi.y },
+                    if i & 4 == 0 { lo.z } else { hi.z },
+                );
+                far = far.max(view.to_camera(corner).z);
+            }
+            far = far.max((hi - lo).length());
+        }
+        view.near = if far.is_finite() && far > 0.0 { far * 1e-5 } else { 1e-6 };
+        Ok(view)
+    }
+}
+
+/// Every triangle projected, clipped and set up for the rasteriser, in scene order (vertices
+/// and triangles in parallel chunks); and each object's first triangle id.
+fn triangle_setups_of(ctx: &Context, scene: &Scene, view: &View) -> Result<(Vec<Setup>, Vec<u32>), StageError> {
+    let total_tris = scene.triangle_count();
     // 1. Vertices.
     let verts: Vec<Vec<Vert>> = scene
         .objects
@@ -471,7 +477,7 @@ pub fn render(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32) -> Resu
                 let mut out = Vec::with_capacity(tris.len());
                 for (j, t) in tris.iter().enumerate() {
                     let id = base + (ci * CHUNK + j) as u32;
-                    triangle_setups(ov, *t, id, &view, &mut out);
+                    triangle_setups(ov, *t, id, view, &mut out);
                 }
                 out
             })
@@ -483,6 +489,24 @@ pub fn render(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32) -> Resu
         ctx.check_cancelled()?;
     }
     offsets.push(base);
+
+    Ok((setups, offsets))
+}
+
+/// Renders `scene` through `camera` at `scale` buffer pixels per image pixel.
+pub fn render(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32) -> Result<Buffers, StageError> {
+    if !(scale.is_finite() && scale > 0.0 && scale <= MAX_DEPTH_SCALE) {
+        return Err(StageError::param("depth_scale", format!("must be in (0, {MAX_DEPTH_SCALE}], got {scale}")));
+    }
+    let s = f64::from(scale);
+    let (width, height) = buffer_size(camera, scale)?;
+    let total_tris = scene.triangle_count();
+    if total_tris >= NONE as usize {
+        return Err(StageError::new(format!("too many triangles to render ({total_tris})")));
+    }
+    let view = View::new(scene, camera, s, width, height)?;
+    let forward = view.forward;
+    let (setups, offsets) = triangle_setups_of(ctx, scene, &view)?;
 
     // 4–5. Bin into bands and rasterise bands in parallel.
     let bands = height.div_ceil(BAND);
