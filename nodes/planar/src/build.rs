@@ -550,10 +550,10 @@ pub fn build_topology(
 
 const NONE: u32 = u32::MAX;
 
-fn extract(cdt: &Cdt, width: u32, height: u32) -> Topology {
-    let vertices: Vec<DVec2> = cdt.vertices().map(|v| DVec2::new(v.position().x, v.position().y)).collect();
+/// Regions: each inner face's region, by flood fill across the edges that are not lines, and
+/// each region's area.
+fn flood_regions(cdt: &Cdt) -> (Vec<u32>, Vec<f64>) {
     let nf = cdt.num_all_faces();
-    // Regions: flood fill across non-constraint edges.
     let mut face_region = vec![NONE; nf];
     let mut areas: Vec<f64> = Vec::new();
     let mut stack = Vec::new();
@@ -583,6 +583,48 @@ fn extract(cdt: &Cdt, width: u32, height: u32) -> Topology {
             }
         }
     }
+    (face_region, areas)
+}
+
+/// Each region's neighbours, and the variables: one per pair of adjacent regions (all the
+/// curves between them), one per curve inside a region; each curve given its variable.
+fn variables_of(curves: &mut [Curve], regions: usize) -> (Vec<Vec<u32>>, Vec<Variable>) {
+    let mut neighbours: Vec<Vec<u32>> = vec![Vec::new(); regions];
+    let mut variables: Vec<Variable> = Vec::new();
+    let mut pair_var: HashMap<(u32, u32), u32> = HashMap::new();
+    for (ci, c) in curves.iter_mut().enumerate() {
+        let (a, b) = (c.left.min(c.right), c.left.max(c.right));
+        if a == NONE || b == NONE {
+            // Not expected: every line edge has inner faces on both sides.
+            c.variable = variables.len() as u32;
+            variables.push(Variable { regions: [a, b], curves: vec![ci as u32] });
+            continue;
+        }
+        if a == b {
+            c.variable = variables.len() as u32;
+            variables.push(Variable { regions: [a, a], curves: vec![ci as u32] });
+        } else {
+            let next = variables.len() as u32;
+            let var = *pair_var.entry((a, b)).or_insert(next);
+            if var == next {
+                variables.push(Variable { regions: [a, b], curves: Vec::new() });
+                neighbours[a as usize].push(b);
+                neighbours[b as usize].push(a);
+            }
+            variables[var as usize].curves.push(ci as u32);
+            c.variable = var;
+        }
+    }
+    for n in &mut neighbours {
+        n.sort_unstable();
+        n.dedup();
+    }
+    (neighbours, variables)
+}
+
+fn extract(cdt: &Cdt, width: u32, height: u32) -> Topology {
+    let vertices: Vec<DVec2> = cdt.vertices().map(|v| DVec2::new(v.position().x, v.position().y)).collect();
+    let (face_region, areas) = flood_regions(cdt);
     let triangles: Vec<Triangle> = cdt
         .inner_faces()
         .map(|f| {
@@ -657,37 +699,7 @@ fn extract(cdt: &Cdt, width: u32, height: u32) -> Topology {
             }
         }
     }
-    // Neighbours and variables.
-    let mut neighbours: Vec<Vec<u32>> = vec![Vec::new(); areas.len()];
-    let mut variables: Vec<Variable> = Vec::new();
-    let mut pair_var: HashMap<(u32, u32), u32> = HashMap::new();
-    for (ci, c) in curves.iter_mut().enumerate() {
-        let (a, b) = (c.left.min(c.right), c.left.max(c.right));
-        if a == NONE || b == NONE {
-            // Not expected: every line edge has inner faces on both sides.
-            c.variable = variables.len() as u32;
-            variables.push(Variable { regions: [a, b], curves: vec![ci as u32] });
-            continue;
-        }
-        if a == b {
-            c.variable = variables.len() as u32;
-            variables.push(Variable { regions: [a, a], curves: vec![ci as u32] });
-        } else {
-            let next = variables.len() as u32;
-            let var = *pair_var.entry((a, b)).or_insert(next);
-            if var == next {
-                variables.push(Variable { regions: [a, b], curves: Vec::new() });
-                neighbours[a as usize].push(b);
-                neighbours[b as usize].push(a);
-            }
-            variables[var as usize].curves.push(ci as u32);
-            c.variable = var;
-        }
-    }
-    for n in &mut neighbours {
-        n.sort_unstable();
-        n.dedup();
-    }
+    let (neighbours, variables) = variables_of(&mut curves, areas.len());
     let dangling = degree.iter().filter(|&&d| d == 1).count();
     Topology {
         width,
