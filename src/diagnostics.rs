@@ -34,8 +34,8 @@ pub enum Location {
 pub struct Diagnostic {
     /// What is wrong, in one line.
     pub message: String,
-    /// Where, when known.
-    pub location: Option<Location>,
+    /// Where, when known (boxed: a problem travels in `Result`s, and most are small).
+    pub location: Option<Box<Location>>,
     /// What is at that place, when it needs saying (empty: nothing).
     pub label: String,
     /// Other places the problem involves (every node on a cycle), each with what it is there.
@@ -52,7 +52,7 @@ impl Diagnostic {
 
     /// Sets the location.
     pub fn at(mut self, location: Option<Location>) -> Self {
-        self.location = location;
+        self.location = location.map(Box::new);
         self
     }
 
@@ -153,7 +153,7 @@ impl Diagnostic {
     pub fn render(&self, colour: bool) -> String {
         let renderer = if colour { Renderer::styled() } else { Renderer::plain() };
         let mut group = Group::with_title(Level::ERROR.primary_title(&self.message));
-        if let Some(location) = &self.location {
+        if let Some(location) = self.location.as_deref() {
             group = group.element(place(location, &self.label, true));
         }
         for (location, label) in &self.also {
@@ -182,7 +182,7 @@ impl Diagnostic {
             }
         }
         let mut out = serde_json::json!({ "severity": "error", "message": self.message, "notes": self.notes });
-        if let Some(location) = &self.location
+        if let Some(location) = self.location.as_deref()
             && let (serde_json::Value::Object(o), serde_json::Value::Object(at)) =
                 (&mut out, place(location, &self.message))
         {

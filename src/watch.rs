@@ -211,7 +211,7 @@ fn run_once(engine: &mut Engine, step: &Step, run: u64) -> Option<crate::engine:
                 }
                 Ok(report) => {
                     // Before the terminal's report, so the page is current once it is printed.
-                    step.preview.run_finished(&report, &engine);
+                    step.preview.run_finished(&report, engine);
                     let code = finish_run(&report, options.report.as_deref(), options.quiet);
                     let recomputed = report.recomputed();
                     let cached = report.nodes.len() - recomputed.len();

@@ -41,6 +41,9 @@ pub enum EvalError {
     UnknownTarget(String, String),
 }
 
+/// A hook called with a node's name when its stage starts.
+pub type OnStart = Arc<dyn Fn(&str) + Send + Sync>;
+
 /// Options of one run.
 #[derive(Clone)]
 pub struct RunOptions {
@@ -53,7 +56,7 @@ pub struct RunOptions {
     /// Set to cancel the run.
     pub cancel: Arc<AtomicBool>,
     /// Called with a node's name when its stage starts (the live preview shows it computing).
-    pub on_start: Option<Arc<dyn Fn(&str) + Send + Sync>>,
+    pub on_start: Option<OnStart>,
 }
 
 impl Default for RunOptions {

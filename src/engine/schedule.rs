@@ -35,8 +35,11 @@ enum Task {
 
 enum Outcome {
     Loaded(Result<Arc<Outputs>, String>),
-    Ran(Ran),
+    Ran(Box<Ran>),
 }
+
+/// A node's work, sent to a worker.
+type Work<'a> = (usize, Box<dyn FnOnce() -> Outcome + Send + 'a>);
 
 /// Everything the run knows of one node.
 #[derive(Default)]
@@ -276,13 +279,13 @@ impl<'a> RunState<'a> {
             inputs,
             run_inputs: self.run_inputs.clone(),
         };
-        Box::new(move || Outcome::Ran(invoke::run(job)))
+        Box::new(move || Outcome::Ran(Box::new(invoke::run(job))))
     }
 
     fn execute(&mut self) {
         let tasks = self.nodes.iter().filter(|n| n.task.is_some()).count();
         let jobs = self.options.jobs.clamp(1, MAX_JOBS).min(tasks.max(1));
-        let (job_tx, job_rx) = crossbeam_channel::unbounded::<(usize, Box<dyn FnOnce() -> Outcome + Send + 'a>)>();
+        let (job_tx, job_rx) = crossbeam_channel::unbounded::<Work<'a>>();
         let (done_tx, done_rx) = crossbeam_channel::unbounded::<(usize, Outcome)>();
         std::thread::scope(|scope| {
             let mut workers = 0;
@@ -355,6 +358,7 @@ impl<'a> RunState<'a> {
                 self.demand_run(i);
             }
             Outcome::Ran(ran) => {
+                let ran = *ran;
                 self.cache_warnings.extend(ran.cache_warnings);
                 self.watched.extend(ran.attempted);
                 match ran.result {
@@ -424,16 +428,13 @@ impl<'a> RunState<'a> {
 }
 
 /// A worker: runs jobs until the channel closes; whatever happens in a job, an outcome goes back.
-fn work<'a>(
-    jobs: &crossbeam_channel::Receiver<(usize, Box<dyn FnOnce() -> Outcome + Send + 'a>)>,
-    done: &crossbeam_channel::Sender<(usize, Outcome)>,
-) {
+fn work<'a>(jobs: &crossbeam_channel::Receiver<Work<'a>>, done: &crossbeam_channel::Sender<(usize, Outcome)>) {
     while let Ok((i, job)) = jobs.recv() {
         let outcome = std::panic::catch_unwind(AssertUnwindSafe(job)).unwrap_or_else(|panic| {
-            Outcome::Ran(Ran::failed(format!(
+            Outcome::Ran(Box::new(Ran::failed(format!(
                 "the engine panicked while handling this node: {}",
                 invoke::panic_message(&*panic)
-            )))
+            ))))
         });
         if done.send((i, outcome)).is_err() {
             break;

@@ -55,7 +55,7 @@ impl Store {
         format!("cache record {} is corrupt ({}); discarded", corrupt.path.display(), corrupt.reason)
     }
 
-    fn from_disk<T>(&self, read: impl FnOnce(&DiskCache) -> Result<Option<T>, Corrupt>) -> Lookup<T> {
+    fn read_disk<T>(&self, read: impl FnOnce(&DiskCache) -> Result<Option<T>, Corrupt>) -> Lookup<T> {
         match self.disk.as_ref().map(read) {
             None | Some(Ok(None)) => (None, None),
             Some(Ok(Some(record))) => (Some(record), None),
@@ -68,7 +68,7 @@ impl Store {
         if let Some(m) = self.memory().manifests.get(prekey) {
             return (Some(m.clone()), None);
         }
-        self.from_disk(|d| d.manifest(prekey))
+        self.read_disk(|d| d.manifest(prekey))
     }
 
     /// The meta of an entry, marked used in run `generation`.
@@ -77,7 +77,7 @@ impl Store {
             e.last_used = generation;
             return (Some(e.meta.clone()), None);
         }
-        self.from_disk(|d| d.meta(key))
+        self.read_disk(|d| d.meta(key))
     }
 
     /// Whether the values of an entry are at hand (in memory, or a record on disk).

@@ -374,7 +374,7 @@ mod tests {
         let text = "(\n  version: 1,\n  nodes: {\n    \"a\": (stage: \"x\" params: ()),\n  },\n)";
         let errs = parse(src(text)).unwrap_err();
         assert_eq!(errs.len(), 1);
-        let Some(Location::File { line, .. }) = &errs[0].location else { panic!("{:?}", errs[0]) };
+        let Some(Location::File { line, .. }) = errs[0].location.as_deref() else { panic!("{:?}", errs[0]) };
         assert_eq!(*line, 4, "{}", errs[0]);
     }
 
