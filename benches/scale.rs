@@ -15,7 +15,7 @@ use std::time::Instant;
 
 use regionink_core::{Buffers, Camera, Context, Lines, PlanarMap, Scene, Simplified};
 use regionink_optimize::optimizer::{OptimizeParams, optimize};
-use regionink_optimize::threshold::threshold;
+use regionink_planar::threshold::threshold;
 use regionink_planar::{PrefilterParams, planar_map, prefilter};
 use regionink_scene::camera::{CameraParams, orbit};
 use regionink_scene::mesh_util::subdivide;

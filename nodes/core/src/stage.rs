@@ -110,6 +110,13 @@ pub fn require_positive(issues: &mut Vec<ParamIssue>, name: &str, value: f64) {
     }
 }
 
+/// Checks that a float parameter is finite and in `[lo, hi]`, adding an issue otherwise.
+pub fn require_in_range(issues: &mut Vec<ParamIssue>, name: &str, value: f64, lo: f64, hi: f64) {
+    if !(value.is_finite() && value >= lo && value <= hi) {
+        issues.push(ParamIssue::new(name, format!("must be a finite number in [{lo}, {hi}], got {value}")));
+    }
+}
+
 /// Checks that a float parameter is finite, adding an issue otherwise.
 pub fn require_finite(issues: &mut Vec<ParamIssue>, name: &str, value: f64) {
     if !value.is_finite() {

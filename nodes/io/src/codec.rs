@@ -1,8 +1,8 @@
 //! Byte-level encoding and decoding shared by the sinks and `exec`: PNG and EXR rasters, and the
 //! JSON / RON payloads of values.
 //!
-//! Owns: the one PNG encoder setting every stage uses (so the same pixels always give the same
-//! bytes), the EXR layout (scan lines, increasing line order, single-threaded so block order never
+//! Owns: the size checks around the one PNG encoder setting (`regionink_draw::png`, which every
+//! stage that writes a PNG uses, so the same pixels always give the same bytes), the EXR layout (scan lines, increasing line order, single-threaded so block order never
 //! depends on scheduling), the consistency checks of [`Image`] and [`Buffers`] (a length that
 //! disagrees with `width x height` is an error here, never an index panic later), and the JSON
 //! form of `Buffers`, whose background depth `+inf` becomes `null` and comes back as `+inf`.
@@ -11,9 +11,9 @@
 
 use std::io::Cursor;
 
-use image::codecs::png::{CompressionType, FilterType, PngEncoder};
-use image::{ExtendedColorType, ImageEncoder, ImageFormat};
+use image::ImageFormat;
 use regionink_core::{Buffers, Camera, Image, ImageData, Scene, Value, ValueKind};
+pub(crate) use regionink_draw::PngColour;
 use serde::{Deserialize, Serialize};
 
 /// The largest width or height any stage here writes or accepts (PNG allows 2^31 - 1, but a
@@ -62,23 +62,11 @@ fn check_size(width: u32, height: u32) -> Result<(), String> {
     Ok(())
 }
 
-/// Encodes 8-bit samples (`color` is `L8`, `Rgb8` or `Rgba8`) as a PNG. Deterministic: fixed
-/// compression level and filter heuristic, no metadata chunks.
-pub(crate) fn encode_png(width: u32, height: u32, samples: &[u8], color: ExtendedColorType) -> Result<Vec<u8>, String> {
+/// Encodes 8-bit samples as a PNG of at most [`MAX_SIDE`] a side, with the one encoder setting
+/// ([`regionink_draw::encode_png`]): deterministic, no metadata chunks.
+pub(crate) fn encode_png(width: u32, height: u32, samples: &[u8], colour: PngColour) -> Result<Vec<u8>, String> {
     check_size(width, height)?;
-    let per = match color {
-        ExtendedColorType::L8 => 1,
-        ExtendedColorType::Rgb8 => 3,
-        ExtendedColorType::Rgba8 => 4,
-        other => return Err(format!("cannot encode {other:?} samples as PNG here")),
-    };
-    if samples.len() != width as usize * height as usize * per {
-        return Err(format!("{} samples do not fill {width} x {height} pixels x {per}", samples.len()));
-    }
-    let mut out = Vec::new();
-    let encoder = PngEncoder::new_with_quality(&mut out, CompressionType::Default, FilterType::Adaptive);
-    encoder.write_image(samples, width, height, color).map_err(|e| format!("cannot encode PNG: {e}"))?;
-    Ok(out)
+    regionink_draw::encode_png(width, height, samples, colour)
 }
 
 /// Decodes any PNG (any colour type and bit depth) to a straight 8-bit RGBA image.
@@ -310,7 +298,7 @@ mod tests {
     #[test]
     fn png_and_exr_round_trip() {
         let rgba: Vec<u8> = (0..2 * 3 * 4).map(|i| (i * 10) as u8).collect();
-        let png = encode_png(2, 3, &rgba, ExtendedColorType::Rgba8).unwrap();
+        let png = encode_png(2, 3, &rgba, PngColour::Rgba8).unwrap();
         let back = decode_png(&png).unwrap();
         assert_eq!(back, Image { width: 2, height: 3, data: ImageData::Rgba8(rgba) });
         assert!(decode_png(b"not a png").unwrap_err().starts_with("not a readable PNG"));

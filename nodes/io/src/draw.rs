@@ -6,9 +6,8 @@
 //! geometry and the same stroke, so the SVG renders to the PNG's picture. Line styling proper
 //! (widths, tapering, colours) belongs to the stylize stage; this is the preview of raw lines.
 
-use std::fmt::Write as _;
-
 use regionink_core::{Image, ImageData, Lines};
+use regionink_draw::svg::{Svg, id};
 use tiny_skia::{LineCap, LineJoin, Paint, PathBuilder, Pixmap, Stroke, Transform};
 
 /// Stroke width of the preview, in image pixels.
@@ -56,45 +55,35 @@ pub fn draw_lines(lines: &Lines, scale: f32) -> Result<Image, String> {
     Ok(Image { width, height, data: ImageData::Rgba8(pixmap.take()) })
 }
 
-/// The SVG of `lines`: one `<path>` per polyline with `class` = its kind and `id` = `line-N`,
-/// `data-object` its object; black 1 px strokes on a white background.
+/// The SVG of `lines` (written with `regionink_draw::svg`): one `<path>` per polyline with
+/// `class` = its kind and `id` = `line-N`, `data-object` its object; black 1 px strokes on a
+/// white background.
 pub fn lines_svg(lines: &Lines) -> String {
     let (w, h) = (lines.width, lines.height);
-    let mut svg = String::new();
-    let _ = writeln!(svg, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
-    let _ = writeln!(svg, r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}">"#);
-    let _ = writeln!(svg, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
-    let _ = writeln!(
-        svg,
-        r#"<g fill="none" stroke="black" stroke-width="{LINE_WIDTH}" stroke-linecap="round" stroke-linejoin="round">"#
-    );
+    let mut svg = Svg::new(w, h);
+    svg.element("rect").attr("width", w).attr("height", h).attr("fill", "white").end();
+    svg.element("g")
+        .attr("fill", "none")
+        .attr("stroke", "black")
+        .attr("stroke-width", LINE_WIDTH)
+        .attr("stroke-linecap", "round")
+        .attr("stroke-linejoin", "round")
+        .open();
     for (i, polyline) in lines.polylines.iter().enumerate() {
-        let mut d = String::new();
-        for (k, v) in polyline.vertices.iter().filter(|v| v.pos.x.is_finite() && v.pos.y.is_finite()).enumerate() {
-            let _ = write!(d, "{}{} {}", if k == 0 { "M" } else { " L" }, num(v.pos.x), num(v.pos.y));
-        }
+        let mut d = svg.path();
+        let finite = polyline.vertices.iter().filter(|v| v.pos.x.is_finite() && v.pos.y.is_finite());
+        d.poly(finite.map(|v| (v.pos.x, v.pos.y)), polyline.closed);
         if d.is_empty() {
             continue;
         }
-        if polyline.closed {
-            d.push_str(" Z");
-        }
-        let _ = writeln!(
-            svg,
-            r#"<path id="line-{i}" class="{}" data-object="{}" d="{d}"/>"#,
-            polyline.kind.name(),
-            polyline.object
-        );
+        svg.element("path")
+            .attr("id", id("line", [i]))
+            .attr("class", polyline.kind.name())
+            .attr("data-object", polyline.object)
+            .attr("d", &d)
+            .end();
     }
-    svg.push_str("</g>\n</svg>\n");
-    svg
-}
-
-/// A coordinate with at most 3 decimals and no trailing zeros.
-fn num(x: f64) -> String {
-    let s = format!("{:.3}", x);
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    if s == "-0" { "0".into() } else { s.to_string() }
+    svg.finish()
 }
 
 #[cfg(test)]
@@ -150,8 +139,8 @@ mod tests {
     fn svg_has_one_path_per_polyline_with_kind_classes() {
         let svg = lines_svg(&lines());
         assert_eq!(svg.matches("<path ").count(), 2);
-        assert!(svg.contains(r#"<path id="line-0" class="contour" data-object="0" d="M5 10.5 L35 10.5"/>"#), "{svg}");
-        assert!(svg.contains(r#"class="crease""#) && svg.contains(" Z\""));
+        assert!(svg.contains(r#"<path id="line-0" class="contour" data-object="0" d="M5 10.5L35 10.5"/>"#), "{svg}");
+        assert!(svg.contains(r#"class="crease""#) && svg.contains("Z\""));
         assert!(svg.contains(r#"viewBox="0 0 40 20""#));
     }
 }

@@ -712,7 +712,7 @@ fn encode_input(value: &Value, name: &str, format: StructuredFormat) -> Result<(
             check_image(image)?;
             match &image.data {
                 ImageData::Rgba8(d) => {
-                    (format!("{name}.png"), encode_png(image.width, image.height, d, image::ExtendedColorType::Rgba8)?)
+                    (format!("{name}.png"), encode_png(image.width, image.height, d, crate::codec::PngColour::Rgba8)?)
                 }
                 ImageData::GrayF32(d) => (
                     format!("{name}.exr"),

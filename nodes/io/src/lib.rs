@@ -5,6 +5,9 @@
 //! - [`write_png`]: the same visualisation written as an 8-bit PNG.
 //! - [`write_exr`]: buffers or a float image as OpenEXR (`f32`, lossless).
 //! - [`write_json`]: any value's payload as JSON.
+//! - [`write_svg`]: lines as SVG; [`draw`]: lines as pictures and SVG.
+//! - [`plot_loss`]: an optimisation's history as a chart, SVG and PNG (drawn with
+//!   `regionink_draw::chart`).
 //! - [`exec`]: runs an external program as a stage (the plugin protocol is documented there).
 //!
 //! **Invariant:** every file a stage here writes goes through `Context::write_file`, every file
@@ -17,6 +20,7 @@
 mod codec;
 pub mod draw;
 pub mod exec;
+pub mod plot_loss;
 pub mod visualize;
 pub mod write_exr;
 pub mod write_json;
@@ -25,19 +29,22 @@ pub mod write_svg;
 
 pub use codec::ExrCompression;
 pub use exec::{Exec, ExecParams, StructuredFormat};
+pub use plot_loss::{PlotLossParams, PlotLossStage};
 pub use visualize::{Visualize, VisualizeParams, visualise};
 pub use write_exr::{WriteExr, WriteExrParams};
 pub use write_json::{WriteJson, WriteJsonParams};
 pub use write_png::{Channel, WritePng, WritePngParams};
 pub use write_svg::{WriteSvg, WriteSvgParams};
 
-/// Registers `visualize`, `write_png`, `write_exr`, `write_json` and `exec`.
+/// Registers `visualize`, `write_png`, `write_exr`, `write_json`, `write_svg`, `plot_loss` and
+/// `exec`.
 pub fn register(registry: &mut regionink_core::Registry) {
     registry.register(Visualize);
     registry.register(WritePng);
     registry.register(WriteExr);
     registry.register(WriteJson);
     registry.register(WriteSvg);
+    registry.register(PlotLossStage);
     registry.register(Exec);
 }
 
@@ -49,7 +56,10 @@ mod tests {
     fn registers_every_stage_with_documented_defaults() {
         let mut registry = Registry::new();
         super::register(&mut registry);
-        assert_eq!(registry.names(), ["exec", "visualize", "write_exr", "write_json", "write_png", "write_svg"]);
+        assert_eq!(
+            registry.names(),
+            ["exec", "plot_loss", "visualize", "write_exr", "write_json", "write_png", "write_svg"]
+        );
         for stage in registry.iter() {
             // Every field of the defaults is documented, in order.
             let defaults = stage.default_params_ron();
@@ -63,8 +73,9 @@ mod tests {
                 .filter(|k| !k.contains('"') && !k.is_empty())
                 .collect();
             assert_eq!(names, fields, "{}: {defaults}", stage.name());
-            // Sinks and `exec` need a path or a program; `visualize` works with its defaults.
-            let needs_a_param = stage.name() != "visualize";
+            // Sinks and `exec` need a path or a program; `visualize` works with its defaults, and
+            // `plot_loss` needs one of its two optional paths (its `validate` says so).
+            let needs_a_param = !["visualize", "plot_loss"].contains(&stage.name());
             assert_eq!(stage.param_docs().iter().any(|d| d.required), needs_a_param, "{}", stage.name());
             // Unknown fields are refused.
             assert!(stage.parse_params("(no_such_field: 1)").is_err(), "{}", stage.name());

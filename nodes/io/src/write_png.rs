@@ -7,12 +7,11 @@
 //! `Normal` and `Object` as RGB. `scale` resizes with the same box filter. Encoding is
 //! deterministic: same value and parameters, same bytes.
 
-use image::ExtendedColorType;
 use regionink_core::stage::{input, require_positive};
 use regionink_core::{Context, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Stage, StageError, Value, ValueKind};
 use serde::{Deserialize, Serialize};
 
-use crate::codec::encode_png;
+use crate::codec::{PngColour, encode_png};
 use crate::visualize::visualise_raster;
 pub use crate::visualize::{Channel, DEPTH_FAR_GREY, object_colour};
 
@@ -95,9 +94,9 @@ impl Stage for WritePng {
 pub fn render_png(value: &Value, p: &WritePngParams) -> Result<Vec<u8>, String> {
     let raster = visualise_raster(value, p.channel, p.scale)?;
     let color = match raster.channels {
-        1 => ExtendedColorType::L8,
-        3 => ExtendedColorType::Rgb8,
-        _ => ExtendedColorType::Rgba8,
+        1 => PngColour::L8,
+        3 => PngColour::Rgb8,
+        _ => PngColour::Rgba8,
     };
     encode_png(raster.width, raster.height, &raster.samples, color)
 }

@@ -14,7 +14,7 @@ use std::time::Instant;
 use regionink_core::{Buffers, Context, Lines, PlanarMap};
 use regionink_optimize::objective::{Objective, Term};
 use regionink_optimize::optimizer::{OptimizeParams, run};
-use regionink_optimize::threshold::threshold;
+use regionink_planar::threshold::threshold;
 use regionink_planar::{PrefilterParams, planar_map, prefilter};
 
 fn procedural() -> (Lines, Buffers) {

@@ -100,7 +100,7 @@ impl OptimizeParams {
 }
 
 /// Below this z the intermittent thresholding (and `threshold`) deletes.
-pub const LOW: f32 = 0.1;
+pub const LOW: f32 = regionink_planar::threshold::TAU;
 /// Above this z the intermittent thresholding sets 1.
 pub const HIGH: f32 = 0.9;
 

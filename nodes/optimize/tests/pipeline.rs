@@ -7,7 +7,7 @@ use std::path::Path;
 
 use regionink_core::{Context, PlanarMap, Simplified};
 use regionink_optimize::optimizer::{OptimizeParams, optimize};
-use regionink_optimize::threshold::threshold;
+use regionink_planar::threshold::threshold;
 use regionink_planar::{PrefilterParams, planar_map, prefilter};
 use regionink_scene::camera::{CameraParams, orbit};
 

@@ -1,9 +1,9 @@
 //! Debug pictures of a planar map (paper figure 6): the region map with a random colour per
-//! region (6a) and the topology with the curves coloured by variable (6b), as RGBA images and SVG.
-
-use std::fmt::Write as _;
+//! region (6a) and the topology with the curves coloured by variable (6b), as RGBA images and SVG;
+//! [`stroke_curves`], the one way a map's curves are stroked onto a raster.
 
 use regionink_core::planar::PlanarMap;
+use regionink_draw::svg::{DECIMALS, PathData, Svg, hex, points};
 use serde::{Deserialize, Serialize};
 use tiny_skia::{LineCap, LineJoin, Paint, PathBuilder, Pixmap, Stroke, Transform};
 
@@ -51,73 +51,79 @@ pub fn picture(map: &PlanarMap, which: Picture, seed: u64) -> Result<Vec<u8>, St
         Picture::Topology => {
             let mut pixmap = Pixmap::new(map.width, map.height).ok_or("cannot allocate the picture")?;
             pixmap.fill(tiny_skia::Color::WHITE);
-            let stroke =
-                Stroke { width: 2.0, line_cap: LineCap::Round, line_join: LineJoin::Round, ..Default::default() };
-            for c in &map.curves {
-                let pts = map.curve_points(c);
-                let mut pb = PathBuilder::new();
-                pb.move_to(pts[0].x as f32, pts[0].y as f32);
-                for p in &pts[1..] {
-                    pb.line_to(p.x as f32, p.y as f32);
-                }
-                if c.closed {
-                    pb.close();
-                }
-                let Some(path) = pb.finish() else { continue };
-                let [r, g, b] = colour(seed, c.variable);
-                let mut paint = Paint::default();
-                paint.set_color_rgba8(r, g, b, 255);
-                paint.anti_alias = true;
-                pixmap.stroke_path(&path, &paint, &stroke, Transform::identity(), None);
-            }
+            stroke_curves(&mut pixmap, map, 2.0, &|i| {
+                let [r, g, b] = colour(seed, map.curves[i].variable);
+                Some([r, g, b, 255])
+            });
             // Opaque white background, so premultiplied equals straight alpha.
             Ok(pixmap.take())
         }
     }
 }
 
-/// The picture as SVG: regions as filled triangles (one path per region), curves as polylines.
+/// Strokes every curve of `map` onto `pixmap`, anti-aliased with round caps and joins, `width` px
+/// wide, in the straight RGBA colour `colour_of(curve index)` gives (`None`: not drawn).
+pub fn stroke_curves(pixmap: &mut Pixmap, map: &PlanarMap, width: f32, colour_of: &dyn Fn(usize) -> Option<[u8; 4]>) {
+    let stroke = Stroke { width, line_cap: LineCap::Round, line_join: LineJoin::Round, ..Default::default() };
+    for (i, c) in map.curves.iter().enumerate() {
+        let Some([r, g, b, a]) = colour_of(i) else { continue };
+        let pts = map.curve_points(c);
+        let mut pb = PathBuilder::new();
+        pb.move_to(pts[0].x as f32, pts[0].y as f32);
+        for p in &pts[1..] {
+            pb.line_to(p.x as f32, p.y as f32);
+        }
+        if c.closed {
+            pb.close();
+        }
+        let Some(path) = pb.finish() else { continue };
+        let mut paint = Paint::default();
+        paint.set_color_rgba8(r, g, b, a);
+        paint.anti_alias = true;
+        pixmap.stroke_path(&path, &paint, &stroke, Transform::identity(), None);
+    }
+}
+
+/// The picture as SVG (written with `regionink_draw::svg`): regions as filled triangles (one path
+/// per region), curves as polylines.
 pub fn svg(map: &PlanarMap, which: Picture, seed: u64) -> String {
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\">",
-        w = map.width,
-        h = map.height
-    );
-    let hex = |[r, g, b]: [u8; 3]| format!("#{r:02x}{g:02x}{b:02x}");
+    let mut svg = Svg::new(map.width, map.height);
     match which {
         Picture::Regions => {
-            let mut per_region: Vec<String> = vec![String::new(); map.regions.len()];
+            let mut per_region: Vec<PathData> = vec![svg.path(); map.regions.len()];
             for t in &map.triangles {
                 let Some(d) = per_region.get_mut(t.region as usize) else { continue };
-                let p = t.v.map(|i| map.vertices[i as usize]);
-                let _ =
-                    write!(d, "M{:.3} {:.3}L{:.3} {:.3}L{:.3} {:.3}Z", p[0].x, p[0].y, p[1].x, p[1].y, p[2].x, p[2].y);
+                d.poly(t.v.map(|i| map.vertices[i as usize]).map(|p| (p.x, p.y)), true);
             }
             for (r, d) in per_region.iter().enumerate() {
                 let c = hex(colour(seed, r as u32));
-                let _ = writeln!(
-                    s,
-                    "<path class=\"region\" data-region=\"{r}\" fill=\"{c}\" stroke=\"{c}\" stroke-width=\"0.5\" d=\"{d}\"/>"
-                );
+                svg.element("path")
+                    .attr("class", "region")
+                    .attr("data-region", r)
+                    .attr("fill", &c)
+                    .attr("stroke", &c)
+                    .attr("stroke-width", "0.5")
+                    .attr("d", d)
+                    .end();
             }
         }
         Picture::Topology => {
-            let _ = writeln!(s, "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>");
+            svg.element("rect").attr("width", "100%").attr("height", "100%").attr("fill", "white").end();
             for (i, c) in map.curves.iter().enumerate() {
-                let pts: Vec<String> = map.curve_points(c).iter().map(|p| format!("{:.3},{:.3}", p.x, p.y)).collect();
-                let tag = if c.closed { "polygon" } else { "polyline" };
-                let _ = writeln!(
-                    s,
-                    "<{tag} class=\"curve\" data-curve=\"{i}\" data-variable=\"{}\" fill=\"none\" stroke=\"{}\" stroke-width=\"2\" stroke-linecap=\"round\" stroke-linejoin=\"round\" points=\"{}\"/>",
-                    c.variable,
-                    hex(colour(seed, c.variable)),
-                    pts.join(" ")
-                );
+                let pts = points(map.curve_points(c).iter().map(|p| (p.x, p.y)), DECIMALS);
+                svg.element(if c.closed { "polygon" } else { "polyline" })
+                    .attr("class", "curve")
+                    .attr("data-curve", i)
+                    .attr("data-variable", c.variable)
+                    .attr("fill", "none")
+                    .attr("stroke", hex(colour(seed, c.variable)))
+                    .attr("stroke-width", "2")
+                    .attr("stroke-linecap", "round")
+                    .attr("stroke-linejoin", "round")
+                    .attr("points", pts)
+                    .end();
             }
         }
     }
-    s.push_str("</svg>\n");
-    s
+    svg.finish()
 }

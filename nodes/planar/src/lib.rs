@@ -1,5 +1,6 @@
-//! Planar map of regionink (SPEC 3 and 4): the `planar_map` and `prefilter` stages, and the
-//! debug pictures `planar_image` and `write_planar_svg`.
+//! Planar map of regionink (SPEC 3, 4 and 6): the `planar_map`, `prefilter` and `threshold`
+//! stages, and the pictures `planar_image`, `write_planar_svg` and `simplified_image`. Every
+//! algorithm that builds or rebuilds a planar map lives here.
 //!
 //! - [`build`]: input clean-up (point merging, dangling-end snapping: extensions of the paper),
 //!   spade's constrained Delaunay triangulation, regions, curves, variables.
@@ -7,8 +8,10 @@
 //!   percentiles.
 //! - [`prefilter`]: short interior curves, small islands and (extension) sub-pixel slivers
 //!   removed until nothing changes; the initial z.
-//! - [`debug`]: figure 6a / 6b pictures; [`stage`]: the stages; [`synthetic`]: the benchmarks'
-//!   busy drawing.
+//! - [`threshold`]: the map rebuilt from the curves kept (below tau deleted, or any keep-set),
+//!   regions merged by union-find, the SPEC 6 invariant checked on every run.
+//! - [`debug`]: figure 6a / 6b pictures; [`stage`]: the map stages; [`simplified`]: `threshold`
+//!   and `simplified_image` (figure 6c); [`synthetic`]: the benchmarks' busy drawing.
 //!
 //! **Invariant:** no panic on any input; no file I/O except the SVG sink's, through its
 //! `Context`; single-threaded and deterministic.
@@ -20,19 +23,26 @@ pub mod build;
 pub mod debug;
 pub mod prefilter;
 pub mod raster;
+pub mod simplified;
 pub mod stage;
 pub mod synthetic;
+pub mod threshold;
 
 pub use build::{Tolerances, Topology, build_topology, segments_of};
 pub use prefilter::{PrefilterParams, initial_z, prefilter};
+pub use simplified::{SimplifiedImageStage, ThresholdStage};
 pub use stage::{PlanarImageStage, PlanarMapParams, PlanarMapStage, PrefilterStage, WritePlanarSvgStage, planar_map};
+pub use threshold::{rebuild, threshold, unsimplified};
 
-/// Registers `planar_map`, `prefilter`, `planar_image` and `write_planar_svg`.
+/// Registers `planar_map`, `prefilter`, `planar_image`, `write_planar_svg`, `threshold` and
+/// `simplified_image`.
 pub fn register(registry: &mut regionink_core::Registry) {
     registry.register(PlanarMapStage);
     registry.register(PrefilterStage);
     registry.register(PlanarImageStage);
     registry.register(WritePlanarSvgStage);
+    registry.register(ThresholdStage);
+    registry.register(SimplifiedImageStage);
 }
 
 #[cfg(test)]
@@ -43,7 +53,10 @@ mod tests {
         super::register(&mut registry);
         let mut names = registry.names();
         names.sort();
-        assert_eq!(names, ["planar_image", "planar_map", "prefilter", "write_planar_svg"]);
+        assert_eq!(
+            names,
+            ["planar_image", "planar_map", "prefilter", "simplified_image", "threshold", "write_planar_svg"]
+        );
         assert_eq!(registry.parameter_contract_problems(), Vec::<String>::new());
         for name in names {
             let stage = registry.get(name).unwrap();

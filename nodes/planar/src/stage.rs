@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use regionink_core::stage::{input, outputs};
+use regionink_core::stage::{input, outputs, require_in_range};
 use regionink_core::{
     Buffers, Context, ImageData, Inputs, Lines, Outputs, ParamDoc, ParamIssue, PlanarMap, PortSpec, Stage, StageError,
     Value, ValueKind,
@@ -38,19 +38,13 @@ impl PlanarMapParams {
     }
 }
 
-fn non_negative(issues: &mut Vec<ParamIssue>, name: &str, v: f64, max: f64) {
-    if !v.is_finite() || v < 0.0 || v > max {
-        issues.push(ParamIssue::new(name, format!("must be a finite number in [0, {max}], got {v}")));
-    }
-}
-
 fn lines_in(inputs: &Inputs) -> Result<&Arc<Lines>, StageError> {
     input(inputs, "lines")?.as_lines().ok_or_else(|| StageError::new("input `lines` is not Lines"))
 }
-fn buffers_in(inputs: &Inputs) -> Result<&Arc<Buffers>, StageError> {
+pub(crate) fn buffers_in(inputs: &Inputs) -> Result<&Arc<Buffers>, StageError> {
     input(inputs, "buffers")?.as_buffers().ok_or_else(|| StageError::new("input `buffers` is not Buffers"))
 }
-fn map_in(inputs: &Inputs) -> Result<&Arc<PlanarMap>, StageError> {
+pub(crate) fn map_in(inputs: &Inputs) -> Result<&Arc<PlanarMap>, StageError> {
     input(inputs, "map")?.as_planar_map().ok_or_else(|| StageError::new("input `map` is not a PlanarMap"))
 }
 
@@ -109,8 +103,8 @@ impl Stage for PlanarMapStage {
     }
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
         let mut issues = Vec::new();
-        non_negative(&mut issues, "snap_tolerance", p.snap_tolerance, 100.0);
-        non_negative(&mut issues, "merge_distance", p.merge_distance, 10.0);
+        require_in_range(&mut issues, "snap_tolerance", p.snap_tolerance, 0.0, 100.0);
+        require_in_range(&mut issues, "merge_distance", p.merge_distance, 0.0, 10.0);
         issues
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
@@ -168,8 +162,8 @@ impl Stage for PrefilterStage {
     }
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
         let mut issues = Vec::new();
-        non_negative(&mut issues, "alpha", p.alpha, 1e6);
-        non_negative(&mut issues, "sliver_area", p.sliver_area, 1e6);
+        require_in_range(&mut issues, "alpha", p.alpha, 0.0, 1e6);
+        require_in_range(&mut issues, "sliver_area", p.sliver_area, 0.0, 1e6);
         issues
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {

@@ -3,11 +3,10 @@
 //! per region (`id="region-N"`) and per stroke (`id="curves-A-B-..."`, `-pass-K` for sketchy
 //! overdraw), so the two pictures agree.
 
-use std::fmt::Write;
-
 use glam::DVec2;
 use rayon::prelude::*;
 use regionink_core::Styled;
+use regionink_draw::svg::{PathData, Svg, id, number};
 use tiny_skia::{FillRule, Paint, PathBuilder, Pixmap, Transform};
 
 use crate::outline::outline;
@@ -88,74 +87,63 @@ pub fn raster(styled: &Styled, scale: f64) -> Result<(u32, u32, Vec<u8>), String
 }
 
 fn hex(c: [u8; 4]) -> String {
-    format!("#{:02x}{:02x}{:02x}", c[0], c[1], c[2])
+    regionink_draw::svg::hex([c[0], c[1], c[2]])
 }
 
-fn opacity_attr(name: &str, a: u8) -> String {
-    if a == 255 { String::new() } else { format!(r#" {name}="{:.4}""#, f64::from(a) / 255.0) }
+/// An opacity below 1, to 4 decimals (`None` when opaque).
+fn opacity(a: u8) -> Option<String> {
+    (a != 255).then(|| number(f64::from(a) / 255.0, 4))
 }
 
-fn path_data(out: &mut String, polys: impl IntoIterator<Item = impl AsRef<[DVec2]>>, scale: f64) {
+/// Outline polygons as path data, every ring closed.
+fn path_data(svg: &Svg, polys: impl IntoIterator<Item = impl AsRef<[DVec2]>>) -> PathData {
+    let mut d = svg.path();
     for poly in polys {
-        let poly = poly.as_ref();
-        for (k, q) in poly.iter().enumerate() {
-            let (x, y) = (q.x / scale, q.y / scale);
-            let _ = write!(out, "{}{} {}", if k == 0 { "M" } else { "L" }, trim(x), trim(y));
-        }
-        if !poly.is_empty() {
-            out.push('Z');
-        }
+        d.poly(poly.as_ref().iter().map(|q| (q.x, q.y)), true);
     }
+    d
 }
 
-/// A coordinate to 1/1000 px, without trailing zeros.
-fn trim(v: f64) -> String {
-    let s = format!("{v:.3}");
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    if s == "-0" { "0".into() } else { s.into() }
-}
-
-/// The scene as an SVG document in pixel units (`width` x `height` at scale 1).
+/// The scene as an SVG document in pixel units (`width` x `height` at scale 1), written with
+/// `regionink_draw::svg`.
 pub fn svg(styled: &Styled) -> String {
     let (w, h) = (styled.width, styled.height);
-    let mut out = String::new();
-    let _ = writeln!(out, r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}">"#);
-    let _ = writeln!(
-        out,
-        r#"<rect id="paper" width="{w}" height="{h}" fill="{}"{}/>"#,
-        hex(styled.paper),
-        opacity_attr("fill-opacity", styled.paper[3])
-    );
-    out.push_str("<g id=\"fills\" fill-rule=\"nonzero\" stroke=\"none\">\n");
+    let mut svg = Svg::new(w, h);
+    svg.element("rect")
+        .attr("id", "paper")
+        .attr("width", w)
+        .attr("height", h)
+        .attr("fill", hex(styled.paper))
+        .attr_opt("fill-opacity", opacity(styled.paper[3]))
+        .end();
+    svg.element("g").attr("id", "fills").attr("fill-rule", "nonzero").attr("stroke", "none").open();
     for fill in &styled.fills {
         let parts: Vec<String> = fill.parts.iter().map(u32::to_string).collect();
-        let _ = write!(
-            out,
-            r#"<path id="region-{}" data-original-regions="{}" fill="{}"{} d=""#,
-            fill.region,
-            parts.join(" "),
-            hex(fill.colour),
-            opacity_attr("fill-opacity", fill.colour[3])
-        );
-        path_data(&mut out, &fill.rings, 1.0);
-        out.push_str("\"/>\n");
+        let d = path_data(&svg, &fill.rings);
+        svg.element("path")
+            .attr("id", id("region", [fill.region]))
+            .attr("data-original-regions", parts.join(" "))
+            .attr("fill", hex(fill.colour))
+            .attr_opt("fill-opacity", opacity(fill.colour[3]))
+            .attr("d", &d)
+            .end();
     }
-    out.push_str("</g>\n<g id=\"strokes\" fill-rule=\"nonzero\" stroke=\"none\">\n");
+    svg.close();
+    svg.element("g").attr("id", "strokes").attr("fill-rule", "nonzero").attr("stroke", "none").open();
     // Outlines at scale 1 are flattened for it; a viewer zooming in sees their facets at
     // TOLERANCE px, which is below what scale 1 can show.
     for (stroke, polys) in styled.strokes.iter().zip(stroke_outlines(styled, 1.0)) {
-        let curves: Vec<String> = stroke.curves.iter().map(u32::to_string).collect();
-        let pass = if stroke.pass > 0 { format!("-pass-{}", stroke.pass) } else { String::new() };
-        let _ = write!(
-            out,
-            r#"<path id="curves-{}{pass}" fill="{}"{} d=""#,
-            curves.join("-"),
-            hex(stroke.colour),
-            opacity_attr("fill-opacity", stroke.colour[3])
-        );
-        path_data(&mut out, &polys, 1.0);
-        out.push_str("\"/>\n");
+        let mut name = id("curves", &stroke.curves);
+        if stroke.pass > 0 {
+            name = id(&name, [format!("pass-{}", stroke.pass)]);
+        }
+        let d = path_data(&svg, &polys);
+        svg.element("path")
+            .attr("id", name)
+            .attr("fill", hex(stroke.colour))
+            .attr_opt("fill-opacity", opacity(stroke.colour[3]))
+            .attr("d", &d)
+            .end();
     }
-    out.push_str("</g>\n</svg>\n");
-    out
+    svg.finish()
 }

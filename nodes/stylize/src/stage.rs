@@ -3,30 +3,17 @@
 
 use std::sync::Arc;
 
-use image::codecs::png::{CompressionType, FilterType, PngEncoder};
-use image::{ExtendedColorType, ImageEncoder};
 use regionink_core::stage::{input, outputs};
 use regionink_core::{
-    Buffers, Context, ImageData, Inputs, Outputs, ParamDoc, ParamIssue, PlanarMap, PortSpec, Priorities, PriorityIndex,
-    Simplified, Stage, StageError, Styled, Value, ValueKind,
+    Context, ImageData, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Simplified, Stage, StageError, Styled, Value,
+    ValueKind,
 };
 use serde::{Deserialize, Serialize};
 
 use crate::render::{check_size, raster, svg};
 use crate::style::{StyleParams, stylize};
 
-/// A map taken as it is: every curve kept, every region its own (for stylizing an unsimplified
-/// drawing, and for the naive comparison's original regions).
-pub fn unsimplified(map: &PlanarMap, buffers: &Buffers, colour_seed: u64) -> Result<Simplified, StageError> {
-    let keep = Priorities {
-        index: PriorityIndex::Variables,
-        z: vec![1.0; map.variables.len()],
-        history: Vec::new(),
-        alpha: 0.0,
-        weights: [0.0; 3],
-    };
-    regionink_optimize::threshold(map, &keep, buffers, 0.5, colour_seed)
-}
+pub use regionink_planar::unsimplified;
 
 /// The `stylize` stage.
 pub struct StylizeStage;
@@ -150,14 +137,9 @@ impl Default for CompositeParams {
 /// The `composite` stage.
 pub struct CompositeStage;
 
-/// PNG bytes of straight RGBA8 pixels.
+/// PNG bytes of straight RGBA8 pixels, with the one encoder setting of `regionink_draw`.
 pub fn encode_png(width: u32, height: u32, rgba: &[u8]) -> Result<Vec<u8>, String> {
-    let mut out = Vec::new();
-    let encoder = PngEncoder::new_with_quality(&mut out, CompressionType::Default, FilterType::Adaptive);
-    encoder
-        .write_image(rgba, width, height, ExtendedColorType::Rgba8)
-        .map_err(|e| format!("cannot encode PNG: {e}"))?;
-    Ok(out)
+    regionink_draw::encode_png(width, height, rgba, regionink_draw::PngColour::Rgba8)
 }
 
 impl Stage for CompositeStage {

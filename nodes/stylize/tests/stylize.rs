@@ -9,7 +9,7 @@ use std::sync::OnceLock;
 use regionink_core::{Buffers, Context, PlanarMap, Simplified, Styled, Value};
 use regionink_optimize::Ablation;
 use regionink_optimize::optimizer::{OptimizeParams, optimize};
-use regionink_optimize::threshold::threshold;
+use regionink_planar::threshold::threshold;
 use regionink_planar::{PrefilterParams, planar_map, prefilter};
 use regionink_scene::camera::{CameraParams, orbit};
 use regionink_stylize::render::{raster, svg};

@@ -2,17 +2,25 @@
 //! curve separated (union-find, transitive), rebuild the planar map from the kept curves alone,
 //! and carry each original region's attributes to the merged region that contains it.
 //!
+//! Owns [`rebuild`] (a planar map and a keep flag per curve to a [`Simplified`] drawing, whoever
+//! decided what to keep), [`threshold`] (the keep flags from optimised priorities and tau) and
+//! [`unsimplified`] (every curve kept, every region its own).
+//!
 //! **Invariant (checked on every run, and an error if it fails):** the rebuilt map has exactly
 //! the merged regions the union-find tracked — every original region lies in one rebuilt
 //! region, two original regions share a rebuilt region exactly when they were merged, and every
 //! rebuilt region holds at least one original region. No gaps, no leaks. (Degenerate slivers
 //! under 1e-6 px^2, which only a map that was not prefiltered has, follow their merged group.)
 
+use crate::build::{Tolerances, build_topology};
+use crate::debug::colour;
 use glam::DVec2;
 use regionink_core::planar::Triangle;
 use regionink_core::{Buffers, PlanarMap, Priorities, PriorityIndex, Simplified, SimplifiedRegion, StageError};
-use regionink_planar::debug::colour;
-use regionink_planar::{Tolerances, build_topology};
+
+/// SPEC 6's threshold: priorities below it are deleted (the `threshold` stage's default tau, and
+/// the low mark of the optimiser's intermittent thresholding).
+pub const TAU: f32 = 0.1;
 
 /// Regions smaller than this (px^2) are degenerate slivers, followed rather than located.
 const DEGENERATE_AREA: f64 = 1e-6;
@@ -141,10 +149,35 @@ pub fn threshold(
     tau: f32,
     colour_seed: u64,
 ) -> Result<Simplified, StageError> {
-    let keep = kept_curves(map, p, tau)?;
+    rebuild(map, &kept_curves(map, p, tau)?, tau, buffers, colour_seed)
+}
+
+/// A map taken as it is: every curve kept, every region its own (for stylizing an unsimplified
+/// drawing, and for the naive comparison's original regions). Its recorded tau is 0.
+pub fn unsimplified(map: &PlanarMap, buffers: &Buffers, colour_seed: u64) -> Result<Simplified, StageError> {
+    rebuild(map, &vec![true; map.curves.len()], 0.0, buffers, colour_seed)
+}
+
+/// Rebuilds `map` from the curves whose `keep` flag is set (one per curve), merging the regions
+/// the others separated; `tau` is recorded in the result as the threshold that decided `keep`.
+/// `buffers` and `colour_seed` as in [`threshold`].
+pub fn rebuild(
+    map: &PlanarMap,
+    keep: &[bool],
+    tau: f32,
+    buffers: &Buffers,
+    colour_seed: u64,
+) -> Result<Simplified, StageError> {
+    if keep.len() != map.curves.len() {
+        return Err(StageError::new(format!(
+            "threshold: {} keep flags for a map of {} curves",
+            keep.len(),
+            map.curves.len()
+        )));
+    }
     let n = map.regions.len();
     let mut groups = Groups((0..n as u32).collect());
-    for (c, &kept) in map.curves.iter().zip(&keep) {
+    for (c, &kept) in map.curves.iter().zip(keep) {
         if !kept {
             groups.union(c.left, c.right);
         }
@@ -152,7 +185,7 @@ pub fn threshold(
     let segments: Vec<[DVec2; 2]> = map
         .curves
         .iter()
-        .zip(&keep)
+        .zip(keep)
         .filter(|(_, k)| **k)
         .flat_map(|(c, _)| c.segments().map(|[a, b]| [map.vertices[a as usize], map.vertices[b as usize]]))
         .collect();
@@ -160,7 +193,7 @@ pub fn threshold(
     // snapping or merging they give the same geometry, with no new crossing.
     let exact = Tolerances { snap_tolerance: 0.0, merge_distance: 0.0 };
     let topo = build_topology(map.width, map.height, &segments, exact)?;
-    let mut rebuilt = regionink_planar::raster::finish(topo, buffers)?;
+    let mut rebuilt = crate::raster::finish(topo, buffers)?;
     rebuilt.stats = map.stats.clone();
     rebuilt.prefilter = None;
 
@@ -295,7 +328,7 @@ fn attributes(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::testutil::{fake_buffers, random_map};
+    use crate::synthetic::{fake_buffers, random_map};
 
     /// The SPEC 6 invariant, checked independently of `threshold`'s own check: the map rebuilt
     /// from the kept curves has one region per merged group, and every original region's pixels
@@ -324,7 +357,7 @@ mod tests {
     }
 
     fn priorities(map: &PlanarMap, seed: u64) -> Priorities {
-        let mut rng = regionink_planar::prefilter::SplitMix64(seed);
+        let mut rng = crate::prefilter::SplitMix64(seed);
         Priorities { z: map.variables.iter().map(|_| rng.next_f64() as f32).collect(), ..Default::default() }
     }
 

@@ -1,0 +1,178 @@
+//! The stages `threshold` (a planar map and its optimised priorities to a [`Simplified`] drawing,
+//! SPEC 6) and `simplified_image` (its picture, paper figure 6c).
+
+use std::sync::Arc;
+
+use regionink_core::stage::{input, outputs, require_in_range};
+use regionink_core::{
+    Context, Image, ImageData, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Priorities, Simplified, Stage,
+    StageError, Value, ValueKind,
+};
+use serde::{Deserialize, Serialize};
+use tiny_skia::Pixmap;
+
+use crate::debug::stroke_curves;
+use crate::stage::{buffers_in, map_in};
+use crate::threshold::{TAU, threshold};
+
+/// The input `priorities`.
+pub fn priorities_in(inputs: &Inputs) -> Result<&Arc<Priorities>, StageError> {
+    input(inputs, "priorities")?.as_priorities().ok_or_else(|| StageError::new("input `priorities` is not Priorities"))
+}
+fn simplified_in(inputs: &Inputs) -> Result<&Arc<Simplified>, StageError> {
+    input(inputs, "simplified")?.as_simplified().ok_or_else(|| StageError::new("input `simplified` is not Simplified"))
+}
+
+/// Parameters of `threshold`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ThresholdParams {
+    /// Priorities below this are deleted.
+    pub tau: f32,
+    /// Seed of the original regions' colours (as `planar_image`'s).
+    pub colour_seed: u64,
+}
+
+impl Default for ThresholdParams {
+    fn default() -> Self {
+        Self { tau: TAU, colour_seed: 0 }
+    }
+}
+
+/// The `threshold` stage.
+pub struct ThresholdStage;
+
+impl Stage for ThresholdStage {
+    type Params = ThresholdParams;
+    fn name(&self) -> &'static str {
+        "threshold"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn doc(&self) -> &'static str {
+        "Thresholds optimised priorities (SPEC 6): deletes every variable below tau, merges the regions a deleted \
+         curve separated (transitively), rebuilds the planar map from the kept curves alone and checks that its \
+         regions are exactly the merged ones; per region: its original parts, area, depth range, mean normal and \
+         the colour of its largest part."
+    }
+    fn param_docs(&self) -> Vec<ParamDoc> {
+        vec![
+            ParamDoc::opt("tau", "priorities below this are deleted (default 0.1)"),
+            ParamDoc::opt("colour_seed", "seed of the original regions' colours, as planar_image's seed (default 0)"),
+        ]
+    }
+    fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
+        let mut issues = Vec::new();
+        require_in_range(&mut issues, "tau", f64::from(p.tau), 0.0, 1.0);
+        issues
+    }
+    fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
+        vec![
+            PortSpec::new("map", ValueKind::PlanarMap, "the map the priorities were optimised on"),
+            PortSpec::new("priorities", ValueKind::Priorities, "the optimised priorities"),
+            PortSpec::new("buffers", ValueKind::Buffers, "the buffers the map was built with (depths, normals)"),
+        ]
+    }
+    fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
+        vec![PortSpec::new("simplified", ValueKind::Simplified, "kept curves and merged regions")]
+    }
+    fn run(&self, _ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
+        let (map, priorities, buffers) = (map_in(inputs)?, priorities_in(inputs)?, buffers_in(inputs)?);
+        let s = threshold(map, priorities, buffers, p.tau, p.colour_seed)?;
+        Ok(outputs([("simplified", Value::Simplified(Arc::new(s)))]))
+    }
+}
+
+/// What `simplified_image` draws.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SimplifiedPicture {
+    /// Merged regions in their transferred colours, kept curves in black (paper figure 6c).
+    #[default]
+    RegionsAndLines,
+    /// Merged regions only.
+    Regions,
+    /// Kept curves, black on white.
+    Lines,
+}
+
+/// Parameters of `simplified_image`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimplifiedImageParams {
+    /// What to draw.
+    pub picture: SimplifiedPicture,
+}
+
+/// An opaque pixmap as an RGBA image value.
+pub fn opaque_image(pixmap: Pixmap) -> Value {
+    let (w, h) = (pixmap.width(), pixmap.height());
+    // Opaque background: premultiplied equals straight alpha.
+    Value::Image(Arc::new(Image { width: w, height: h, data: ImageData::Rgba8(pixmap.take()) }))
+}
+
+/// A white pixmap of `width` x `height` (at least 1 x 1).
+pub fn white_pixmap(width: u32, height: u32) -> Result<Pixmap, StageError> {
+    let mut pixmap = Pixmap::new(width.max(1), height.max(1))
+        .ok_or_else(|| StageError::new(format!("cannot allocate a {width} x {height} picture")))?;
+    pixmap.fill(tiny_skia::Color::WHITE);
+    Ok(pixmap)
+}
+
+/// Draws a simplified drawing at image resolution.
+pub fn simplified_picture(s: &Simplified, which: SimplifiedPicture) -> Result<Pixmap, StageError> {
+    let map = &s.map;
+    let mut pixmap = white_pixmap(map.width, map.height)?;
+    if which != SimplifiedPicture::Lines {
+        let l = &map.labels;
+        if !l.labels.is_empty() {
+            let (w, h) = (map.width as usize, map.height as usize);
+            let scale = f64::from(l.scale);
+            let data = pixmap.data_mut();
+            for y in 0..h {
+                let ly = (((y as f64 + 0.5) * scale) as usize).min(l.height as usize - 1);
+                for x in 0..w {
+                    let lx = (((x as f64 + 0.5) * scale) as usize).min(l.width as usize - 1);
+                    let region = l.labels[ly * l.width as usize + lx] as usize;
+                    let [r, g, b] = s.regions.get(region).map_or([255; 3], |r| r.colour);
+                    data[(y * w + x) * 4..(y * w + x) * 4 + 4].copy_from_slice(&[r, g, b, 255]);
+                }
+            }
+        }
+    }
+    if which != SimplifiedPicture::Regions {
+        stroke_curves(&mut pixmap, map, 1.0, &|_| Some([0, 0, 0, 255]));
+    }
+    Ok(pixmap)
+}
+
+/// The `simplified_image` stage.
+pub struct SimplifiedImageStage;
+
+impl Stage for SimplifiedImageStage {
+    type Params = SimplifiedImageParams;
+    fn name(&self) -> &'static str {
+        "simplified_image"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn doc(&self) -> &'static str {
+        "Draws a simplified drawing at image resolution (paper figure 6c): the merged regions in the colours \
+         transferred from their largest original region (the colours planar_image draws the original map in \
+         with the same seed) and the kept curves as 1 px black lines."
+    }
+    fn param_docs(&self) -> Vec<ParamDoc> {
+        vec![ParamDoc::opt("picture", "RegionsAndLines | Regions | Lines (default RegionsAndLines)")]
+    }
+    fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
+        vec![PortSpec::new("simplified", ValueKind::Simplified, "the simplified drawing")]
+    }
+    fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
+        vec![PortSpec::new("image", ValueKind::Image, "the picture, RGBA")]
+    }
+    fn run(&self, _ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
+        let s = simplified_in(inputs)?;
+        Ok(outputs([("image", opaque_image(simplified_picture(s, p.picture)?))]))
+    }
+}
