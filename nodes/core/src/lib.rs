@@ -6,6 +6,8 @@
 //! - [`Value`] and [`ValueKind`]: the closed set of values that travel along graph edges
 //!   (scenes, cameras, buffers, images, lines, planar maps, priorities, simplified drawings,
 //!   structured data).
+//! - [`rng::SplitMix64`], the one seeded generator, and [`union_find::UnionFind`], the one
+//!   union-find, shared by the stage crates.
 //! - [`Context`]: what a running stage may touch of the world — files it reads and writes
 //!   (recorded, so the engine can key caches on their content and watch them), progress,
 //!   cancellation and warnings.
@@ -23,10 +25,12 @@ pub mod image;
 pub mod lines;
 pub mod planar;
 pub mod registry;
+pub mod rng;
 pub mod scene;
 pub mod simplify;
 pub mod stage;
 pub mod styled;
+pub mod union_find;
 pub mod value;
 
 pub mod buffers;

@@ -63,4 +63,22 @@ impl Registry {
         }
         out
     }
+
+    /// What every stage crate's registration test checks: the stage names `register` adds
+    /// (sorted), and its stages' problems — the parameter contract, and defaults that fail
+    /// `validate` (but for the stages in `defaults_may_fail`, which need a parameter set).
+    pub fn check_registration(register: fn(&mut Registry), defaults_may_fail: &[&str]) -> (Vec<String>, Vec<String>) {
+        let mut registry = Registry::new();
+        register(&mut registry);
+        let mut problems = registry.parameter_contract_problems();
+        for stage in registry.iter().filter(|s| !defaults_may_fail.contains(&s.name())) {
+            if let Ok(parsed) = stage.parse_params(&stage.default_params_ron()) {
+                let issues = stage.validate(&parsed);
+                if !issues.is_empty() {
+                    problems.push(format!("{}: its defaults do not validate: {issues:?}", stage.name()));
+                }
+            }
+        }
+        (registry.names().into_iter().map(String::from).collect(), problems)
+    }
 }

@@ -38,19 +38,13 @@ pub fn register(registry: &mut regionink_core::Registry) {
 
 #[cfg(test)]
 mod tests {
+    use regionink_core::Stage;
+
     #[test]
     fn registers_the_stage_with_documented_defaults() {
-        let mut registry = regionink_core::Registry::new();
-        super::register(&mut registry);
-        assert_eq!(registry.names(), ["extract_lines"]);
-        let stage = registry.get("extract_lines").unwrap();
-        let defaults = stage.default_params_ron();
-        let parsed = stage.parse_params(&defaults).expect("defaults parse");
-        for doc in stage.param_docs() {
-            assert!(defaults.contains(&format!("{}:", doc.name)), "{} in {defaults}", doc.name);
-        }
-        assert!(stage.validate(&parsed).is_empty());
-        assert!(stage.parse_params("(no_such_field: 1)").is_err());
-        assert_eq!(stage.outputs(&parsed)[0].name, "lines");
+        let (names, problems) = regionink_core::Registry::check_registration(super::register, &[]);
+        assert_eq!((names, problems), (vec!["extract_lines".to_string()], vec![]));
+        let stage = super::ExtractLines;
+        assert_eq!(stage.outputs(&Default::default())[0].name, "lines");
     }
 }

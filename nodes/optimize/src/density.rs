@@ -38,6 +38,12 @@ pub struct Density {
     block: Vec<u32>,
 }
 
+/// The density blur's standard deviation at scale `alpha`, in image pixels (SPEC 5:
+/// `sigma = 0.15 alpha + 0.35`); the objective's working window is sized from it too.
+pub fn density_sigma(alpha: f64) -> f64 {
+    0.15 * alpha + 0.35
+}
+
 /// The Gaussian blur radius in buffer pixels for a standard deviation in buffer pixels.
 fn radius(sigma: f64) -> usize {
     (3.0 * sigma).ceil().max(1.0) as usize
@@ -46,7 +52,7 @@ fn radius(sigma: f64) -> usize {
 impl Density {
     /// Sets up D for `cov` at scale `alpha` and stroke-width threshold `v`.
     pub fn new(cov: &Coverage, alpha: f64, v: f64) -> Self {
-        let sigma = 0.15 * alpha + 0.35;
+        let sigma = density_sigma(alpha);
         let s = ((sigma / 1.4).floor() as usize).clamp(1, 8);
         let sigma_s = sigma / s as f64;
         let r = radius(sigma_s);

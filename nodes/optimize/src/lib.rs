@@ -36,19 +36,14 @@ pub fn register(registry: &mut regionink_core::Registry) {
 mod tests {
     #[test]
     fn registers_the_stages_with_documented_defaults() {
+        let (names, problems) = regionink_core::Registry::check_registration(super::register, &[]);
+        assert_eq!((names, problems), (vec!["optimize".to_string(), "priorities_image".to_string()], vec![]));
+        // Every parameter is documented (none of their defaults nests).
         let mut registry = regionink_core::Registry::new();
         super::register(&mut registry);
-        let mut names = registry.names();
-        names.sort();
-        assert_eq!(names, ["optimize", "priorities_image"]);
-        assert_eq!(registry.parameter_contract_problems(), Vec::<String>::new());
-        for name in names {
-            let stage = registry.get(name).unwrap();
+        for stage in registry.iter() {
             let defaults = stage.default_params_ron();
-            let parsed = stage.parse_params(&defaults).expect("defaults parse");
-            // Every parameter is documented.
-            assert_eq!(defaults.matches(':').count(), stage.param_docs().len(), "{name}: {defaults}");
-            assert!(stage.validate(&parsed).is_empty(), "{name}");
+            assert_eq!(defaults.matches(':').count(), stage.param_docs().len(), "{defaults}");
         }
     }
 }

@@ -120,7 +120,7 @@ pub struct Objective {
 /// Margin of the working window around the strokes (px): covers the perceptual pyramid's
 /// coarsest level and the density blur.
 fn margin(alpha: f64) -> u32 {
-    let sigma = 0.15 * alpha + 0.35;
+    let sigma = crate::density::density_sigma(alpha);
     128u32.max((3.0 * sigma).ceil() as u32 + 8)
 }
 
@@ -329,7 +329,7 @@ pub(crate) mod tests {
             assert!(n >= 5, "seed {seed}: {n} variables");
             // Away from 0 and 1 and dense enough for D to be active.
             // Distinct values, so no two best paths tie.
-            let mut rng = regionink_planar::prefilter::SplitMix64(seed + 17);
+            let mut rng = regionink_core::rng::SplitMix64(seed + 17);
             let z: Vec<f32> = (0..n).map(|_| 0.55 + 0.4 * rng.next_f64() as f32).collect();
             for term in [Term::Region, Term::Perceptual, Term::Density] {
                 let mut grad = vec![0.0; n];

@@ -118,26 +118,18 @@ impl RegionCost {
     /// mergeable adjacencies (finite `lengths`).
     fn reachable_above(&self, lengths: &[f64]) -> Vec<u32> {
         let n = self.regions();
-        let mut parent: Vec<u32> = (0..n as u32).collect();
-        fn find(parent: &mut [u32], mut a: u32) -> u32 {
-            while parent[a as usize] != a {
-                parent[a as usize] = parent[parent[a as usize] as usize];
-                a = parent[a as usize];
-            }
-            a
-        }
+        let mut sets = regionink_core::union_find::UnionFind::new(n);
         for (i, list) in self.adjacency.iter().enumerate() {
             for &(j, v) in list {
                 if lengths[v as usize].is_finite() {
-                    let (a, b) = (find(&mut parent, i as u32), find(&mut parent, j));
-                    parent[a.max(b) as usize] = a.min(b);
+                    sets.union(i as u32, j);
                 }
             }
         }
         let mut seen = vec![0u32; n];
         let mut above = vec![0u32; n];
         for i in (0..n).rev() {
-            let root = find(&mut parent, i as u32) as usize;
+            let root = sets.find(i as u32) as usize;
             above[i] = seen[root];
             seen[root] += 1;
         }
@@ -261,7 +253,7 @@ mod tests {
 
     /// A map with `n` regions, the given adjacencies (one variable each), random areas and depths.
     pub(crate) fn graph_map(n: usize, pairs: &[(u32, u32)], seed: u64) -> PlanarMap {
-        let mut rng = regionink_planar::prefilter::SplitMix64(seed);
+        let mut rng = regionink_core::rng::SplitMix64(seed);
         let regions = (0..n)
             .map(|i| {
                 let p25 = rng.next_f64() as f32 * 0.7;
@@ -284,7 +276,7 @@ mod tests {
     }
 
     fn random_pairs(n: u32, extra: usize, seed: u64) -> Vec<(u32, u32)> {
-        let mut rng = regionink_planar::prefilter::SplitMix64(seed);
+        let mut rng = regionink_core::rng::SplitMix64(seed);
         let mut pairs: Vec<(u32, u32)> = (1..n).map(|i| ((rng.next_u64() % u64::from(i)) as u32, i)).collect();
         while pairs.len() < (n as usize - 1) + extra {
             let (a, b) = ((rng.next_u64() % u64::from(n)) as u32, (rng.next_u64() % u64::from(n)) as u32);
@@ -317,7 +309,7 @@ mod tests {
             let pairs = random_pairs(12, 10, seed);
             let map = graph_map(12, &pairs, seed + 100);
             let r = RegionCost::new(&map, 35.0, 1.0, PairCost::AreaAndDepth);
-            let mut rng = regionink_planar::prefilter::SplitMix64(seed + 7);
+            let mut rng = regionink_core::rng::SplitMix64(seed + 7);
             let z: Vec<f32> = pairs.iter().map(|_| 0.05 + 0.9 * rng.next_f64() as f32).collect();
             let mut grad = vec![0.0; z.len()];
             r.evaluate(&z, RegionGradient::Path, Some(&mut grad));

@@ -7,7 +7,7 @@ use regionink_draw::svg::{DECIMALS, PathData, Svg, hex, points};
 use serde::{Deserialize, Serialize};
 use tiny_skia::{LineCap, LineJoin, Paint, PathBuilder, Pixmap, Stroke, Transform};
 
-use crate::prefilter::SplitMix64;
+use regionink_core::rng::SplitMix64;
 
 /// What to draw.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]

@@ -49,21 +49,11 @@ pub fn register(registry: &mut regionink_core::Registry) {
 mod tests {
     #[test]
     fn registers_the_stages_with_documented_defaults() {
-        let mut registry = regionink_core::Registry::new();
-        super::register(&mut registry);
-        let mut names = registry.names();
-        names.sort();
+        let (names, problems) = regionink_core::Registry::check_registration(super::register, &["write_planar_svg"]);
         assert_eq!(
             names,
             ["planar_image", "planar_map", "prefilter", "simplified_image", "threshold", "write_planar_svg"]
         );
-        assert_eq!(registry.parameter_contract_problems(), Vec::<String>::new());
-        for name in names {
-            let stage = registry.get(name).unwrap();
-            let parsed = stage.parse_params(&stage.default_params_ron()).expect("defaults parse");
-            if name != "write_planar_svg" {
-                assert!(stage.validate(&parsed).is_empty(), "{name}");
-            }
-        }
+        assert_eq!(problems, Vec::<String>::new());
     }
 }

@@ -7,8 +7,8 @@
 use glam::{DVec2, Vec3};
 use regionink_core::{Buffers, LineKind, LineVertex, Lines, MeshEdge, PlanarMap, Polyline};
 
-use crate::prefilter::SplitMix64;
 use crate::{PrefilterParams, Tolerances, build_topology};
+use regionink_core::rng::SplitMix64;
 
 fn polyline(points: Vec<DVec2>) -> Polyline {
     let vertices = points

@@ -16,6 +16,7 @@ use crate::build::{Tolerances, build_topology};
 use crate::debug::colour;
 use glam::DVec2;
 use regionink_core::planar::Triangle;
+use regionink_core::union_find::UnionFind;
 use regionink_core::{Buffers, PlanarMap, Priorities, PriorityIndex, Simplified, SimplifiedRegion, StageError};
 
 /// SPEC 6's threshold: priorities below it are deleted (the `threshold` stage's default tau, and
@@ -24,24 +25,6 @@ pub const TAU: f32 = 0.1;
 
 /// Regions smaller than this (px^2) are degenerate slivers, followed rather than located.
 const DEGENERATE_AREA: f64 = 1e-6;
-
-/// Union-find with path halving; the representative is the smallest index.
-struct Groups(Vec<u32>);
-
-impl Groups {
-    fn find(&mut self, mut a: u32) -> u32 {
-        while self.0[a as usize] != a {
-            self.0[a as usize] = self.0[self.0[a as usize] as usize];
-            a = self.0[a as usize];
-        }
-        a
-    }
-    fn union(&mut self, a: u32, b: u32) {
-        let (a, b) = (self.find(a), self.find(b));
-        let (lo, hi) = (a.min(b), a.max(b));
-        self.0[hi as usize] = lo;
-    }
-}
 
 /// Which curves of `map` survive priorities `p` at threshold `tau`.
 pub fn kept_curves(map: &PlanarMap, p: &Priorities, tau: f32) -> Result<Vec<bool>, StageError> {
@@ -176,7 +159,7 @@ pub fn rebuild(
         )));
     }
     let n = map.regions.len();
-    let mut groups = Groups((0..n as u32).collect());
+    let mut groups = UnionFind::new(n);
     for (c, &kept) in map.curves.iter().zip(keep) {
         if !kept {
             groups.union(c.left, c.right);
@@ -357,7 +340,7 @@ mod tests {
     }
 
     fn priorities(map: &PlanarMap, seed: u64) -> Priorities {
-        let mut rng = crate::prefilter::SplitMix64(seed);
+        let mut rng = regionink_core::rng::SplitMix64(seed);
         Priorities { z: map.variables.iter().map(|_| rng.next_f64() as f32).collect(), ..Default::default() }
     }
 

@@ -192,8 +192,7 @@ fn resolve_buffers(
                 (blob.to_vec(), "the GLB binary chunk".into())
             }
             gltf::buffer::Source::Uri(uri) if uri.starts_with("data:") => {
-                let data = decode_data_uri(uri)
-                    .ok_or_else(|| StageError::file(path, format!("buffer {i}: malformed base64 `data:` URI")))?;
+                let data = decode_data_uri(uri).map_err(|e| StageError::file(path, format!("buffer {i}: {e}")))?;
                 (data, "its data: URI".into())
             }
             gltf::buffer::Source::Uri(uri) => {
@@ -223,56 +222,24 @@ fn resolve_buffers(
     Ok(out)
 }
 
-/// Decodes `data:[<media type>][;base64],<data>`; `None` when malformed.
-fn decode_data_uri(uri: &str) -> Option<Vec<u8>> {
-    let (head, payload) = uri.strip_prefix("data:")?.split_once(',')?;
-    if head.ends_with(";base64") { decode_base64(payload) } else { Some(percent_decode(payload).into_bytes()) }
-}
-
-/// Standard base64 (RFC 4648), padding optional, whitespace ignored.
-fn decode_base64(text: &str) -> Option<Vec<u8>> {
-    let mut out = Vec::with_capacity(text.len() / 4 * 3);
-    let (mut acc, mut bits) = (0u32, 0u32);
-    for c in text.bytes() {
-        let v = match c {
-            b'A'..=b'Z' => c - b'A',
-            b'a'..=b'z' => c - b'a' + 26,
-            b'0'..=b'9' => c - b'0' + 52,
-            b'+' | b'-' => 62,
-            b'/' | b'_' => 63,
-            b'=' => break,
-            b' ' | b'\n' | b'\r' | b'\t' => continue,
-            _ => return None,
-        };
-        acc = (acc << 6) | u32::from(v);
-        bits += 6;
-        if bits >= 8 {
-            bits -= 8;
-            out.push((acc >> bits) as u8);
-            acc &= (1 << bits) - 1;
-        }
+/// Decodes `data:[<media type>][;base64],<data>`: strict standard base64 (RFC 4648, padded, no
+/// whitespace, no URL-safe letters) or percent-encoded bytes; an error says what is malformed.
+fn decode_data_uri(uri: &str) -> Result<Vec<u8>, String> {
+    let Some((head, payload)) = uri.strip_prefix("data:").and_then(|rest| rest.split_once(',')) else {
+        return Err("malformed `data:` URI (no `,` before its data)".into());
+    };
+    if head.ends_with(";base64") {
+        data_encoding::BASE64
+            .decode(payload.as_bytes())
+            .map_err(|e| format!("malformed base64 in its `data:` URI: {e}"))
+    } else {
+        Ok(percent_encoding::percent_decode_str(payload).collect())
     }
-    Some(out)
 }
 
 /// Decodes `%XX` escapes (URIs of external buffers); invalid escapes are kept as they are.
 fn percent_decode(s: &str) -> String {
-    let b = s.as_bytes();
-    let mut out = Vec::with_capacity(b.len());
-    let mut i = 0;
-    while i < b.len() {
-        if b[i] == b'%'
-            && let Some(hex) = b.get(i + 1..i + 3)
-            && let Ok(v) = u8::from_str_radix(std::str::from_utf8(hex).unwrap_or("zz"), 16)
-        {
-            out.push(v);
-            i += 3;
-            continue;
-        }
-        out.push(b[i]);
-        i += 1;
-    }
-    String::from_utf8_lossy(&out).into_owned()
+    percent_encoding::percent_decode_str(s).decode_utf8_lossy().into_owned()
 }
 
 fn component_size(t: DataType) -> usize {
@@ -737,12 +704,15 @@ mod tests {
 
     #[test]
     fn base64_and_data_uris() {
-        assert_eq!(decode_base64("aGVsbG8=").unwrap(), b"hello");
-        assert_eq!(decode_base64("aGVsbG8").unwrap(), b"hello");
-        assert_eq!(decode_base64("AAECAw==").unwrap(), vec![0, 1, 2, 3]);
-        assert!(decode_base64("a$b").is_none());
-        assert_eq!(decode_data_uri("data:application/octet-stream;base64,AAE=").unwrap(), vec![0, 1]);
-        assert!(decode_data_uri("data:nocomma").is_none());
+        let b64 = |text: &str| decode_data_uri(&format!("data:application/octet-stream;base64,{text}"));
+        assert_eq!(b64("aGVsbG8=").unwrap(), b"hello");
+        assert_eq!(b64("AAECAw==").unwrap(), vec![0, 1, 2, 3]);
+        // Strict: no missing padding, no foreign letters, no URL-safe alphabet mixed in.
+        for bad in ["aGVsbG8", "a$b=", "AA-_", "AA E="] {
+            assert!(b64(bad).unwrap_err().contains("malformed base64"), "{bad}");
+        }
+        assert!(decode_data_uri("data:nocomma").unwrap_err().contains("no `,`"));
+        assert_eq!(decode_data_uri("data:,a%20b").unwrap(), b"a b");
         assert_eq!(percent_decode("a%20b%zz%2"), "a b%zz%2");
     }
 

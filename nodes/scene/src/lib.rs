@@ -39,19 +39,9 @@ pub fn register(registry: &mut regionink_core::Registry) {
 mod tests {
     #[test]
     fn registers_all_four_stages() {
-        let mut registry = regionink_core::Registry::new();
-        super::register(&mut registry);
-        assert_eq!(registry.names(), vec!["camera", "load_mesh", "procedural", "render_buffers"]);
-        for stage in registry.iter() {
-            // Defaults round-trip through RON and every parameter is documented.
-            let ron_text = stage.default_params_ron();
-            let parsed = stage.parse_params(&ron_text).expect("defaults parse");
-            let docs = stage.param_docs();
-            assert!(!docs.is_empty(), "{} documents its parameters", stage.name());
-            for doc in &docs {
-                assert!(ron_text.contains(&format!("{}:", doc.name)), "{}: {} in {ron_text}", stage.name(), doc.name);
-            }
-            let _ = stage.outputs(&parsed);
-        }
+        // `load_mesh` needs its `path`.
+        let (names, problems) = regionink_core::Registry::check_registration(super::register, &["load_mesh"]);
+        assert_eq!(names, ["camera", "load_mesh", "procedural", "render_buffers"]);
+        assert_eq!(problems, Vec::<String>::new());
     }
 }

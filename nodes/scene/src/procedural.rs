@@ -17,6 +17,7 @@ use std::f64::consts::{PI, TAU};
 use std::sync::Arc;
 
 use glam::{DVec3, Vec3};
+use regionink_core::rng::SplitMix64;
 use regionink_core::stage::outputs;
 use regionink_core::{
     Context, Inputs, MeshObject, Outputs, ParamDoc, ParamIssue, PortSpec, Scene, Stage, StageError, Value, ValueKind,
@@ -95,22 +96,6 @@ impl Stage for Procedural {
         }
         ctx.check_cancelled()?;
         Ok(outputs([("scene", Value::Scene(Arc::new(build(p))))]))
-    }
-}
-
-/// SplitMix64: tiny, fixed, and enough for a few choices.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn unit(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64
     }
 }
 
@@ -385,13 +370,13 @@ fn bolt(name: &str, hx: f64, hz: f64, turn: f64, d: usize) -> MeshObject {
 /// Builds the scene for `p` (parameters assumed valid; out-of-range values are clamped).
 pub fn build(p: &ProceduralParams) -> Scene {
     let d = p.detail.clamp(1, 8) as usize;
-    let mut rng = Rng(p.seed ^ 0x005E_ED0F_1A7E);
+    let mut rng = SplitMix64(p.seed ^ 0x005E_ED0F_1A7E);
     let mut objects = vec![plate(4 * d), boss(d)];
     objects.extend(gussets());
     // Fisher–Yates over the holes, then the first `bolts` get one.
     let mut order: Vec<usize> = (0..HOLES.len()).collect();
     for i in (1..order.len()).rev() {
-        let j = (rng.next() % (i as u64 + 1)) as usize;
+        let j = (rng.next_u64() % (i as u64 + 1)) as usize;
         order.swap(i, j);
     }
     let n = (p.bolts as usize).min(HOLES.len());
@@ -399,7 +384,7 @@ pub fn build(p: &ProceduralParams) -> Scene {
     chosen.sort_unstable();
     for (k, &h) in chosen.iter().enumerate() {
         let (hx, hz) = hole_centre(HOLES[h].0, HOLES[h].1);
-        let turn = rng.unit() * PI / 3.0;
+        let turn = rng.next_f64() * PI / 3.0;
         objects.push(bolt(&format!("bolt_{k}"), hx, hz, turn, d));
     }
     Scene { objects, cameras: Vec::new() }

@@ -442,16 +442,7 @@ fn apply_bytes(bytes: &mut Vec<u8>, e: &ByteEdit) {
 }
 
 fn base64(bytes: &[u8]) -> String {
-    const A: &[u8] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    let mut s = String::new();
-    for c in bytes.chunks(3) {
-        let n =
-            (u32::from(c[0]) << 16) | (u32::from(*c.get(1).unwrap_or(&0)) << 8) | u32::from(*c.get(2).unwrap_or(&0));
-        for k in 0..4 {
-            s.push(if k <= c.len() { A[((n >> (18 - 6 * k)) & 63) as usize] as char } else { '=' });
-        }
-    }
-    s
+    data_encoding::BASE64.encode(bytes)
 }
 
 fn glb(json: &[u8], bin: &[u8]) -> Vec<u8> {

@@ -36,18 +36,12 @@ mod tests {
 
     #[test]
     fn registers_the_stages_with_documented_defaults() {
+        let (names, problems) = regionink_core::Registry::check_registration(super::register, &[]);
+        assert_eq!(names, ["composite", "stylize"]);
+        assert_eq!(problems, Vec::<String>::new());
+        // A look written the way the docs show it parses.
         let mut registry = regionink_core::Registry::new();
         super::register(&mut registry);
-        let mut names = registry.names();
-        names.sort();
-        assert_eq!(names, ["composite", "stylize"]);
-        assert_eq!(registry.parameter_contract_problems(), Vec::<String>::new());
-        for name in names {
-            let stage = registry.get(name).unwrap();
-            let parsed = stage.parse_params(&stage.default_params_ron()).expect("defaults parse");
-            assert!(stage.validate(&parsed).is_empty(), "{name}");
-        }
-        // A look written the way the docs show it parses.
         let stylize = registry.get("stylize").unwrap();
         let p = stylize
             .parse_params(
