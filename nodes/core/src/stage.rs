@@ -110,6 +110,29 @@ pub fn require_positive(issues: &mut Vec<ParamIssue>, name: &str, value: f64) {
     }
 }
 
+/// The issues of a sink's `name` parameter: none when it names a file, else one (`what`: the kind
+/// of file, as in "must name the PNG file to write").
+pub fn path_issues(name: &str, path: &str, what: &str) -> Vec<ParamIssue> {
+    if path.trim().is_empty() {
+        vec![ParamIssue::new(name, format!("must name the {what} file to write"))]
+    } else {
+        Vec::new()
+    }
+}
+
+/// What a sink's `run` does with the file it rendered: resolves `path` against the graph folder
+/// and writes `bytes` there through `ctx`, or fails naming the file; a sink has no outputs.
+pub fn write_sink(
+    ctx: &Context,
+    path: &str,
+    bytes: impl FnOnce() -> Result<Vec<u8>, String>,
+) -> Result<Outputs, StageError> {
+    let path = ctx.resolve(path);
+    let bytes = bytes().map_err(|e| StageError::file(&path, e))?;
+    ctx.write_file(&path, &bytes)?;
+    Ok(Outputs::new())
+}
+
 /// Checks that a float parameter is finite and in `[lo, hi]`, adding an issue otherwise.
 pub fn require_in_range(issues: &mut Vec<ParamIssue>, name: &str, value: f64, lo: f64, hi: f64) {
     if !(value.is_finite() && value >= lo && value <= hi) {

@@ -13,7 +13,7 @@
 //! visibly sum to the total. `log_scale` is there for losses spanning decades; on it, values
 //! <= 0 are skipped like NaN and infinities.
 
-use regionink_core::stage::input;
+use regionink_core::stage::{input, write_sink};
 use regionink_core::{
     Context, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Priorities, RoundRecord, Stage, StageError, ValueKind,
 };
@@ -111,12 +111,10 @@ impl Stage for PlotLossStage {
         }
         let chart = LossChart::build(priorities, p.width, p.height, p.log_scale).chart;
         if !p.svg.trim().is_empty() {
-            ctx.write_file(&ctx.resolve(&p.svg), chart.svg().as_bytes())?;
+            write_sink(ctx, &p.svg, || Ok(chart.svg().into_bytes()))?;
         }
         if !p.png.trim().is_empty() {
-            let path = ctx.resolve(&p.png);
-            let bytes = chart.png().map_err(|e| StageError::file(&path, e))?;
-            ctx.write_file(&path, &bytes)?;
+            write_sink(ctx, &p.png, || chart.png())?;
         }
         Ok(Outputs::new())
     }

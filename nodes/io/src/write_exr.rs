@@ -15,7 +15,7 @@
 //! Compression `Zip` (default, lossless ZIP over 16 scan lines) or `None`. Encoding is
 //! single-threaded and deterministic: same value, same bytes.
 
-use regionink_core::stage::input;
+use regionink_core::stage::{input, path_issues, write_sink};
 use regionink_core::{
     Buffers, Context, Image, ImageData, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Stage, StageError, Value,
     ValueKind,
@@ -64,11 +64,7 @@ impl Stage for WriteExr {
         ]
     }
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
-        let mut issues = Vec::new();
-        if p.path.trim().is_empty() {
-            issues.push(ParamIssue::new("path", "must name the EXR file to write"));
-        }
-        issues
+        path_issues("path", &p.path, "EXR")
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::any_of(
@@ -84,10 +80,8 @@ impl Stage for WriteExr {
         regionink_core::Effects::writes(&[("path", &p.path)])
     }
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
-        let path = ctx.resolve(&p.path);
-        let bytes = render_exr(input(inputs, "image")?, p.compression).map_err(|e| StageError::file(&path, e))?;
-        ctx.write_file(&path, &bytes)?;
-        Ok(Outputs::new())
+        let value = input(inputs, "image")?;
+        write_sink(ctx, &p.path, || render_exr(value, p.compression))
     }
 }
 

@@ -7,7 +7,7 @@
 //! depth (`+inf`) is `null`. `pretty: true` (default) indents by two spaces and ends the file
 //! with a newline; `pretty: false` writes one line without a trailing newline.
 
-use regionink_core::stage::input;
+use regionink_core::stage::{input, path_issues, write_sink};
 use regionink_core::{Context, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Stage, StageError};
 use serde::{Deserialize, Serialize};
 
@@ -52,11 +52,7 @@ impl Stage for WriteJson {
         ]
     }
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
-        let mut issues = Vec::new();
-        if p.path.trim().is_empty() {
-            issues.push(ParamIssue::new("path", "must name the JSON file to write"));
-        }
-        issues
+        path_issues("path", &p.path, "JSON")
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::any_of("value", &[], "any value; its payload is written")]
@@ -68,10 +64,8 @@ impl Stage for WriteJson {
         regionink_core::Effects::writes(&[("path", &p.path)])
     }
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
-        let path = ctx.resolve(&p.path);
-        let bytes = payload_json(input(inputs, "value")?, p.pretty).map_err(|e| StageError::file(&path, e))?;
-        ctx.write_file(&path, &bytes)?;
-        Ok(Outputs::new())
+        let value = input(inputs, "value")?;
+        write_sink(ctx, &p.path, || payload_json(value, p.pretty))
     }
 }
 

@@ -7,7 +7,7 @@
 //! `Normal` and `Object` as RGB. `scale` resizes with the same box filter. Encoding is
 //! deterministic: same value and parameters, same bytes.
 
-use regionink_core::stage::{input, require_positive};
+use regionink_core::stage::{input, path_issues, require_positive, write_sink};
 use regionink_core::{Context, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Stage, StageError, Value, ValueKind};
 use serde::{Deserialize, Serialize};
 
@@ -61,10 +61,7 @@ impl Stage for WritePng {
         ]
     }
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
-        let mut issues = Vec::new();
-        if p.path.trim().is_empty() {
-            issues.push(ParamIssue::new("path", "must name the PNG file to write"));
-        }
+        let mut issues = path_issues("path", &p.path, "PNG");
         require_positive(&mut issues, "scale", p.scale as f64);
         issues
     }
@@ -82,10 +79,8 @@ impl Stage for WritePng {
         regionink_core::Effects::writes(&[("path", &p.path)])
     }
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
-        let path = ctx.resolve(&p.path);
-        let bytes = render_png(input(inputs, "image")?, p).map_err(|e| StageError::file(&path, e))?;
-        ctx.write_file(&path, &bytes)?;
-        Ok(Outputs::new())
+        let value = input(inputs, "image")?;
+        write_sink(ctx, &p.path, || render_png(value, p))
     }
 }
 

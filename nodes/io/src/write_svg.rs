@@ -1,7 +1,7 @@
 //! `write_svg`: the sink that writes [`Lines`](regionink_core::Lines) as SVG, one path per
 //! polyline with its kind as class (see [`crate::draw::lines_svg`]).
 
-use regionink_core::stage::input;
+use regionink_core::stage::{input, path_issues, write_sink};
 use regionink_core::{Context, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Stage, StageError, ValueKind};
 use serde::{Deserialize, Serialize};
 
@@ -35,11 +35,7 @@ impl Stage for WriteSvg {
         vec![ParamDoc::req("path", "output SVG file, relative to the graph folder")]
     }
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
-        if p.path.trim().is_empty() {
-            vec![ParamIssue::new("path", "must name the SVG file to write")]
-        } else {
-            Vec::new()
-        }
+        path_issues("path", &p.path, "SVG")
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::new("lines", ValueKind::Lines, "the lines to write")]
@@ -52,7 +48,6 @@ impl Stage for WriteSvg {
     }
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
         let lines = input(inputs, "lines")?.as_lines().ok_or_else(|| StageError::new("input `lines` is not Lines"))?;
-        ctx.write_file(&ctx.resolve(&p.path), lines_svg(lines).as_bytes())?;
-        Ok(Outputs::new())
+        write_sink(ctx, &p.path, || Ok(lines_svg(lines).into_bytes()))
     }
 }

@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use regionink_core::stage::{input, outputs, require_in_range};
+use regionink_core::stage::{input, outputs, path_issues, require_in_range, write_sink};
 use regionink_core::{
     Buffers, Context, ImageData, Inputs, Lines, Outputs, ParamDoc, ParamIssue, PlanarMap, PortSpec, Stage, StageError,
     Value, ValueKind,
@@ -262,11 +262,7 @@ impl Stage for WritePlanarSvgStage {
         ]
     }
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
-        if p.path.trim().is_empty() {
-            vec![ParamIssue::new("path", "must name the SVG file to write")]
-        } else {
-            Vec::new()
-        }
+        path_issues("path", &p.path, "SVG")
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::new("map", ValueKind::PlanarMap, "the planar map")]
@@ -279,7 +275,6 @@ impl Stage for WritePlanarSvgStage {
     }
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
         let map = map_in(inputs)?;
-        ctx.write_file(&ctx.resolve(&p.path), svg(map, p.picture, p.seed).as_bytes())?;
-        Ok(Outputs::new())
+        write_sink(ctx, &p.path, || Ok(svg(map, p.picture, p.seed).into_bytes()))
     }
 }

@@ -285,9 +285,8 @@ fn attributes(
                 continue;
             }
             let s = &mut sums[l as usize];
-            let nrm = buffers.normal[i];
-            for k in 0..3 {
-                s.0[k] += f64::from(nrm[k]);
+            for (sum, n) in s.0.iter_mut().zip(buffers.normal[i]) {
+                *sum += f64::from(n);
             }
             s.1 += 1;
             s.2 = s.2.min(d);

@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use regionink_core::stage::{input, outputs};
+use regionink_core::stage::{input, outputs, write_sink};
 use regionink_core::{
     Context, ImageData, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Simplified, Stage, StageError, Styled, Value,
     ValueKind,
@@ -187,12 +187,10 @@ impl Stage for CompositeStage {
         check_size(styled, p.scale).map_err(|e| StageError::new(format!("parameter `scale`: {e}")))?;
         let (w, h, rgba) = raster(styled, p.scale).map_err(StageError::new)?;
         if !p.png.trim().is_empty() {
-            let path = ctx.resolve(p.png.trim());
-            let bytes = encode_png(w, h, &rgba).map_err(|e| StageError::file(&path, e))?;
-            ctx.write_file(&path, &bytes)?;
+            write_sink(ctx, p.png.trim(), || encode_png(w, h, &rgba))?;
         }
         if !p.svg.trim().is_empty() {
-            ctx.write_file(&ctx.resolve(p.svg.trim()), svg(styled).as_bytes())?;
+            write_sink(ctx, p.svg.trim(), || Ok(svg(styled).into_bytes()))?;
         }
         Ok(outputs([("image", Value::image(w, h, ImageData::Rgba8(rgba)))]))
     }
