@@ -133,9 +133,14 @@ pub fn write_sink(
     Ok(Outputs::new())
 }
 
+/// Whether `value` is finite and in `[lo, hi]`.
+pub fn in_range(value: f64, lo: f64, hi: f64) -> bool {
+    value.is_finite() && value >= lo && value <= hi
+}
+
 /// Checks that a float parameter is finite and in `[lo, hi]`, adding an issue otherwise.
 pub fn require_in_range(issues: &mut Vec<ParamIssue>, name: &str, value: f64, lo: f64, hi: f64) {
-    if !(value.is_finite() && value >= lo && value <= hi) {
+    if !in_range(value, lo, hi) {
         issues.push(ParamIssue::new(name, format!("must be a finite number in [{lo}, {hi}], got {value}")));
     }
 }

@@ -18,6 +18,7 @@
 //! - `crease_angle` (default 45.57 degrees between the face normals, Freestyle's 134.43 between
 //!   the faces).
 
+use regionink_core::stage::require_in_range;
 use regionink_core::{ParamDoc, ParamIssue};
 use serde::{Deserialize, Serialize};
 
@@ -98,11 +99,7 @@ pub fn docs() -> Vec<ParamDoc> {
 /// Semantic checks.
 pub fn validate(p: &ExtractLinesParams) -> Vec<ParamIssue> {
     let mut issues = Vec::new();
-    let mut range = |name: &str, v: f64, lo: f64, hi: f64| {
-        if !(v.is_finite() && v >= lo && v <= hi) {
-            issues.push(ParamIssue::new(name, format!("must be a finite number in [{lo}, {hi}], got {v}")));
-        }
-    };
+    let mut range = |name: &str, v: f64, lo: f64, hi: f64| require_in_range(&mut issues, name, v, lo, hi);
     range("crease_angle", p.crease_angle, 0.0, 180.0);
     range("weld_tolerance", p.weld_tolerance, 0.0, 0.01);
     range("depth_tolerance", p.depth_tolerance, 0.0, 1.0);

@@ -161,7 +161,7 @@ impl StyleParams {
     /// Problems with the parameters, as (parameter, message).
     pub fn issues(&self) -> Vec<(&'static str, String)> {
         let mut out = Vec::new();
-        let finite = |v: f64, lo: f64, hi: f64| v.is_finite() && v >= lo && v <= hi;
+        let finite = regionink_core::stage::in_range;
         if !finite(self.chain_angle, 0.0, 180.0) {
             out.push(("chain_angle", format!("must be in [0, 180] degrees, got {}", self.chain_angle)));
         }
