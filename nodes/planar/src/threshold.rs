@@ -2,38 +2,29 @@
 //! curve separated (union-find, transitive), rebuild the planar map from the kept curves alone,
 //! and carry each original region's attributes to the merged region that contains it.
 //!
+//! Owns [`rebuild`] (a planar map and a keep flag per curve to a [`Simplified`] drawing, whoever
+//! decided what to keep), [`threshold`] (the keep flags from optimised priorities and tau) and
+//! [`unsimplified`] (every curve kept, every region its own).
+//!
 //! **Invariant (checked on every run, and an error if it fails):** the rebuilt map has exactly
 //! the merged regions the union-find tracked — every original region lies in one rebuilt
 //! region, two original regions share a rebuilt region exactly when they were merged, and every
 //! rebuilt region holds at least one original region. No gaps, no leaks. (Degenerate slivers
 //! under 1e-6 px^2, which only a map that was not prefiltered has, follow their merged group.)
 
+use crate::build::{Tolerances, build_topology};
+use crate::debug::colour;
 use glam::DVec2;
 use regionink_core::planar::Triangle;
+use regionink_core::union_find::UnionFind;
 use regionink_core::{Buffers, PlanarMap, Priorities, PriorityIndex, Simplified, SimplifiedRegion, StageError};
-use regionink_planar::debug::colour;
-use regionink_planar::{Tolerances, build_topology};
+
+/// SPEC 6's threshold: priorities below it are deleted (the `threshold` stage's default tau, and
+/// the low mark of the optimiser's intermittent thresholding).
+pub const TAU: f32 = 0.1;
 
 /// Regions smaller than this (px^2) are degenerate slivers, followed rather than located.
 const DEGENERATE_AREA: f64 = 1e-6;
-
-/// Union-find with path halving; the representative is the smallest index.
-struct Groups(Vec<u32>);
-
-impl Groups {
-    fn find(&mut self, mut a: u32) -> u32 {
-        while self.0[a as usize] != a {
-            self.0[a as usize] = self.0[self.0[a as usize] as usize];
-            a = self.0[a as usize];
-        }
-        a
-    }
-    fn union(&mut self, a: u32, b: u32) {
-        let (a, b) = (self.find(a), self.find(b));
-        let (lo, hi) = (a.min(b), a.max(b));
-        self.0[hi as usize] = lo;
-    }
-}
 
 /// Which curves of `map` survive priorities `p` at threshold `tau`.
 pub fn kept_curves(map: &PlanarMap, p: &Priorities, tau: f32) -> Result<Vec<bool>, StageError> {
@@ -141,10 +132,35 @@ pub fn threshold(
     tau: f32,
     colour_seed: u64,
 ) -> Result<Simplified, StageError> {
-    let keep = kept_curves(map, p, tau)?;
+    rebuild(map, &kept_curves(map, p, tau)?, tau, buffers, colour_seed)
+}
+
+/// A map taken as it is: every curve kept, every region its own (for stylizing an unsimplified
+/// drawing, and for the naive comparison's original regions). Its recorded tau is 0.
+pub fn unsimplified(map: &PlanarMap, buffers: &Buffers, colour_seed: u64) -> Result<Simplified, StageError> {
+    rebuild(map, &vec![true; map.curves.len()], 0.0, buffers, colour_seed)
+}
+
+/// Rebuilds `map` from the curves whose `keep` flag is set (one per curve), merging the regions
+/// the others separated; `tau` is recorded in the result as the threshold that decided `keep`.
+/// `buffers` and `colour_seed` as in [`threshold`].
+pub fn rebuild(
+    map: &PlanarMap,
+    keep: &[bool],
+    tau: f32,
+    buffers: &Buffers,
+    colour_seed: u64,
+) -> Result<Simplified, StageError> {
+    if keep.len() != map.curves.len() {
+        return Err(StageError::new(format!(
+            "threshold: {} keep flags for a map of {} curves",
+            keep.len(),
+            map.curves.len()
+        )));
+    }
     let n = map.regions.len();
-    let mut groups = Groups((0..n as u32).collect());
-    for (c, &kept) in map.curves.iter().zip(&keep) {
+    let mut groups = UnionFind::new(n);
+    for (c, &kept) in map.curves.iter().zip(keep) {
         if !kept {
             groups.union(c.left, c.right);
         }
@@ -152,7 +168,7 @@ pub fn threshold(
     let segments: Vec<[DVec2; 2]> = map
         .curves
         .iter()
-        .zip(&keep)
+        .zip(keep)
         .filter(|(_, k)| **k)
         .flat_map(|(c, _)| c.segments().map(|[a, b]| [map.vertices[a as usize], map.vertices[b as usize]]))
         .collect();
@@ -160,7 +176,7 @@ pub fn threshold(
     // snapping or merging they give the same geometry, with no new crossing.
     let exact = Tolerances { snap_tolerance: 0.0, merge_distance: 0.0 };
     let topo = build_topology(map.width, map.height, &segments, exact)?;
-    let mut rebuilt = regionink_planar::raster::finish(topo, buffers)?;
+    let mut rebuilt = crate::raster::finish(topo, buffers)?;
     rebuilt.stats = map.stats.clone();
     rebuilt.prefilter = None;
 
@@ -269,9 +285,8 @@ fn attributes(
                 continue;
             }
             let s = &mut sums[l as usize];
-            let nrm = buffers.normal[i];
-            for k in 0..3 {
-                s.0[k] += f64::from(nrm[k]);
+            for (sum, n) in s.0.iter_mut().zip(buffers.normal[i]) {
+                *sum += f64::from(n);
             }
             s.1 += 1;
             s.2 = s.2.min(d);
@@ -295,7 +310,7 @@ fn attributes(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::testutil::{fake_buffers, random_map};
+    use crate::synthetic::{fake_buffers, random_map};
 
     /// The SPEC 6 invariant, checked independently of `threshold`'s own check: the map rebuilt
     /// from the kept curves has one region per merged group, and every original region's pixels
@@ -324,7 +339,7 @@ mod tests {
     }
 
     fn priorities(map: &PlanarMap, seed: u64) -> Priorities {
-        let mut rng = regionink_planar::prefilter::SplitMix64(seed);
+        let mut rng = regionink_core::rng::SplitMix64(seed);
         Priorities { z: map.variables.iter().map(|_| rng.next_f64() as f32).collect(), ..Default::default() }
     }
 
