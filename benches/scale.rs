@@ -4,7 +4,7 @@
 //! with triangles, pixels and curves (a power-law fit, t ~ n^b).
 //!
 //!   cargo bench --bench scale                 # everything (about 10 minutes here)
-//!   SCALE_QUICK=1 cargo bench --bench scale   # 8 optimisation rounds, no growth fits
+//!   SCALE_QUICK=1 cargo bench --bench scale   # 8 optimization rounds, no growth fits
 //!
 //! Peak memory is the process's resident high-water mark over the stage (VmHWM, reset before
 //! each stage through /proc/self/clear_refs), so it includes what earlier stages still hold.
@@ -19,7 +19,7 @@ use regionink_planar::threshold::threshold;
 use regionink_planar::{PrefilterParams, planar_map, prefilter};
 use regionink_scene::camera::{CameraParams, orbit};
 use regionink_scene::mesh_util::subdivide;
-use regionink_stylize::render::raster;
+use regionink_stylize::composite::rasterize_styled;
 use regionink_stylize::stage::encode_png;
 use regionink_stylize::style::{StyleParams, stylize};
 
@@ -64,7 +64,7 @@ fn from_lines(costs: &mut Vec<Cost>, lines: &Lines, buffers: &Buffers, alpha: f6
     from_lines_rounds(costs, lines, buffers, alpha, rounds())
 }
 
-/// As [`from_lines`] with `rounds` optimisation rounds of 5 steps.
+/// As [`from_lines`] with `rounds` optimization rounds of 5 steps.
 fn from_lines_rounds(costs: &mut Vec<Cost>, lines: &Lines, buffers: &Buffers, alpha: f64, rounds: u32) -> Simplified {
     let map: PlanarMap =
         measure(costs, "planar_map", || planar_map(lines, buffers, &Default::default()).expect("planar map"));
@@ -72,7 +72,7 @@ fn from_lines_rounds(costs: &mut Vec<Cost>, lines: &Lines, buffers: &Buffers, al
         prefilter(&map, buffers, &PrefilterParams { alpha, ..Default::default() }, &|| Ok(())).expect("prefilter")
     });
     drop(map);
-    let p = OptimizeParams { alpha, rounds, ..Default::default() };
+    let p = OptimizeParams { alpha: Some(alpha), rounds, ..Default::default() };
     let label = if rounds == 80 {
         "optimize"
     } else if rounds == 2 {
@@ -84,7 +84,7 @@ fn from_lines_rounds(costs: &mut Vec<Cost>, lines: &Lines, buffers: &Buffers, al
     let s = measure(costs, "threshold", || threshold(&pre, &priorities, buffers, 0.1, 1).expect("threshold"));
     let styled = measure(costs, "stylize", || stylize(&s, &StyleParams::default(), None));
     measure(costs, "composite (PNG)", || {
-        let (w, h, px) = raster(&styled, 1.0).expect("raster");
+        let (w, h, px) = rasterize_styled(&styled, 1.0).expect("raster");
         encode_png(w, h, &px).expect("png").len()
     });
     s
@@ -95,8 +95,9 @@ fn from_scene(costs: &mut Vec<Cost>, scene: &Scene, width: u32, height: u32, alp
     let camera: Camera = measure(costs, "camera", || {
         orbit(scene, &CameraParams { width, height, ..Default::default() }).expect("camera")
     });
-    let buffers =
-        measure(costs, "render_buffers", || regionink_scene::render(&ctx(), scene, &camera, 2.0).expect("render"));
+    let buffers = measure(costs, "render_buffers", || {
+        regionink_scene::rasterize_scene(&ctx(), scene, &camera, 2.0).expect("render")
+    });
     let lines = measure(costs, "extract_lines", || {
         regionink_lines::extract(&ctx(), scene, &camera, &buffers, &Default::default()).expect("lines")
     });
@@ -147,7 +148,7 @@ fn growth(title: &str, unit: &str, rows: &[(f64, Vec<Cost>)]) {
 
 fn main() {
     let quick = std::env::var_os("SCALE_QUICK").is_some();
-    println!("optimisation rounds: {} x 5 steps; {} threads\n", rounds(), rayon::current_num_threads());
+    println!("optimization rounds: {} x 5 steps; {} threads\n", rounds(), rayon::current_num_threads());
     println!("| input | size | whole pipeline | peak memory | per stage (time / peak RSS) |");
     println!("|---|---|---|---|---|");
 
@@ -218,7 +219,7 @@ fn main() {
     let (p, c, k) = from_scene(&mut costs, &big, 1920, 1080, 35.0);
     report("1M-triangle mesh", &format!("{} triangles, {p} polylines, {c} -> {k} curves", triangles(&big)), &costs);
 
-    // A drawing of 10,000 curves: 10 optimisation steps (the objective's cost per step is what
+    // A drawing of 10,000 curves: 10 optimization steps (the objective's cost per step is what
     // matters here; the whole 400 would take tens of minutes, see the growth table).
     let (lines, buffers) = regionink_planar::synthetic::busy_drawing_with(46, 63, 2500);
     let mut costs = Vec::new();
@@ -240,7 +241,7 @@ fn main() {
         let mut costs = Vec::new();
         let camera = orbit(&s, &CameraParams::default()).expect("camera");
         let buffers = measure(&mut costs, "render_buffers", || {
-            regionink_scene::render(&ctx(), &s, &camera, 2.0).expect("render")
+            regionink_scene::rasterize_scene(&ctx(), &s, &camera, 2.0).expect("render")
         });
         measure(&mut costs, "extract_lines", || {
             regionink_lines::extract(&ctx(), &s, &camera, &buffers, &Default::default()).expect("lines")
@@ -250,14 +251,14 @@ fn main() {
     }
     growth("Growth with triangles (1920 x 1080)", "triangles", &rows);
 
-    // Growth with pixels: the procedural scene at four sizes, through one optimisation step per round.
+    // Growth with pixels: the procedural scene at four sizes, through one optimization step per round.
     let mut rows = Vec::new();
     for (w, h) in [(480u32, 270u32), (960, 540), (1920, 1080), (3840, 2160)] {
         let mut costs = Vec::new();
         let alpha = 35.0 * f64::from(w) / 1920.0;
         let camera = orbit(&procedural, &CameraParams { width: w, height: h, ..Default::default() }).expect("camera");
         let buffers = measure(&mut costs, "render_buffers", || {
-            regionink_scene::render(&ctx(), &procedural, &camera, 2.0).expect("render")
+            regionink_scene::rasterize_scene(&ctx(), &procedural, &camera, 2.0).expect("render")
         });
         let lines = measure(&mut costs, "extract_lines", || {
             regionink_lines::extract(&ctx(), &procedural, &camera, &buffers, &Default::default()).expect("lines")
@@ -266,7 +267,7 @@ fn main() {
         rows.push((f64::from(w) * f64::from(h), costs));
     }
     growth(
-        "Growth with pixels (procedural scene, alpha scaled with the width, 10 optimisation steps)",
+        "Growth with pixels (procedural scene, alpha scaled with the width, 10 optimization steps)",
         "pixels",
         &rows,
     );
@@ -280,7 +281,7 @@ fn main() {
         rows.push((s.original_curves as f64, costs));
     }
     growth(
-        "Growth with curves (synthetic 1920 x 1080 drawings, 10 optimisation steps; n = curves after prefilter)",
+        "Growth with curves (synthetic 1920 x 1080 drawings, 10 optimization steps; n = curves after prefilter)",
         "curves",
         &rows,
     );

@@ -10,7 +10,7 @@ use std::io::IsTerminal;
 use std::sync::OnceLock;
 
 use crate::cache::{CacheKey, DiskCache};
-use crate::diagnostics::Diagnostics;
+use crate::diagnostics::{Diagnostic, Diagnostics};
 use crate::engine::{RunReport, Status};
 
 /// When diagnostics are in colour (`--color`).
@@ -168,7 +168,12 @@ pub fn finish_run(report: &RunReport, report_path: Option<&Path>, quiet: bool) -
             print_event("warning", Some((&n.name, &n.stage)), w);
         }
         if let Status::Failed(e) = &n.status {
-            print_event("error", Some((&n.name, &n.stage)), e);
+            match &n.location {
+                Some(at) => print_diagnostics(&Diagnostics(vec![
+                    Diagnostic::new(format!("node `{}` ({}) failed: {e}", n.name, n.stage)).at(Some(at.clone())),
+                ])),
+                None => print_event("error", Some((&n.name, &n.stage)), e),
+            }
         }
     }
     if !quiet {

@@ -82,6 +82,19 @@ fn exec_graph(extra_params: &str) -> String {
     )
 }
 
+/// [`MODEL_GRAPH`] with a prefilter at alpha 20 and an optimization with `optimize_params`.
+fn simplify_graph(optimize_params: &str) -> String {
+    MODEL_GRAPH.replace(
+        "\"lines_png\"",
+        &format!(
+            "\"planar_map\": (stage: \"planar_map\", inputs: (lines: \"lines\", buffers: \"buffers\")),
+        \"prefilter\": (stage: \"prefilter\", inputs: (map: \"planar_map\", buffers: \"buffers\"), params: (alpha: 20.0)),
+        \"optimize\": (stage: \"optimize\", inputs: (map: \"prefilter\"), params: ({optimize_params})),
+        \"lines_png\""
+        ),
+    )
+}
+
 struct Case {
     name: &'static str,
     /// Files to create: (name, bytes; or [`LINK_TO_DEV_ZERO`], [`NAMED_PIPE`]).
@@ -247,6 +260,17 @@ fn cases() -> Vec<Case> {
                 "it runs: sh -c \"exit 0\"",
                 "--allow-exec",
                 "regionink trust",
+            ],
+        ),
+        case(
+            "optimize alpha contradicting the prefilter's",
+            vec![graph_file("g.ron", &simplify_graph("alpha: 35.0, rounds: 2")), ("good.obj", CUBE.into())],
+            &["g.ron"],
+            1,
+            &[
+                "node `optimize` (optimize) failed: parameter `alpha`: alpha 35 contradicts the map's alpha 20",
+                "leave `alpha` out here",
+                "g.ron:10:85",
             ],
         ),
         case(

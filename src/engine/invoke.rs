@@ -18,8 +18,16 @@ use crate::graph::Node;
 pub enum Failure {
     /// The run was cancelled while the node ran.
     Cancelled,
-    /// The stage failed (or broke its contract), with this message.
-    Error(String),
+    /// The stage failed (or broke its contract), with this message; `param` names the parameter
+    /// whose value caused it, when the stage said so.
+    Error { message: String, param: Option<String> },
+}
+
+impl Failure {
+    /// A failure not caused by one parameter.
+    pub fn error(message: impl Into<String>) -> Self {
+        Failure::Error { message: message.into(), param: None }
+    }
 }
 
 /// What a stage run left: its result, and what the run learned either way.
@@ -35,7 +43,7 @@ impl Ran {
     /// A failure before or around the stage, with nothing learned.
     pub fn failed(message: String) -> Self {
         Self {
-            result: Err(Failure::Error(message)),
+            result: Err(Failure::error(message)),
             cache_warnings: Vec::new(),
             warnings: Vec::new(),
             attempted: Vec::new(),
@@ -119,13 +127,13 @@ pub fn run(job: Job) -> Ran {
                 Some(p) => format!("parameter `{p}`: {}", e.message),
                 None => e.message,
             };
-            ran.result = Err(Failure::Error(message));
+            ran.result = Err(Failure::Error { message, param: e.param });
             return ran;
         }
         Err(panic) => {
             let msg = panic_message(&*panic);
             let stage = node.stage.name();
-            ran.result = Err(Failure::Error(format!(
+            ran.result = Err(Failure::error(format!(
                 "stage `{stage}` panicked: {msg} (this is a bug in the stage; please report it)"
             )));
             return ran;
@@ -133,7 +141,7 @@ pub fn run(job: Job) -> Ran {
     };
     if let Err(mismatch) = check_ports(&outputs, node) {
         let stage = node.stage.name();
-        ran.result = Err(Failure::Error(match mismatch {
+        ran.result = Err(Failure::error(match mismatch {
             PortMismatch::WrongKind(port, kind, declared) => {
                 format!("stage `{stage}` returned a {kind} on output `{port}`, declared {declared}")
             }
@@ -144,7 +152,7 @@ pub fn run(job: Job) -> Ran {
     let port_hashes = match keys::port_hashes(&outputs) {
         Ok(h) => h,
         Err(e) => {
-            ran.result = Err(Failure::Error(e));
+            ran.result = Err(Failure::error(e));
             return ran;
         }
     };

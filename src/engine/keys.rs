@@ -50,7 +50,7 @@ pub fn full_key(prekey: &Hash, reads: &[FileRecord]) -> Hash {
     *h.finalize().as_bytes()
 }
 
-/// The content hash of each output: blake3 over the value's serialised bytes, streamed (no copy).
+/// The content hash of each output: blake3 over the value's serialized bytes, streamed (no copy).
 pub fn port_hashes(outputs: &Outputs) -> Result<BTreeMap<String, Hash>, String> {
     outputs.iter().map(|(port, value)| Ok((port.clone(), value_hash(value)?))).collect()
 }

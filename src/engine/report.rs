@@ -3,6 +3,7 @@
 
 use std::path::PathBuf;
 
+use crate::diagnostics::Location;
 use regionink_core::{FileRecord, Hash, Outputs, hex};
 use serde_json::{Map, Value as Json, json};
 
@@ -53,6 +54,9 @@ pub struct NodeReport {
     pub status: Status,
     /// Warnings it gave (when it ran, or when it ran last, if cached).
     pub warnings: Vec<String>,
+    /// Where in the graph its failure points (the parameter the stage blamed), when it failed
+    /// and the stage named one.
+    pub location: Option<Location>,
 }
 
 /// The result of one run.

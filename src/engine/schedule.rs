@@ -25,6 +25,7 @@ use super::report::{NodeReport, RunReport, Status};
 use super::store::Store;
 use super::{Engine, MAX_JOBS, RunOptions, keys};
 use crate::cache::EntryMeta;
+use crate::diagnostics::Location;
 use crate::graph::{Graph, Node};
 
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
@@ -54,6 +55,8 @@ struct NodeState {
     seconds: f64,
     /// Warnings of a failed run (a successful one keeps them in its entry).
     failure_warnings: Vec<String>,
+    /// Where in the graph a failure points: the parameter the stage blamed.
+    failed_at: Option<Location>,
     dispatched: bool,
     started: Option<Instant>,
 }
@@ -382,9 +385,11 @@ impl<'a> RunState<'a> {
                         });
                     }
                     Err(Failure::Cancelled) => self.nodes[i].status = Some(Status::Cancelled),
-                    Err(Failure::Error(e)) => {
+                    Err(Failure::Error { message, param }) => {
+                        let at = param.and_then(|p| self.graph.nodes[i].param_locations.get(&p).cloned());
                         self.nodes[i].failure_warnings = ran.warnings;
-                        self.nodes[i].status = Some(Status::Failed(e));
+                        self.nodes[i].failed_at = at;
+                        self.nodes[i].status = Some(Status::Failed(message));
                     }
                 }
             }
@@ -413,6 +418,7 @@ impl<'a> RunState<'a> {
                 cached: status == Status::Cached,
                 seconds: state.seconds,
                 summary: state.entry.as_ref().map(|m| m.summary.clone()).unwrap_or_default(),
+                location: if matches!(status, Status::Failed(_)) { state.failed_at.clone() } else { None },
                 status,
                 warnings,
             });

@@ -63,6 +63,9 @@ pub struct Node {
     pub params: ParsedParams,
     /// The parameters as written (after overrides), name to RON text, for display.
     pub param_text: BTreeMap<String, String>,
+    /// Where each parameter set in the file or on the command line was written, for errors
+    /// the stage finds while running.
+    pub param_locations: BTreeMap<String, Location>,
     /// Connected inputs, sorted by port.
     pub inputs: Vec<NodeInput>,
     /// The stage's input ports for these parameters.

@@ -135,8 +135,10 @@ pub(super) fn check_node(
     for (k, v) in accepted {
         param_text.insert(k, v);
     }
+    let param_locations = params.iter().map(|p| (p.name.clone(), param_location(raw, p))).collect();
     Some(Checked {
         name: name.clone(),
+        param_locations,
         input_ports: stage.inputs(&parsed),
         output_ports: stage.outputs(&parsed),
         stage,

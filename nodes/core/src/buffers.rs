@@ -14,10 +14,10 @@ pub struct Buffers {
     pub height: u32,
     /// Buffer pixels per image pixel.
     pub scale: f32,
-    /// Normalised depth per pixel: object pixels run 0 (nearest) ..= 1 (farthest) over the
+    /// Normalized depth per pixel: object pixels run 0 (nearest) ..= 1 (farthest) over the
     /// visible object depths; background pixels are `f32::INFINITY` (see [`Buffers::is_background`]).
     pub depth: Vec<f32>,
-    /// The camera-space distance `zc` that normalised depth 0 and 1 stand for.
+    /// The camera-space distance `zc` that normalized depth 0 and 1 stand for.
     pub depth_range: [f32; 2],
     /// Unit world-space normal of the visible triangle per pixel, facing the camera; zero on background.
     pub normal: Vec<[f32; 3]>,
@@ -31,13 +31,13 @@ impl Buffers {
         self.object[i] == 0
     }
 
-    /// Camera-space distance of normalised depth `d`.
+    /// Camera-space distance of normalized depth `d`.
     pub fn view_depth(&self, d: f32) -> f32 {
         self.depth_range[0] + d * (self.depth_range[1] - self.depth_range[0])
     }
 
-    /// Normalised depth of camera-space distance `zc` (may fall outside 0..1).
-    pub fn normalised_depth(&self, zc: f32) -> f32 {
+    /// Normalized depth of camera-space distance `zc` (may fall outside 0..1).
+    pub fn normalized_depth(&self, zc: f32) -> f32 {
         let span = self.depth_range[1] - self.depth_range[0];
         if span > 0.0 { (zc - self.depth_range[0]) / span } else { 0.0 }
     }

@@ -2,7 +2,7 @@
 //! origin (SPEC 2).
 //!
 //! Each polyline has one kind and one object (chaining never joins different kinds or
-//! objects). Each vertex keeps its pixel position, its world-space point, its normalised depth
+//! objects). Each vertex keeps its pixel position, its world-space point, its normalized depth
 //! (as in [`Buffers`](crate::Buffers): 0 nearest, 1 farthest visible object depth) and the mesh
 //! edge it lies on, as the two welded vertex indices of that edge within its object.
 
@@ -50,7 +50,7 @@ pub struct LineVertex {
     pub pos: DVec2,
     /// The world-space point it projects from.
     pub point: Vec3,
-    /// Normalised depth (0 nearest .. 1 farthest visible object depth; may leave 0..1 slightly).
+    /// Normalized depth (0 nearest .. 1 farthest visible object depth; may leave 0..1 slightly).
     pub depth: f32,
     /// The mesh edge the vertex lies on (for a vertex where two edges meet, the edge of the
     /// segment that ends at it, or for the first vertex the segment that starts at it).

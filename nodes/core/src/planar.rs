@@ -4,7 +4,7 @@
 //! ([`PlanarMap::vertices`], [`PlanarMap::triangles`]); regions are its connected components
 //! across non-constraint edges; curves are maximal chains of constraint edges between junctions
 //! (vertices whose constraint degree, frame edges included, is not 2), frame edges excluded;
-//! variables are the optimisation's unknowns: one per unordered pair of adjacent regions (shared
+//! variables are the optimization's unknowns: one per unordered pair of adjacent regions (shared
 //! by every curve between them) and one per interior curve (same region on both sides).
 //!
 //! Coordinates are image pixels, origin top-left, y down. **Left and right** of a curve are
@@ -42,7 +42,7 @@ pub struct Region {
     pub touches_frame: bool,
     /// Fraction of its pixels that are background.
     pub background_fraction: f32,
-    /// 25th percentile (nearest rank) of the normalised depth of its object pixels;
+    /// 25th percentile (nearest rank) of the normalized depth of its object pixels;
     /// `f32::INFINITY` when it has none (the objective substitutes the background depth `b`).
     pub depth_p25: f32,
     /// 75th percentile, as `depth_p25`.
@@ -80,7 +80,7 @@ impl Curve {
     }
 }
 
-/// An optimisation variable (one priority z).
+/// An optimization variable (one priority z).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Variable {
     /// The two regions it separates, ascending; equal for an interior curve's variable.

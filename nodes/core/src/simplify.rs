@@ -14,7 +14,7 @@ pub enum PriorityIndex {
     Curves,
 }
 
-/// The objective's terms at one moment of the optimisation.
+/// The objective's terms at one moment of the optimization.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct RoundRecord {
     /// Rounds completed before this record (0: the initial z).
@@ -35,7 +35,7 @@ pub struct RoundRecord {
     pub below_tau: u32,
 }
 
-/// The final priorities of an optimisation and the history of its terms.
+/// The final priorities of an optimization and the history of its terms.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Priorities {
     /// What `z` is indexed by.
@@ -44,8 +44,6 @@ pub struct Priorities {
     pub z: Vec<f32>,
     /// The terms entering each round (round 0: the initial z) and after the last one.
     pub history: Vec<RoundRecord>,
-    /// The scale alpha the objective used (px).
-    pub alpha: f64,
     /// The weights w1, w2, w3 the objective used (0 for a term an ablation switched off).
     pub weights: [f64; 3],
 }
@@ -61,9 +59,9 @@ pub struct SimplifiedRegion {
     pub largest_part: u32,
     /// Mostly background pixels.
     pub background: bool,
-    /// Smallest normalised depth of its object pixels (`f32::INFINITY` when it has none).
+    /// Smallest normalized depth of its object pixels (`f32::INFINITY` when it has none).
     pub depth_min: f32,
-    /// Largest normalised depth of its object pixels (`f32::INFINITY` when it has none).
+    /// Largest normalized depth of its object pixels (`f32::INFINITY` when it has none).
     pub depth_max: f32,
     /// 25th and 75th percentiles of that depth (as in [`crate::planar::Region`]).
     pub depth_p25: f32,

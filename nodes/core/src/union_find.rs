@@ -1,6 +1,6 @@
 //! The one union-find: disjoint sets of `0..n` with path halving, whose representative is always
 //! the smallest index of its set (so the result never depends on the order of unions). Used to
-//! merge regions across deleted curves (thresholding) and to find the optimiser's components.
+//! merge regions across deleted curves (thresholding) and to find the optimizer's components.
 
 /// Disjoint sets over `0..n`.
 #[derive(Clone, Debug)]

@@ -2,7 +2,7 @@
 //!
 //! A port declares the kinds it accepts; the engine checks every edge before any work starts.
 //! Every value can describe itself as a small `summary` (the counts a report shows) and is
-//! serde-serialisable, which is what the disk cache and the `exec` stage rely on.
+//! serde-serializable, which is what the disk cache and the `exec` stage rely on.
 
 use std::sync::Arc;
 
@@ -26,7 +26,7 @@ pub enum ValueKind {
     Lines,
     /// Regions, curves and variables of a drawing ([`PlanarMap`]).
     PlanarMap,
-    /// Optimised priorities and the objective's history ([`Priorities`]).
+    /// Optimized priorities and the objective's history ([`Priorities`]).
     Priorities,
     /// A thresholded drawing: kept curves and merged regions ([`Simplified`]).
     Simplified,
@@ -100,7 +100,7 @@ pub enum Value {
     Simplified(Arc<Simplified>),
     /// See [`ValueKind::Styled`].
     Styled(Arc<Styled>),
-    /// See [`ValueKind::Data`]. Serialised as JSON text, so non-self-describing formats
+    /// See [`ValueKind::Data`]. Serialized as JSON text, so non-self-describing formats
     /// (the disk cache's postcard) can carry it.
     Data(#[serde(with = "json_text")] Arc<serde_json::Value>),
 }

@@ -200,7 +200,7 @@ pub(crate) fn payload_json(value: &Value, pretty: bool) -> Result<Vec<u8>, Strin
         Value::Styled(s) => to(&**s, pretty),
         Value::Data(d) => to(&**d, pretty),
     };
-    result.map_err(|e| format!("cannot serialise {} as JSON: {e}", value.kind()))
+    result.map_err(|e| format!("cannot serialize {} as JSON: {e}", value.kind()))
 }
 
 /// The payload of a value as one line of RON (non-finite floats stay `inf` / `NaN`).
@@ -217,7 +217,7 @@ pub(crate) fn payload_ron(value: &Value) -> Result<Vec<u8>, String> {
         Value::Styled(s) => ron::to_string(&**s),
         Value::Data(d) => ron::to_string(&**d),
     };
-    result.map(String::into_bytes).map_err(|e| format!("cannot serialise {} as RON: {e}", value.kind()))
+    result.map(String::into_bytes).map_err(|e| format!("cannot serialize {} as RON: {e}", value.kind()))
 }
 
 /// Parses the JSON payload of a value of `kind` (for `Data`: any JSON). For `Buffers`, `null`

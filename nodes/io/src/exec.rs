@@ -12,7 +12,7 @@
 //!   `in/<name>.png` (8-bit RGBA, non-interlaced), a float (`GrayF32`) image as `in/<name>.exr`
 //!   (one `f32` channel `Y`, uncompressed), every other kind as `in/<name>.json` (or
 //!   `in/<name>.ron` with `format: Ron`) holding the value's payload — the `Scene`, `Camera`,
-//!   `Buffers` or free-form `Data` struct as regionink serialises it. In JSON, non-finite
+//!   `Buffers` or free-form `Data` struct as regionink serializes it. In JSON, non-finite
 //!   numbers are `null`: `Buffers.depth` is `null` on background pixels.
 //! - `DIR/manifest.json` describes every port with absolute paths:
 //!   ```json
@@ -669,7 +669,7 @@ fn write_scratch<'p>(dir: &Path, inputs: &Inputs, p: &'p ExecParams) -> Result<S
     }
     let manifest_path = dir.join("manifest.json");
     let mut manifest_bytes = serde_json::to_vec_pretty(&manifest)
-        .map_err(|e| StageError::new(format!("exec: cannot serialise the manifest: {e}")))?;
+        .map_err(|e| StageError::new(format!("exec: cannot serialize the manifest: {e}")))?;
     manifest_bytes.push(b'\n');
     scratch_write(&manifest_path, &manifest_bytes)?;
     let manifest_text = path_text(&manifest_path)?;

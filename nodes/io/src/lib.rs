@@ -1,12 +1,12 @@
 //! The sinks and the `exec` stage of regionink: everything that leaves the process.
 //!
 //! - [`visualize`]: an image, or one channel of buffers, as an 8-bit RGBA `Image` value (the
-//!   visualisations are defined there, and only there).
-//! - [`write_png`]: the same visualisation written as an 8-bit PNG.
+//!   visualizations are defined there, and only there).
+//! - [`write_png`]: the same visualization written as an 8-bit PNG.
 //! - [`write_exr`]: buffers or a float image as OpenEXR (`f32`, lossless).
 //! - [`write_json`]: any value's payload as JSON.
 //! - [`write_svg`]: lines as SVG; [`draw`]: lines as pictures and SVG.
-//! - [`plot_loss`]: an optimisation's history as a chart, SVG and PNG (drawn with
+//! - [`plot_loss`]: an optimization's history as a chart, SVG and PNG (drawn with
 //!   `regionink_draw::chart`).
 //! - [`exec`]: runs an external program as a stage (the plugin protocol is documented there).
 //!
@@ -18,8 +18,8 @@
 //! settings and write no timestamps.
 
 mod codec;
-pub mod draw;
 pub mod exec;
+pub mod lines_picture;
 pub mod plot_loss;
 pub mod visualize;
 pub mod write_exr;
@@ -30,7 +30,7 @@ pub mod write_svg;
 pub use codec::ExrCompression;
 pub use exec::{Exec, ExecParams, StructuredFormat};
 pub use plot_loss::{PlotLossParams, PlotLossStage};
-pub use visualize::{Visualize, VisualizeParams, visualise};
+pub use visualize::{Visualize, VisualizeParams, visualize};
 pub use write_exr::{WriteExr, WriteExrParams};
 pub use write_json::{WriteJson, WriteJsonParams};
 pub use write_png::{Channel, WritePng, WritePngParams};

@@ -1,4 +1,4 @@
-//! `plot_loss`: the sink that draws an optimisation's history ([`Priorities::history`]) as a line
+//! `plot_loss`: the sink that draws an optimization's history ([`Priorities::history`]) as a line
 //! chart, to SVG and/or PNG.
 //!
 //! Owns what the chart shows: which series are drawn (the weighted terms w1 R, w2 P, w3 D and the
@@ -62,7 +62,7 @@ impl Stage for PlotLossStage {
         1
     }
     fn doc(&self) -> &'static str {
-        "Plots an optimisation's history against the round: the total S and the weighted terms w1 R, w2 P, w3 D \
+        "Plots an optimization's history against the round: the total S and the weighted terms w1 R, w2 P, w3 D \
          on one axis (a term with weight 0 is left out), with the count of z below tau in a panel below; as SVG \
          and/or PNG. An empty history gives a plot saying `no rounds`."
     }
@@ -94,7 +94,7 @@ impl Stage for PlotLossStage {
         issues
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
-        vec![PortSpec::new("priorities", ValueKind::Priorities, "the optimisation whose history to plot")]
+        vec![PortSpec::new("priorities", ValueKind::Priorities, "the optimization whose history to plot")]
     }
     fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![]
@@ -107,7 +107,7 @@ impl Stage for PlotLossStage {
             .as_priorities()
             .ok_or_else(|| StageError::new("input `priorities` is not Priorities"))?;
         if priorities.history.is_empty() {
-            ctx.warn("the optimisation history is empty: the plot says `no rounds`");
+            ctx.warn("the optimization history is empty: the plot says `no rounds`");
         }
         let chart = LossChart::build(priorities, p.width, p.height, p.log_scale).chart;
         if !p.svg.trim().is_empty() {
@@ -313,7 +313,7 @@ mod tests {
                 record(r, terms, weights, below)
             })
             .collect();
-        Priorities { history, weights, alpha: 1.0, ..Priorities::default() }
+        Priorities { history, weights, ..Priorities::default() }
     }
 
     fn attr<'a>(element: &'a str, name: &str) -> Option<&'a str> {

@@ -1,11 +1,11 @@
 //! `visualize`: turns an [`Image`] or one channel of [`Buffers`] into an 8-bit RGBA [`Image`]
 //! value, so that graphs can feed buffers to image stages (the `exec` plugin, compositing).
 //!
-//! Owns the visualisations (the only place they are defined); `write_png` writes exactly the
-//! pixels [`visualise`] returns, in the smallest PNG colour type that holds them:
+//! Owns the visualizations (the only place they are defined); `write_png` writes exactly the
+//! pixels [`visualize`] returns, in the smallest PNG colour type that holds them:
 //! - **Image** `Rgba8`: as is. `GrayF32`: `0..1 → 0..255` (rounded, clamped), non-finite samples
 //!   white; grey.
-//! - **Buffers, `channel: Depth`**: grey, near dark and far light: normalised depth
+//! - **Buffers, `channel: Depth`**: grey, near dark and far light: normalized depth
 //!   `0..=1 → 0..=`[`DEPTH_FAR_GREY`], so the farthest object stays distinguishable from the
 //!   background, which is white (255). A non-finite depth on an object pixel is white too.
 //! - **`Normal`**: RGB `n * 0.5 + 0.5`, background white.
@@ -13,10 +13,10 @@
 //!   golden-ratio hue steps, saturation and value varied by a hash of the id, never white),
 //!   background white.
 //!
-//! - **Lines**: black anti-aliased 1 px strokes on white ([`crate::draw::draw_lines`]), drawn
+//! - **Lines**: black anti-aliased 1 px strokes on white ([`crate::lines_picture::draw_lines`]), drawn
 //!   at `scale` times the image size directly (no resampling); grey.
 //!
-//! `channel` only matters for `Buffers`. `scale` resizes after visualising, with an area-weighted
+//! `channel` only matters for `Buffers`. `scale` resizes after visualizing, with an area-weighted
 //! box filter: output size is `round(size x scale)` (at least 1), and each output pixel is the
 //! overlap-weighted mean of the source pixels it covers (e.g. buffers rendered at 2x shown at
 //! image size with `scale: 0.5` average 2 x 2 blocks; object colours are averaged as colours,
@@ -39,13 +39,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::codec::{MAX_SIDE, check_buffers, check_image};
 
-/// Grey level of normalised depth 1 (the farthest visible object); background is 255.
+/// Grey level of normalized depth 1 (the farthest visible object); background is 255.
 pub const DEPTH_FAR_GREY: f32 = 224.0;
 
 /// Which raster of a `Buffers` input to draw.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub enum Channel {
-    /// Normalised depth as grey.
+    /// Normalized depth as grey.
     #[default]
     Depth,
     /// Normals as RGB.
@@ -106,18 +106,18 @@ impl Stage for Visualize {
         )]
     }
     fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
-        vec![PortSpec::new("image", ValueKind::Image, "the visualisation, 8-bit RGBA")]
+        vec![PortSpec::new("image", ValueKind::Image, "the visualization, 8-bit RGBA")]
     }
     fn run(&self, _ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
-        let image = visualise(input(inputs, "image")?, p.channel, p.scale).map_err(StageError::new)?;
+        let image = visualize(input(inputs, "image")?, p.channel, p.scale).map_err(StageError::new)?;
         Ok(outputs([("image", Value::Image(Arc::new(image)))]))
     }
 }
 
-/// The visualisation of `value` (an `Image` or `Buffers`; `channel` picks the buffers' raster)
+/// The visualization of `value` (an `Image` or `Buffers`; `channel` picks the buffers' raster)
 /// resized by `scale`, as an 8-bit RGBA image: the pixels `write_png` writes.
-pub fn visualise(value: &Value, channel: Channel, scale: f32) -> Result<Image, String> {
-    Ok(visualise_raster(value, channel, scale)?.into_rgba())
+pub fn visualize(value: &Value, channel: Channel, scale: f32) -> Result<Image, String> {
+    Ok(visualize_raster(value, channel, scale)?.into_rgba())
 }
 
 /// 8-bit samples, interleaved, row-major; `channels` is 1 (grey), 3 (RGB) or 4 (RGBA).
@@ -141,21 +141,21 @@ impl Raster {
     }
 }
 
-/// The one visualisation behind [`visualise`] and `write_png`, before expansion to RGBA.
-pub(crate) fn visualise_raster(value: &Value, channel: Channel, scale: f32) -> Result<Raster, String> {
+/// The one visualization behind [`visualize`] and `write_png`, before expansion to RGBA.
+pub(crate) fn visualize_raster(value: &Value, channel: Channel, scale: f32) -> Result<Raster, String> {
     let raster = match value {
-        Value::Image(image) => visualise_image(image)?,
-        Value::Buffers(b) => visualise_buffers(b, channel)?,
+        Value::Image(image) => visualize_image(image)?,
+        Value::Buffers(b) => visualize_buffers(b, channel)?,
         // Lines are drawn at the requested size directly: crisp strokes, no resampling.
         Value::Lines(lines) => {
-            let image = crate::draw::draw_lines(lines, scale)?;
+            let image = crate::lines_picture::draw_lines(lines, scale)?;
             let ImageData::Rgba8(rgba) = image.data else { return Err("line drawing is not RGBA".into()) };
             // Opaque black on white: every pixel is grey.
             let samples = rgba.chunks_exact(4).map(|c| c[0]).collect();
             return Ok(Raster { width: image.width, height: image.height, channels: 1, samples });
         }
         other => {
-            return Err(format!("can only visualise an Image, Buffers or Lines, got {}", other.kind()));
+            return Err(format!("can only visualize an Image, Buffers or Lines, got {}", other.kind()));
         }
     };
     resize(&raster, scale)
@@ -166,7 +166,7 @@ fn unit_to_u8(x: f32, max: f32) -> u8 {
     if x.is_finite() { (x.clamp(0.0, 1.0) * max).round() as u8 } else { 255 }
 }
 
-fn visualise_image(image: &Image) -> Result<Raster, String> {
+fn visualize_image(image: &Image) -> Result<Raster, String> {
     check_image(image)?;
     let (channels, samples) = match &image.data {
         ImageData::Rgba8(d) => (4, d.clone()),
@@ -175,7 +175,7 @@ fn visualise_image(image: &Image) -> Result<Raster, String> {
     Ok(Raster { width: image.width, height: image.height, channels, samples })
 }
 
-fn visualise_buffers(b: &Buffers, channel: Channel) -> Result<Raster, String> {
+fn visualize_buffers(b: &Buffers, channel: Channel) -> Result<Raster, String> {
     check_buffers(b)?;
     let n = b.object.len();
     let (channels, samples) = match channel {
@@ -207,7 +207,7 @@ fn visualise_buffers(b: &Buffers, channel: Channel) -> Result<Raster, String> {
 /// The palette colour of object id `id` (> 0): hue steps by the golden ratio so consecutive ids
 /// differ most, saturation 0.45..0.9 and value 0.55..0.9 vary with a hash of the id. Never white.
 pub fn object_colour(id: u32) -> [u8; 3] {
-    // splitmix32-style finaliser: a fixed, well-mixed hash.
+    // splitmix32-style finalizer: a fixed, well-mixed hash.
     let mut h = id.wrapping_mul(0x9E37_79B9);
     h ^= h >> 16;
     h = h.wrapping_mul(0x85EB_CA6B);
@@ -351,7 +351,7 @@ mod tests {
                 let (written_color, written) = write_png_rgba(b.clone(), channel, scale);
                 assert_eq!(written_color, color, "{channel:?}: write_png keeps its colour type");
                 assert_eq!(shown, written, "{channel:?} at scale {scale}");
-                assert_eq!(shown, visualise(&b, channel, scale).unwrap());
+                assert_eq!(shown, visualize(&b, channel, scale).unwrap());
             }
         }
         // Images too: RGBA as is (also averaged by the box filter), float images as grey.
@@ -373,13 +373,13 @@ mod tests {
     fn grey_and_rgb_are_expanded_to_opaque_rgba() {
         let b = Value::Buffers(Arc::new(buffers()));
         let far = DEPTH_FAR_GREY as u8;
-        let depth = visualise(&b, Channel::Depth, 1.0).unwrap();
+        let depth = visualize(&b, Channel::Depth, 1.0).unwrap();
         assert_eq!((depth.width, depth.height), (3, 2));
         let px = |v: u8| [v, v, v, 255];
         let expected: Vec<u8> = [px(0), px(112), px(255), px(far), px(255), px(255)].concat();
         assert_eq!(depth.data, ImageData::Rgba8(expected));
 
-        let objects = visualise(&b, Channel::Object, 1.0).unwrap();
+        let objects = visualize(&b, Channel::Object, 1.0).unwrap();
         let ImageData::Rgba8(samples) = &objects.data else { panic!("RGBA") };
         let pixels: Vec<&[u8]> = samples.chunks(4).collect();
         let [r, g, bl] = object_colour(3);
@@ -392,16 +392,16 @@ mod tests {
     fn output_is_deterministic_and_bad_inputs_are_errors() {
         let b = Value::Buffers(Arc::new(buffers()));
         for channel in [Channel::Depth, Channel::Normal, Channel::Object] {
-            assert_eq!(visualise(&b, channel, 0.7).unwrap(), visualise(&b, channel, 0.7).unwrap());
+            assert_eq!(visualize(&b, channel, 0.7).unwrap(), visualize(&b, channel, 0.7).unwrap());
         }
         let mut short = buffers();
         short.object.pop();
-        let err = visualise(&Value::Buffers(Arc::new(short)), Channel::Depth, 1.0).unwrap_err();
+        let err = visualize(&Value::Buffers(Arc::new(short)), Channel::Depth, 1.0).unwrap_err();
         assert_eq!(err, "buffers `object` has 5 pixels, expected 6 (3 x 2)");
         let data = Value::Data(Arc::new(serde_json::json!({})));
         assert_eq!(
-            visualise(&data, Channel::Depth, 1.0).unwrap_err(),
-            "can only visualise an Image, Buffers or Lines, got Data"
+            visualize(&data, Channel::Depth, 1.0).unwrap_err(),
+            "can only visualize an Image, Buffers or Lines, got Data"
         );
         let ctx = Context::detached("vis", std::path::Path::new("."));
         let p = VisualizeParams { scale: f32::NAN, ..Default::default() };

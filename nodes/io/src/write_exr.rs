@@ -3,7 +3,7 @@
 //!
 //! Owns the EXR layout of buffers — one scan-line layer, all channels `f32`, at buffer
 //! resolution:
-//! - `Z`: normalised depth, object pixels `0` (nearest) ..= `1` (farthest). **Background pixels
+//! - `Z`: normalized depth, object pixels `0` (nearest) ..= `1` (farthest). **Background pixels
 //!   stay `+inf`**, exactly as in [`Buffers::depth`] (viewers show them as the brightest value;
 //!   mask with `id == 0`). The camera distances depth 0 and 1 stand for are stored in the header
 //!   attribute `regionink_depth_range` (`V2f`: near, far).
@@ -54,7 +54,7 @@ impl Stage for WriteExr {
         1
     }
     fn doc(&self) -> &'static str {
-        "Writes buffers as an OpenEXR file with f32 channels Z (normalised depth, background +inf), \
+        "Writes buffers as an OpenEXR file with f32 channels Z (normalized depth, background +inf), \
          N.X/N.Y/N.Z (normal) and id (object index + 1, 0 on background); a float image as one channel Y."
     }
     fn param_docs(&self) -> Vec<ParamDoc> {

@@ -1,7 +1,7 @@
 //! `write_json`: the sink that writes any value's payload as JSON.
 //!
 //! Owns the JSON export of values: the struct inside the [`Value`](regionink_core::Value) (a `Scene`, `Camera`,
-//! `Buffers`, `Image` or free-form `Data`), serialised with serde_json — field order as the
+//! `Buffers`, `Image` or free-form `Data`), serialized with serde_json — field order as the
 //! structs declare them, map keys as the value holds them, so the same value always gives the
 //! same bytes. Non-finite floats become `null` (serde_json's rule): in `Buffers`, background
 //! depth (`+inf`) is `null`. `pretty: true` (default) indents by two spaces and ends the file

@@ -1,7 +1,7 @@
-//! `write_png`: the sink that writes an [`Image`](regionink_core::Image) or a visualisation of
+//! `write_png`: the sink that writes an [`Image`](regionink_core::Image) or a visualization of
 //! one channel of [`Buffers`](regionink_core::Buffers) as an 8-bit PNG.
 //!
-//! The pixels are those of [`visualise`](crate::visualize::visualise) (the `visualize` stage),
+//! The pixels are those of [`visualize`](crate::visualize::visualize) (the `visualize` stage),
 //! defined in [`crate::visualize`]; this module only encodes them, in the smallest colour type
 //! that holds them: RGBA images as RGBA, float images and `channel: Depth` as 8-bit greyscale,
 //! `Normal` and `Object` as RGB. `scale` resizes with the same box filter. Encoding is
@@ -12,7 +12,7 @@ use regionink_core::{Context, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, S
 use serde::{Deserialize, Serialize};
 
 use crate::codec::{PngColour, encode_png};
-use crate::visualize::visualise_raster;
+use crate::visualize::visualize_raster;
 pub use crate::visualize::{Channel, DEPTH_FAR_GREY, object_colour};
 
 /// Parameters of `write_png`.
@@ -46,7 +46,7 @@ impl Stage for WritePng {
         1
     }
     fn doc(&self) -> &'static str {
-        "Writes an image as an 8-bit PNG, or visualises one channel of buffers: depth as grey (near dark, \
+        "Writes an image as an 8-bit PNG, or visualizes one channel of buffers: depth as grey (near dark, \
          far light), normals as RGB (n*0.5+0.5), object ids as palette colours; or draws lines as black 1 px \
          anti-aliased strokes; background white."
     }
@@ -85,9 +85,9 @@ impl Stage for WritePng {
 }
 
 /// The PNG bytes `write_png` writes for `value`: the pixels of
-/// [`visualise`](crate::visualize::visualise), grey as `L8` and RGB as `Rgb8`.
+/// [`visualize`](crate::visualize::visualize), grey as `L8` and RGB as `Rgb8`.
 pub fn render_png(value: &Value, p: &WritePngParams) -> Result<Vec<u8>, String> {
-    let raster = visualise_raster(value, p.channel, p.scale)?;
+    let raster = visualize_raster(value, p.channel, p.scale)?;
     let color = match raster.channels {
         1 => PngColour::L8,
         3 => PngColour::Rgb8,

@@ -1,11 +1,11 @@
 //! `write_svg`: the sink that writes [`Lines`](regionink_core::Lines) as SVG, one path per
-//! polyline with its kind as class (see [`crate::draw::lines_svg`]).
+//! polyline with its kind as class (see [`crate::lines_picture::lines_svg`]).
 
 use regionink_core::stage::{input, path_issues, write_sink};
 use regionink_core::{Context, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Stage, StageError, ValueKind};
 use serde::{Deserialize, Serialize};
 
-use crate::draw::lines_svg;
+use crate::lines_picture::lines_svg;
 
 /// Parameters of `write_svg`.
 #[derive(Serialize, Deserialize, Clone, Debug, Default)]

@@ -12,7 +12,7 @@ use regionink_lines::{ExtractLinesParams, extract_with_stats};
 use regionink_scene::camera::{CameraParams, orbit};
 use regionink_scene::load_mesh::{UpAxis, load_scene};
 use regionink_scene::mesh_util::subdivide;
-use regionink_scene::render;
+use regionink_scene::rasterize_scene;
 
 fn best<T>(runs: usize, mut f: impl FnMut() -> T) -> (f64, T) {
     let mut best = f64::INFINITY;
@@ -29,7 +29,7 @@ fn best<T>(runs: usize, mut f: impl FnMut() -> T) -> (f64, T) {
 fn time(label: &str, scene: &Scene, runs: usize, freestyle_s: Option<f64>) {
     let ctx = Context::detached("bench", Path::new("."));
     let camera = orbit(scene, &CameraParams::default()).expect("camera");
-    let (t_render, buffers) = best(runs, || render(&ctx, scene, &camera, 2.0).expect("render"));
+    let (t_render, buffers) = best(runs, || rasterize_scene(&ctx, scene, &camera, 2.0).expect("render"));
     let params = ExtractLinesParams::default();
     let (t_extract, (lines, stats)) =
         best(runs, || extract_with_stats(&ctx, scene, &camera, &buffers, &params).expect("extract"));

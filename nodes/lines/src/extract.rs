@@ -12,8 +12,8 @@ use glam::DVec3;
 use rayon::prelude::*;
 use regionink_core::{Buffers, Camera, Context, LineKind, Lines, MeshEdge, Scene, StageError};
 
-use crate::chain::{Tagged, chain};
 use crate::params::ExtractLinesParams;
+use crate::polylines::{Tagged, chain};
 use crate::segments::{EdgeGeom, Piece, View, visible_pieces};
 use crate::topology::{Classify, FeatureEdge, feature_edges, triangles};
 use crate::visibility::Probe;

@@ -9,7 +9,7 @@
 //! - [`topology`]: edge adjacency and the classification of edges into kinds.
 //! - [`visibility`]: the depth test of one sample, on the line's own side.
 //! - [`segments`]: near-plane and frame clipping, sampling, splitting by visibility.
-//! - [`chain`]: visible pieces joined at degree-2 vertices into polylines.
+//! - [`polylines`]: visible pieces joined at degree-2 vertices into polylines.
 //! - [`extract`]: the pipeline; [`stage`]: the stage; [`params`]: its parameters.
 //!
 //! **Invariant:** no panic on any input (non-manifold, degenerate, non-finite, empty, camera
@@ -18,9 +18,9 @@
 // `!(x > y)` is how this crate says "not greater, or NaN": every such test must reject NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-pub mod chain;
 pub mod extract;
 pub mod params;
+pub mod polylines;
 pub mod segments;
 pub mod stage;
 pub mod topology;

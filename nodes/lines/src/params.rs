@@ -7,7 +7,7 @@
 //! - `depth_tolerance` (default 1e-3 of the visible depth range, plus a fixed precision floor of
 //!   1e-5 of the farthest visible distance, see [`crate::visibility`]): the depth test compares
 //!   the buffer with the exact depth of the line's own surface at each probed pixel, so the
-//!   tolerance only has to absorb f32 rasterisation error (~1e-6). A relative tolerance scales
+//!   tolerance only has to absorb f32 rasterization error (~1e-6). A relative tolerance scales
 //!   with the scene; 1e-3 of the depth range lets a line show through only a part thinner than a
 //!   thousandth of the scene's depth (1 mm in a 1 m deep scene, a 2 mm glass pane in a 20 cm
 //!   deep window shows nothing through it).

@@ -16,7 +16,7 @@
 //!    that pixel when the buffer shows background, or a depth at least
 //!    `min(E - slack, z_sample) - tol`: nothing there is nearer than both the line and its own
 //!    surface. `slack` is [`SLACK_PX`] buffer pixels of the plane's depth gradient: the
-//!    rasteriser snaps vertices to 1/256 px and a grazing sliver's rasterised plane tilts with
+//!    rasterizer snaps vertices to 1/256 px and a grazing sliver's rasterized plane tilts with
 //!    that, so near silhouettes (where owners are nearly edge-on) the allowance grows with the
 //!    slope, and on faces seen square-on it vanishes.
 //!    Background passes unless the line has surface on both sides (a crease; a contour or a
@@ -35,7 +35,7 @@
 //!
 //! `tol` (camera-space distance) is `depth_tolerance` times the visible depth range of the
 //! buffers, plus a precision floor of [`PRECISION`] times the farthest visible distance (the f32
-//! `1/z` interpolation of the rasteriser and the f32 normalised depth carry about 1e-6 relative
+//! `1/z` interpolation of the rasterizer and the f32 normalized depth carry about 1e-6 relative
 //! error). Because `E` is exact, the tolerance only absorbs precision, so it can be small: a
 //! part must be thinner than `tol` for a line behind it to show through.
 

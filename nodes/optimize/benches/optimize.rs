@@ -1,4 +1,4 @@
-//! The optimisation on a car-scale drawing and on the procedural scene: setup, milliseconds per
+//! The optimization on a car-scale drawing and on the procedural scene: setup, milliseconds per
 //! step for R, P and D (value and gradient), the whole 80 x 5 run, thresholding, peak memory;
 //! and the per-step terms alone on a 10,000-curve drawing (its 400 steps would take minutes).
 //!
@@ -22,7 +22,7 @@ fn procedural() -> (Lines, Buffers) {
     let ctx = Context::detached("bench", Path::new("."));
     let scene = regionink_scene::procedural::build(&Default::default());
     let camera = orbit(&scene, &CameraParams::default()).expect("camera");
-    let buffers = regionink_scene::render(&ctx, &scene, &camera, 2.0).expect("render");
+    let buffers = regionink_scene::rasterize_scene(&ctx, &scene, &camera, 2.0).expect("render");
     let lines = regionink_lines::extract(&ctx, &scene, &camera, &buffers, &Default::default()).expect("lines");
     (lines, buffers)
 }
@@ -34,7 +34,7 @@ fn model(file: &str) -> Option<(Lines, Buffers)> {
     let scene = regionink_scene::load_mesh::load_scene(&ctx, &path, regionink_scene::UpAxis::Y).ok()?;
     let camera =
         orbit(&scene, &CameraParams { azimuth: 30.0, elevation: 20.0, fov: 40.0, ..Default::default() }).ok()?;
-    let buffers = regionink_scene::render(&ctx, &scene, &camera, 2.0).ok()?;
+    let buffers = regionink_scene::rasterize_scene(&ctx, &scene, &camera, 2.0).ok()?;
     let lines = regionink_lines::extract(&ctx, &scene, &camera, &buffers, &Default::default()).ok()?;
     Some((lines, buffers))
 }

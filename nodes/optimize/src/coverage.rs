@@ -1,11 +1,11 @@
-//! Stroke coverage, rasterised once (SPEC 5, "rendering model"), and the compositing of strokes.
+//! Stroke coverage, rasterized once (SPEC 5, "rendering model"), and the compositing of strokes.
 //!
 //! Every stroke (one curve of the planar map) is an anti-aliased line of `stroke_width` pixels:
 //! pixel `p` gets coverage `c(p) = clamp(w / 2 + 1/2 - d, 0, 1)`, `d` the distance from the
 //! pixel centre to the curve (round caps and joins), whose integral across the line is `w`. A
 //! stroke covers each pixel once however many of its segments pass nearby. Entries are kept
 //! pixel-major (all strokes over one pixel together) with the orientation weights of the four
-//! density buffers, so every step of the optimisation only multiplies through these lists.
+//! density buffers, so every step of the optimization only multiplies through these lists.
 //!
 //! Compositing is black ink on white: `I(p) = prod_s (1 - a_s c_s(p))` for stroke opacities
 //! `a_s`. Its derivative with respect to `a_s` needs the product of the *other* factors, which
@@ -120,9 +120,15 @@ fn stroke_pixels(path: &StrokePath, reach: f64, frame: (u32, u32)) -> Vec<(u32, 
 }
 
 impl Coverage {
-    /// Rasterises `paths` as strokes `stroke_width` px wide in a `frame`, inside the window of
+    /// Rasterizes `paths` as strokes `stroke_width` px wide in a `frame`, inside the window of
     /// their bounding box grown by `margin` px with its corner on a multiple of `align` px.
-    pub fn rasterise(paths: &[StrokePath], frame: (u32, u32), stroke_width: f64, margin: u32, align: u32) -> Self {
+    pub fn rasterize_strokes(
+        paths: &[StrokePath],
+        frame: (u32, u32),
+        stroke_width: f64,
+        margin: u32,
+        align: u32,
+    ) -> Self {
         let half = stroke_width / 2.0 + 0.5;
         let per_stroke: Vec<Vec<(u32, u32, f64, f64)>> =
             paths.par_iter().map(|p| stroke_pixels(p, half, frame)).collect();
@@ -325,7 +331,7 @@ mod tests {
 
     #[test]
     fn a_line_covers_its_width_across() {
-        let cov = Coverage::rasterise(&[line((10.0, 20.3), (90.0, 20.3))], (128, 64), 1.0, 8, 8);
+        let cov = Coverage::rasterize_strokes(&[line((10.0, 20.3), (90.0, 20.3))], (128, 64), 1.0, 8, 8);
         // Column x = 50: coverage summed over y is the stroke width.
         let x = 50 - cov.window.x0;
         let sum: f32 = (0..cov.pixels.len())
@@ -334,7 +340,7 @@ mod tests {
             .map(|e| cov.cover[e])
             .sum();
         assert!((sum - 1.0).abs() < 1e-5, "{sum}");
-        let wide = Coverage::rasterise(&[line((10.0, 20.3), (90.0, 20.3))], (128, 64), 2.0, 8, 8);
+        let wide = Coverage::rasterize_strokes(&[line((10.0, 20.3), (90.0, 20.3))], (128, 64), 2.0, 8, 8);
         let x = 50 - wide.window.x0;
         let sum: f32 = (0..wide.pixels.len())
             .filter(|&k| wide.pixels[k] % wide.window.width == x)
@@ -367,7 +373,7 @@ mod tests {
             points: vec![DVec2::new(40.0, 40.5), DVec2::new(60.0, 40.5), DVec2::new(40.0, 40.6)],
             closed: false,
         };
-        let cov = Coverage::rasterise(&[p], (200, 100), 1.0, 16, 32);
+        let cov = Coverage::rasterize_strokes(&[p], (200, 100), 1.0, 16, 32);
         for k in 0..cov.pixels.len() {
             assert_eq!(cov.entries_of(k).len(), 1);
         }
@@ -379,7 +385,7 @@ mod tests {
     #[test]
     fn the_oriented_composites_are_four_composites() {
         let paths = [line((5.0, 5.5), (30.0, 5.5)), line((10.5, 0.0), (10.5, 20.0)), line((5.0, 5.0), (30.0, 16.0))];
-        let cov = Coverage::rasterise(&paths, (40, 24), 1.0, 2, 1);
+        let cov = Coverage::rasterize_strokes(&paths, (40, 24), 1.0, 2, 1);
         let z = [0.3f32, 1.0, 0.7];
         let four = composite_oriented(&cov, &z);
         for t in 0..4 {
@@ -393,7 +399,7 @@ mod tests {
     #[test]
     fn composite_gradient_matches_finite_differences_with_opaque_strokes() {
         let paths = [line((5.0, 5.5), (30.0, 5.5)), line((10.5, 0.0), (10.5, 20.0)), line((5.0, 5.5), (30.0, 6.0))];
-        let cov = Coverage::rasterise(&paths, (40, 24), 1.0, 2, 1);
+        let cov = Coverage::rasterize_strokes(&paths, (40, 24), 1.0, 2, 1);
         let upstream: Vec<f32> = (0..cov.pixels.len()).map(|k| ((k * 37 % 11) as f32 - 5.0) / 7.0).collect();
         for z in [[0.3f32, 0.6, 0.2], [1.0, 1.0, 0.5], [1.0, 0.0, 1.0]] {
             let loss = |z: &[f32]| -> f64 {

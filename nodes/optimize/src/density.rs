@@ -2,7 +2,7 @@
 //!
 //! Four buffers, one per orientation theta in {-pi/4, 0, pi/4, pi/2}: each stroke pixel is drawn
 //! with opacity `z * max(0, 1 - 2 phi / pi)` (phi: its segment's angle to theta), composited as
-//! ink `1 - prod(1 - a c)`; each buffer is blurred with a normalised Gaussian of
+//! ink `1 - prod(1 - a c)`; each buffer is blurred with a normalized Gaussian of
 //! `sigma = 0.15 alpha + 0.35` px and `T = ReLU(B sigma sqrt(2 pi) / v - 1)`; D is the sum over
 //! theta of the mean of T over the frame. A lone line of width v costs nothing.
 //!
@@ -10,15 +10,15 @@
 //! (4 at alpha 35): the ink is summed over `s x s` blocks (divided by `s^2`) and blurred with
 //! `sigma / s` (at least 1.4 buffer pixels, which a sampled Gaussian represents to 1e-6). All of
 //! a line's ink stays in the blocks it crosses, so the integral across a line, and the peak of a
-//! lone line, are unchanged; what is quantised is the distance between two lines, to the block
-//! size. The blur costs `s^3` times less. The gradient is exact for this discretisation. The ReLU's
+//! lone line, are unchanged; what is quantized is the distance between two lines, to the block
+//! size. The blur costs `s^3` times less. The gradient is exact for this discretization. The ReLU's
 //! threshold carries a slack of 1e-3 so the rounding of a lone line's peak costs nothing.
 
 use rayon::prelude::*;
 
 use crate::coverage::{Coverage, composite_backward, composite_oriented};
 
-/// The ReLU's threshold: 1, plus a slack that absorbs the discretisation ripple of a lone line
+/// The ReLU's threshold: 1, plus a slack that absorbs the discretization ripple of a lone line
 /// (whose blurred peak is 1 up to rounding), so that a lone line of width v costs nothing.
 const THRESHOLD: f64 = 1.0 + 1e-3;
 
@@ -162,12 +162,12 @@ mod tests {
 
     #[test]
     fn a_lone_line_costs_nothing_and_crowded_lines_do() {
-        let lone = Coverage::rasterise(&[line((20.0, 50.5), (180.0, 50.5))], (200, 100), 1.0, 40, 8);
+        let lone = Coverage::rasterize_strokes(&[line((20.0, 50.5), (180.0, 50.5))], (200, 100), 1.0, 40, 8);
         let d = Density::new(&lone, 35.0, 1.0);
         assert_eq!(d.evaluate(&lone, &[1.0], None), 0.0);
         let parallel: Vec<StrokePath> =
             (0..6).map(|i| line((20.0, 40.5 + 3.0 * i as f64), (180.0, 40.5 + 3.0 * i as f64))).collect();
-        let crowd = Coverage::rasterise(&parallel, (200, 100), 1.0, 40, 8);
+        let crowd = Coverage::rasterize_strokes(&parallel, (200, 100), 1.0, 40, 8);
         let d = Density::new(&crowd, 35.0, 1.0);
         assert!(d.evaluate(&crowd, &[1.0; 6], None) > 0.0);
         // Fainter lines are less dense; at the paper's start (z in [0.1, 0.2]) nothing is dense.
@@ -185,7 +185,7 @@ mod tests {
             line((20.0, 20.0), (90.0, 55.0)),
         ];
         for alpha in [5.0, 35.0] {
-            let cov = Coverage::rasterise(&paths, (128, 72), 1.0, 24, 4);
+            let cov = Coverage::rasterize_strokes(&paths, (128, 72), 1.0, 24, 4);
             let d = Density::new(&cov, alpha, 1.0);
             let z = [0.9f32, 0.7, 0.8, 0.6, 0.95];
             let mut grad = vec![0.0; 5];

@@ -1,6 +1,6 @@
-//! Optimisation of regionink (SPEC 5); thresholding (SPEC 6) is `regionink_planar::threshold`.
+//! Optimization of regionink (SPEC 5); thresholding (SPEC 6) is `regionink_planar::threshold`.
 //!
-//! - [`coverage`]: strokes rasterised once into sparse, pixel-major coverage lists; the
+//! - [`coverage`]: strokes rasterized once into sparse, pixel-major coverage lists; the
 //!   black-on-white composite and its exact derivative.
 //! - [`region`], [`perceptual`], [`density`]: the three terms R, P, D with analytic gradients.
 //! - [`objective`]: S = w1 R + w2 P + w3 D over one map, and the figure 9 ablations.
@@ -23,7 +23,7 @@ pub(crate) mod testutil;
 pub mod stage;
 
 pub use objective::Ablation;
-pub use optimizer::{Optimiser, OptimizeParams, optimize};
+pub use optimizer::{OptimizeParams, Optimizer, optimize};
 pub use stage::{OptimizeStage, PrioritiesImageStage};
 
 /// Registers `optimize` and `priorities_image`.

@@ -32,7 +32,7 @@ pub enum Ablation {
 }
 
 impl Ablation {
-    /// Which priorities the ablation optimises.
+    /// Which priorities the ablation optimizes.
     pub fn index(self) -> PriorityIndex {
         if self == Self::NoRegionGrouping { PriorityIndex::Curves } else { PriorityIndex::Variables }
     }
@@ -140,8 +140,13 @@ impl Objective {
 
     fn from_paths(map: &PlanarMap, paths: &[StrokePath], settings: ObjectiveSettings) -> Self {
         let weights = settings.ablation.weights(settings.weights);
-        let coverage =
-            Coverage::rasterise(paths, (map.width, map.height), settings.stroke_width, margin(settings.alpha), 32);
+        let coverage = Coverage::rasterize_strokes(
+            paths,
+            (map.width, map.height),
+            settings.stroke_width,
+            margin(settings.alpha),
+            32,
+        );
         let (stroke_priority, priorities) = match settings.ablation.index() {
             PriorityIndex::Variables => (map.curves.iter().map(|c| c.variable).collect(), map.variables.len()),
             PriorityIndex::Curves => ((0..map.curves.len() as u32).collect(), map.curves.len()),

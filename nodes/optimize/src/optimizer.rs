@@ -1,4 +1,4 @@
-//! The optimisation loop (SPEC 5, paper 3.4): Adam or plain gradient descent on z, clamped to
+//! The optimization loop (SPEC 5, paper 3.4): Adam or plain gradient descent on z, clamped to
 //! [0, 1] after every step, `rounds` rounds of `steps` steps, and intermittent thresholding after
 //! every round.
 
@@ -11,7 +11,7 @@ use crate::region::RegionGradient;
 
 /// The update rule.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Optimiser {
+pub enum Optimizer {
     /// Adam (beta1 0.9, beta2 0.999, epsilon 1e-8).
     #[default]
     Adam,
@@ -23,8 +23,9 @@ pub enum Optimiser {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct OptimizeParams {
-    /// Scale alpha (px), as the prefilter's.
-    pub alpha: f64,
+    /// Scale alpha (px); `None`: the prefilter's, which travels in the map (see
+    /// [`OptimizeParams::alpha_for`]).
+    pub alpha: Option<f64>,
     /// Stroke-width threshold of the density term (px).
     pub v: f64,
     /// Weight of the region cost R.
@@ -33,14 +34,14 @@ pub struct OptimizeParams {
     pub w2: f64,
     /// Weight of the density cost D.
     pub w3: f64,
-    /// Depth of the background regions in R (normalised depth; objects span 0 ..= 1).
+    /// Depth of the background regions in R (normalized depth; objects span 0 ..= 1).
     pub b: f64,
     /// Rounds, each ended by intermittent thresholding.
     pub rounds: u32,
     /// Steps per round.
     pub steps: u32,
     /// Update rule.
-    pub optimiser: Optimiser,
+    pub optimizer: Optimizer,
     /// Step size.
     pub learning_rate: f64,
     /// Seed of the initial z when the map carries none (a map not prefiltered).
@@ -58,13 +59,13 @@ pub struct OptimizeParams {
     pub decide_from: f64,
 }
 
-/// The default weight of the perceptual term for the normalised Laplacian pyramid distance.
+/// The default weight of the perceptual term for the normalized Laplacian pyramid distance.
 pub const DEFAULT_W2: f64 = 0.1;
 
 impl Default for OptimizeParams {
     fn default() -> Self {
         Self {
-            alpha: 35.0,
+            alpha: None,
             v: 1.0,
             w1: 1e3,
             w2: DEFAULT_W2,
@@ -72,7 +73,7 @@ impl Default for OptimizeParams {
             b: 1.0,
             rounds: 80,
             steps: 5,
-            optimiser: Optimiser::Adam,
+            optimizer: Optimizer::Adam,
             learning_rate: 0.1,
             seed: 0,
             ablation: Ablation::All,
@@ -84,11 +85,39 @@ impl Default for OptimizeParams {
     }
 }
 
+/// The paper's scale, for a map no prefilter made.
+pub const DEFAULT_ALPHA: f64 = 35.0;
+
 impl OptimizeParams {
+    /// The scale these parameters give (the default when unset and not resolved from a map).
+    pub fn alpha(&self) -> f64 {
+        self.alpha.unwrap_or(DEFAULT_ALPHA)
+    }
+
+    /// The scale for `map`: the prefilter's, which the map carries, unless these parameters set
+    /// one; an explicit one that contradicts the map's is an error (alpha is typed once).
+    pub fn alpha_for(&self, map: &PlanarMap) -> Result<f64, StageError> {
+        let from_map = map.prefilter.as_ref().map(|s| s.alpha);
+        match (self.alpha, from_map) {
+            (Some(own), Some(prefilter)) if (own - prefilter).abs() > 1e-9 * prefilter.abs().max(1.0) => {
+                Err(StageError::param(
+                    "alpha",
+                    format!(
+                        "alpha {own} contradicts the map's alpha {prefilter}, set by the prefilter that made it: \
+                         leave `alpha` out here to use the map's, or change the prefilter's"
+                    ),
+                ))
+            }
+            (Some(own), _) => Ok(own),
+            (None, Some(prefilter)) => Ok(prefilter),
+            (None, None) => Ok(DEFAULT_ALPHA),
+        }
+    }
+
     /// The objective's settings.
     pub fn settings(&self) -> ObjectiveSettings {
         ObjectiveSettings {
-            alpha: self.alpha,
+            alpha: self.alpha(),
             v: self.v,
             weights: [self.w1, self.w2, self.w3],
             b: self.b,
@@ -199,18 +228,19 @@ pub fn thresholds(p: &OptimizeParams, round: u32) -> (f32, f32) {
     (LOW + (0.5 - LOW) * t, HIGH + (0.5 - HIGH) * t)
 }
 
-/// Runs the optimisation of `map`. `on_round` is called after every round with its record (for
+/// Runs the optimization of `map`. `on_round` is called after every round with its record (for
 /// progress and cancellation).
 pub fn optimize(
     map: &PlanarMap,
     p: &OptimizeParams,
     on_round: &mut dyn FnMut(&RoundRecord) -> Result<(), StageError>,
 ) -> Result<Priorities, StageError> {
+    let p = &OptimizeParams { alpha: Some(p.alpha_for(map)?), ..p.clone() };
     let objective = Objective::new(map, p.settings());
     run(map, &objective, p, on_round)
 }
 
-/// Runs the optimisation with a prepared objective.
+/// Runs the optimization with a prepared objective.
 pub fn run(
     map: &PlanarMap,
     objective: &Objective,
@@ -242,22 +272,22 @@ pub fn run(
                     continue;
                 }
                 let g = grad[i];
-                let delta = match p.optimiser {
-                    Optimiser::Adam => {
+                let delta = match p.optimizer {
+                    Optimizer::Adam => {
                         m[i] = beta1 * m[i] + (1.0 - beta1) * g;
                         v[i] = beta2 * v[i] + (1.0 - beta2) * g * g;
                         let mh = m[i] / (1.0 - beta1.powi(t));
                         let vh = v[i] / (1.0 - beta2.powi(t));
                         p.learning_rate * mh / (vh.sqrt() + eps)
                     }
-                    Optimiser::GradientDescent => p.learning_rate * g,
+                    Optimizer::GradientDescent => p.learning_rate * g,
                 };
                 z[i] = ((f64::from(z[i]) - delta).clamp(0.0, 1.0)) as f32;
             }
         }
         let (low, high) = thresholds(p, round);
         let before = z.clone();
-        intermittent_threshold_at(&mut z, &bounds, p.alpha, low, high);
+        intermittent_threshold_at(&mut z, &bounds, p.alpha(), low, high);
         if (low, high) != (LOW, HIGH) {
             for i in 0..n {
                 frozen[i] |= z[i] != before[i];
@@ -268,7 +298,7 @@ pub fn run(
     }
     let terms = objective.evaluate(&z, None);
     history.push(record(p.rounds, &terms, &z));
-    Ok(Priorities { index, z, history, alpha: p.alpha, weights: objective.weights })
+    Ok(Priorities { index, z, history, weights: objective.weights })
 }
 
 #[cfg(test)]
@@ -299,7 +329,7 @@ mod tests {
         let buffers = crate::testutil::fake_buffers(w, h);
         let exact = regionink_planar::Tolerances { snap_tolerance: 0.0, merge_distance: 0.0 };
         let topo = regionink_planar::build_topology(w, h, &segs, exact).unwrap();
-        let mut map = regionink_planar::raster::finish(topo, &buffers).unwrap();
+        let mut map = regionink_planar::labels::finish(topo, &buffers).unwrap();
         map.z = regionink_planar::initial_z(map.variables.len(), 3);
         assert_eq!(map.variables.len(), 8, "each line is an interior curve with its own variable");
         let pr = optimize(&map, &OptimizeParams::default(), &mut |_| Ok(())).unwrap();
@@ -308,10 +338,27 @@ mod tests {
         assert!(removed >= 1 && kept >= 1 && removed + kept == 8, "z = {:?}", pr.z);
     }
 
+    /// alpha is typed once: a map a prefilter made carries its alpha, an unset one takes it,
+    /// the same value is accepted and a different one is an error naming the parameter.
+    #[test]
+    fn alpha_comes_from_the_prefilter_and_a_contradicting_one_is_an_error() {
+        let mut map = random_map(5, 64, 48, 4);
+        map.prefilter = None;
+        let unset = OptimizeParams::default();
+        assert_eq!(unset.alpha_for(&map).unwrap(), DEFAULT_ALPHA, "a map no prefilter made");
+        map.prefilter = Some(regionink_core::planar::PrefilterStats { alpha: 12.5, ..Default::default() });
+        assert_eq!(unset.alpha_for(&map).unwrap(), 12.5);
+        assert_eq!(OptimizeParams { alpha: Some(12.5), ..unset.clone() }.alpha_for(&map).unwrap(), 12.5);
+        let e = OptimizeParams { alpha: Some(35.0), ..unset.clone() }.alpha_for(&map).unwrap_err();
+        assert_eq!(e.param.as_deref(), Some("alpha"));
+        assert!(e.message.contains("35") && e.message.contains("12.5"), "{}", e.message);
+        assert!(optimize(&map, &OptimizeParams { alpha: Some(35.0), ..unset }, &mut |_| Ok(())).is_err());
+    }
+
     #[test]
     fn same_seed_same_bytes_and_history_per_round() {
         let map = random_map(11, 160, 96, 14);
-        let p = OptimizeParams { alpha: 8.0, rounds: 6, steps: 3, ..Default::default() };
+        let p = OptimizeParams { rounds: 6, steps: 3, ..Default::default() };
         let a = optimize(&map, &p, &mut |_| Ok(())).unwrap();
         let b = optimize(&map, &p, &mut |_| Ok(())).unwrap();
         assert_eq!(

@@ -30,23 +30,27 @@ impl Stage for OptimizeStage {
         1
     }
     fn doc(&self) -> &'static str {
-        "Optimises a keep-priority z per variable of a prefiltered planar map (SPEC 5): S = w1 R + w2 P + w3 D, \
+        "Optimizes a keep-priority z per variable of a prefiltered planar map (SPEC 5): S = w1 R + w2 P + w3 D, \
          R the cost of merging regions (max-product closure, path subgradient), P a perceptual distance to the \
-         original drawing (normalised Laplacian pyramid), D the density of oriented, blurred strokes; Adam (or \
+         original drawing (normalized Laplacian pyramid), D the density of oriented, blurred strokes; Adam (or \
          gradient descent), rounds x steps, intermittent thresholding after each round. Outputs the final z and \
          the terms per round."
     }
     fn param_docs(&self) -> Vec<ParamDoc> {
         vec![
-            ParamDoc::opt("alpha", "scale in px, as the prefilter's (default 35)"),
+            ParamDoc::opt(
+                "alpha",
+                "scale in px (default: the prefilter's, carried in the map; 35 for a map not prefiltered; a value \
+                 that contradicts the map's is an error)",
+            ),
             ParamDoc::opt("v", "stroke-width threshold of D in px: a lone line this wide costs nothing (default 1)"),
             ParamDoc::opt("w1", "weight of R, the region-merging cost (default 1000)"),
             ParamDoc::opt("w2", "weight of P, the perceptual distance (default 0.1)"),
             ParamDoc::opt("w3", "weight of D, the density cost (default 10)"),
-            ParamDoc::opt("b", "normalised depth of the background in R (default 1; objects span 0 to 1)"),
+            ParamDoc::opt("b", "normalized depth of the background in R (default 1; objects span 0 to 1)"),
             ParamDoc::opt("rounds", "rounds, each ended by intermittent thresholding (default 80)"),
             ParamDoc::opt("steps", "steps per round (default 5)"),
-            ParamDoc::opt("optimiser", "Adam | GradientDescent (default Adam)"),
+            ParamDoc::opt("optimizer", "Adam | GradientDescent (default Adam)"),
             ParamDoc::opt("learning_rate", "step size (default 0.1)"),
             ParamDoc::opt("seed", "seed of the initial z when the map carries none (default 0)"),
             ParamDoc::opt(
@@ -66,7 +70,9 @@ impl Stage for OptimizeStage {
     }
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
         let mut issues = Vec::new();
-        require_in_range(&mut issues, "alpha", p.alpha, 0.5, 1e4);
+        if let Some(alpha) = p.alpha {
+            require_in_range(&mut issues, "alpha", alpha, 0.5, 1e4);
+        }
         require_in_range(&mut issues, "v", p.v, 1e-3, 1e3);
         for (name, w) in [("w1", p.w1), ("w2", p.w2), ("w3", p.w3)] {
             require_in_range(&mut issues, name, w, 0.0, 1e12);
@@ -135,7 +141,7 @@ impl Stage for PrioritiesImageStage {
         1
     }
     fn doc(&self) -> &'static str {
-        "Draws a planar map's curves with their optimised priorities as opacity, black on white (paper figure \
+        "Draws a planar map's curves with their optimized priorities as opacity, black on white (paper figure \
          10's way of showing z before thresholding)."
     }
     fn param_docs(&self) -> Vec<ParamDoc> {
@@ -148,7 +154,7 @@ impl Stage for PrioritiesImageStage {
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![
-            PortSpec::new("map", ValueKind::PlanarMap, "the map the priorities were optimised on"),
+            PortSpec::new("map", ValueKind::PlanarMap, "the map the priorities were optimized on"),
             PortSpec::new("priorities", ValueKind::Priorities, "the priorities"),
         ]
     }

@@ -15,7 +15,7 @@ fn drawing() -> (PlanarMap, regionink_core::Buffers) {
     let ctx = Context::detached("test", Path::new("."));
     let scene = regionink_scene::procedural::build(&Default::default());
     let camera = orbit(&scene, &CameraParams { width: 960, height: 540, ..Default::default() }).unwrap();
-    let buffers = regionink_scene::render(&ctx, &scene, &camera, 2.0).unwrap();
+    let buffers = regionink_scene::rasterize_scene(&ctx, &scene, &camera, 2.0).unwrap();
     let lines = regionink_lines::extract(&ctx, &scene, &camera, &buffers, &Default::default()).unwrap();
     let map = planar_map(&lines, &buffers, &Default::default()).unwrap();
     let pre = prefilter(&map, &buffers, &PrefilterParams { alpha: 17.5, ..Default::default() }, &|| Ok(())).unwrap();
@@ -51,7 +51,7 @@ fn assert_invariant(map: &PlanarMap, s: &Simplified) {
 fn the_procedural_scene_simplifies_consistently_and_deterministically() {
     let (map, buffers) = drawing();
     // alpha scales with the image: 17.5 at 960 x 540 is the paper's 35 at 1920 x 1080.
-    let p = OptimizeParams { alpha: 17.5, rounds: 30, ..Default::default() };
+    let p = OptimizeParams { alpha: Some(17.5), rounds: 30, ..Default::default() };
     let a = optimize(&map, &p, &mut |_| Ok(())).unwrap();
     let s = threshold(&map, &a, &buffers, 0.1, 0).unwrap();
     assert_invariant(&map, &s);

@@ -40,7 +40,7 @@ pub struct Tolerances {
     pub merge_distance: f64,
 }
 
-/// The topology of a triangulated drawing, before rasterisation.
+/// The topology of a triangulated drawing, before rasterization.
 #[derive(Clone, Debug, Default)]
 pub struct Topology {
     /// Image size.

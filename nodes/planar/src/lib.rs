@@ -4,7 +4,7 @@
 //!
 //! - [`build`]: input clean-up (point merging, dangling-end snapping: extensions of the paper),
 //!   spade's constrained Delaunay triangulation, regions, curves, variables.
-//! - [`raster`]: the region-label image at depth-buffer resolution, background flags and depth
+//! - [`labels`]: the region-label image at depth-buffer resolution, background flags and depth
 //!   percentiles.
 //! - [`prefilter`]: short interior curves, small islands and (extension) sub-pixel slivers
 //!   removed until nothing changes; the initial z.
@@ -21,8 +21,8 @@
 
 pub mod build;
 pub mod debug;
+pub mod labels;
 pub mod prefilter;
-pub mod raster;
 pub mod simplified;
 pub mod stage;
 pub mod synthetic;

@@ -20,7 +20,7 @@ use regionink_core::{Buffers, StageError};
 use serde::{Deserialize, Serialize};
 
 use crate::build::{Tolerances, build_topology};
-use crate::raster::finish;
+use crate::labels::finish;
 
 /// Parameters of `prefilter`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -1,4 +1,4 @@
-//! The stages `threshold` (a planar map and its optimised priorities to a [`Simplified`] drawing,
+//! The stages `threshold` (a planar map and its optimized priorities to a [`Simplified`] drawing,
 //! SPEC 6) and `simplified_image` (its picture, paper figure 6c).
 
 use std::sync::Arc;
@@ -51,7 +51,7 @@ impl Stage for ThresholdStage {
         1
     }
     fn doc(&self) -> &'static str {
-        "Thresholds optimised priorities (SPEC 6): deletes every variable below tau, merges the regions a deleted \
+        "Thresholds optimized priorities (SPEC 6): deletes every variable below tau, merges the regions a deleted \
          curve separated (transitively), rebuilds the planar map from the kept curves alone and checks that its \
          regions are exactly the merged ones; per region: its original parts, area, depth range, mean normal and \
          the colour of its largest part."
@@ -69,8 +69,8 @@ impl Stage for ThresholdStage {
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![
-            PortSpec::new("map", ValueKind::PlanarMap, "the map the priorities were optimised on"),
-            PortSpec::new("priorities", ValueKind::Priorities, "the optimised priorities"),
+            PortSpec::new("map", ValueKind::PlanarMap, "the map the priorities were optimized on"),
+            PortSpec::new("priorities", ValueKind::Priorities, "the optimized priorities"),
             PortSpec::new("buffers", ValueKind::Buffers, "the buffers the map was built with (depths, normals)"),
         ]
     }

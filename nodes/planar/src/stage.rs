@@ -12,8 +12,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::build::{Tolerances, build_topology, segments_of};
 use crate::debug::{Picture, picture, svg};
+use crate::labels::finish;
 use crate::prefilter::{PrefilterParams, prefilter};
-use crate::raster::finish;
 
 /// Parameters of `planar_map`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -141,7 +141,7 @@ impl Stage for PrefilterStage {
         1
     }
     fn doc(&self) -> &'static str {
-        "Simplifies a planar map before optimisation (SPEC 4, paper 3.5): deletes interior curves shorter than \
+        "Simplifies a planar map before optimization (SPEC 4, paper 3.5): deletes interior curves shorter than \
          sqrt(alpha), islands with area below alpha (with the curves around them) and, as an extension, \
          sub-pixel slivers (merged into the neighbour they share the longest boundary with), until nothing \
          changes; rebuilds the map and draws one z per variable uniformly in [0.1, 0.2] from the seed."

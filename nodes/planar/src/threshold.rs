@@ -3,7 +3,7 @@
 //! and carry each original region's attributes to the merged region that contains it.
 //!
 //! Owns [`rebuild`] (a planar map and a keep flag per curve to a [`Simplified`] drawing, whoever
-//! decided what to keep), [`threshold`] (the keep flags from optimised priorities and tau) and
+//! decided what to keep), [`threshold`] (the keep flags from optimized priorities and tau) and
 //! [`unsimplified`] (every curve kept, every region its own).
 //!
 //! **Invariant (checked on every run, and an error if it fails):** the rebuilt map has exactly
@@ -20,7 +20,7 @@ use regionink_core::union_find::UnionFind;
 use regionink_core::{Buffers, PlanarMap, Priorities, PriorityIndex, Simplified, SimplifiedRegion, StageError};
 
 /// SPEC 6's threshold: priorities below it are deleted (the `threshold` stage's default tau, and
-/// the low mark of the optimiser's intermittent thresholding).
+/// the low mark of the optimizer's intermittent thresholding).
 pub const TAU: f32 = 0.1;
 
 /// Regions smaller than this (px^2) are degenerate slivers, followed rather than located.
@@ -34,7 +34,7 @@ pub fn kept_curves(map: &PlanarMap, p: &Priorities, tau: f32) -> Result<Vec<bool
     };
     if p.z.len() != expected {
         return Err(StageError::new(format!(
-            "the priorities have {} entries but the map has {expected} {} (were they optimised on another map?)",
+            "the priorities have {} entries but the map has {expected} {} (were they optimized on another map?)",
             p.z.len(),
             if p.index == PriorityIndex::Variables { "variables" } else { "curves" }
         )));
@@ -176,7 +176,7 @@ pub fn rebuild(
     // snapping or merging they give the same geometry, with no new crossing.
     let exact = Tolerances { snap_tolerance: 0.0, merge_distance: 0.0 };
     let topo = build_topology(map.width, map.height, &segments, exact)?;
-    let mut rebuilt = crate::raster::finish(topo, buffers)?;
+    let mut rebuilt = crate::labels::finish(topo, buffers)?;
     rebuilt.stats = map.stats.clone();
     rebuilt.prefilter = None;
 

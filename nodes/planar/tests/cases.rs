@@ -243,7 +243,7 @@ impl Lcg {
     }
 }
 
-/// Independent computation: rasterise the segments at 4x as walls (every raster pixel a segment
+/// Independent computation: rasterize the segments at 4x as walls (every raster pixel a segment
 /// passes within 0.75 raster px of), flood-fill the rest (4-connected, own code), and check
 /// (a) every raster component lies in one map region and (b) every map region bigger than
 /// 20 px^2 contains a component.

@@ -2,7 +2,7 @@
 //! copies, zero-length segments, collinear overlaps, points exactly on the frame, points 1e-9
 //! apart, T-junctions that just miss, huge and out-of-frame coordinates, NaN and infinities,
 //! and odd tolerances (zero, negative, huge, NaN, infinite). `build_topology` then
-//! `raster::finish` must return `Ok` or `Err`, never panic (nor hang: a case without a result
+//! `labels::finish` must return `Ok` or `Err`, never panic (nor hang: a case without a result
 //! in 30 s is printed and stops the run); when `Ok`, the region areas sum to the frame, and
 //! every triangle, label and curve side names a region that exists.
 //!
@@ -22,7 +22,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use glam::DVec2;
 use proptest::prelude::*;
 use regionink_core::{Buffers, StageError};
-use regionink_planar::{Tolerances, Topology, build_topology, raster};
+use regionink_planar::{Tolerances, Topology, build_topology, labels};
 
 const DEFAULT_CASES: u32 = 10_000;
 
@@ -258,7 +258,7 @@ fn check(c: &Case, counts: &Counts) -> Result<(), TestCaseError> {
     };
     // Buffers of at most 256 pixels a side, whatever the frame.
     let scale = c.scale.min(256.0 / c.width.max(c.height) as f32);
-    let map = match raster::finish(topo, &buffers(c.width, c.height, scale)) {
+    let map = match labels::finish(topo, &buffers(c.width, c.height, scale)) {
         Ok(m) => m,
         Err(e) => {
             prop_assert!(!e.message.is_empty());

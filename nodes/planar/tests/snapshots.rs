@@ -17,7 +17,7 @@ fn drawing(scene: &Scene) -> (Buffers, Lines) {
     let cam =
         orbit(scene, &CameraParams { azimuth: 30.0, elevation: 20.0, width: 1920, height: 1080, ..Default::default() })
             .expect("camera");
-    let b = regionink_scene::render(&ctx(), scene, &cam, 2.0).expect("render");
+    let b = regionink_scene::rasterize_scene(&ctx(), scene, &cam, 2.0).expect("render");
     let lines = regionink_lines::extract(&ctx(), scene, &cam, &b, &Default::default()).expect("lines");
     (b, lines)
 }

@@ -10,18 +10,18 @@ use regionink_scene::camera::{CameraParams, orbit};
 use regionink_scene::load_mesh::{UpAxis, load_scene};
 use regionink_scene::mesh_util::subdivide;
 use regionink_scene::procedural::{ProceduralParams, build};
-use regionink_scene::render;
+use regionink_scene::rasterize_scene;
 
 fn time(label: &str, scene: &Scene, runs: usize) {
     let ctx = Context::detached("bench", Path::new("."));
     let camera = orbit(scene, &CameraParams::default()).expect("camera");
-    let _ = render(&ctx, scene, &camera, 2.0).expect("warm-up render");
+    let _ = rasterize_scene(&ctx, scene, &camera, 2.0).expect("warm-up render");
     let mut best = f64::INFINITY;
     let mut total = 0.0;
     let mut coverage = 0.0;
     for _ in 0..runs {
         let t = Instant::now();
-        let b = render(&ctx, scene, &camera, 2.0).expect("render");
+        let b = rasterize_scene(&ctx, scene, &camera, 2.0).expect("render");
         let s = t.elapsed().as_secs_f64();
         best = best.min(s);
         total += s;

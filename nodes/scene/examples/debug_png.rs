@@ -9,7 +9,7 @@ use regionink_core::Context;
 use regionink_scene::camera::{CameraParams, orbit};
 use regionink_scene::load_mesh::{UpAxis, load_scene};
 use regionink_scene::procedural::{ProceduralParams, build};
-use regionink_scene::render;
+use regionink_scene::rasterize_scene;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -26,7 +26,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let camera = orbit(&scene, &CameraParams { azimuth, elevation, ..Default::default() }).map_err(|e| e.message)?;
     let t = std::time::Instant::now();
-    let b = render(&ctx, &scene, &camera, scale).map_err(|e| e.message)?;
+    let b = rasterize_scene(&ctx, &scene, &camera, scale).map_err(|e| e.message)?;
     println!(
         "{model}: {} objects, {} triangles, {}x{} in {:.3} s, depth range {:?}",
         scene.objects.len(),

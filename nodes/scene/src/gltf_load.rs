@@ -59,7 +59,7 @@ struct Limits {
 const LIMITS: Limits =
     Limits { viewless: MAX_VIEWLESS_ELEMENTS, vertices: MAX_SCENE_VERTICES, triangles: MAX_SCENE_TRIANGLES };
 
-/// Parses glTF or GLB `bytes` (the content of `path`) into a scene (not yet sanitised).
+/// Parses glTF or GLB `bytes` (the content of `path`) into a scene (not yet sanitized).
 pub(crate) fn load_gltf(ctx: &Context, path: &Path, bytes: &[u8]) -> Result<Scene, StageError> {
     load_gltf_within(ctx, path, bytes, LIMITS)
 }
@@ -461,7 +461,7 @@ fn accessor_ranges(path: &Path, accessor: &gltf::Accessor, buffers: &[Vec<u8>]) 
     Ok(AccessorRanges { dense, sparse })
 }
 
-/// Reads component `k` of element `i` of a checked range as f64 (normalised when asked).
+/// Reads component `k` of element `i` of a checked range as f64 (normalized when asked).
 fn component(buffers: &[Vec<u8>], r: &Range, t: DataType, normalized: bool, i: usize, k: usize) -> f64 {
     let size = component_size(t);
     let at = r.start + r.stride * i + size * k;

@@ -5,7 +5,7 @@
 //!   every byte read through the stage `Context`.
 //! - [`procedural`]: a deterministic built-in mechanical part, several closed meshes.
 //! - [`camera`]: the orbit camera of SPEC 1, an explicit look-at, or a camera from the file.
-//! - [`render_buffers`]: a CPU rasteriser producing depth, normal and object-id buffers.
+//! - [`render_buffers`]: a CPU rasterizer producing depth, normal and object-id buffers.
 //!
 //! **Invariant:** no stage here touches the file system except through its `Context`.
 //!
@@ -25,7 +25,7 @@ mod obj_load;
 pub use camera::{CameraMode, CameraParams, CameraStage};
 pub use load_mesh::{LoadMesh, LoadMeshParams, UpAxis};
 pub use procedural::{Procedural, ProceduralParams};
-pub use render_buffers::{RenderBuffers, RenderBuffersParams, render};
+pub use render_buffers::{RenderBuffers, RenderBuffersParams, rasterize_scene};
 
 /// Registers the four scene stages: `load_mesh`, `procedural`, `camera`, `render_buffers`.
 pub fn register(registry: &mut regionink_core::Registry) {

@@ -25,7 +25,7 @@ use std::path::Path;
 use glam::Vec3;
 use regionink_core::{Context, MeshObject, Scene, StageError};
 
-/// Parses OBJ `bytes` (the content of `path`) into a scene (not yet sanitised).
+/// Parses OBJ `bytes` (the content of `path`) into a scene (not yet sanitized).
 pub(crate) fn load_obj(ctx: &Context, path: &Path, bytes: &[u8]) -> Result<Scene, StageError> {
     let text = String::from_utf8_lossy(bytes);
     let reduced = reduce(&text)

@@ -1,4 +1,4 @@
-//! The `render_buffers` stage: a deterministic CPU rasteriser of a [`Scene`] seen by a
+//! The `render_buffers` stage: a deterministic CPU rasterizer of a [`Scene`] seen by a
 //! [`Camera`], producing the depth, normal and object-id [`Buffers`].
 //!
 //! Pipeline:
@@ -12,11 +12,11 @@
 //!    top-left fill rule, so shared edges have neither cracks nor double coverage. Pixel centres
 //!    are sampled at `(x + 0.5) / s` in image space. Both facings are drawn (open surfaces).
 //! 4. Depth is perspective-correct: `1/zc` is interpolated linearly in screen space.
-//! 5. Triangles are binned into bands of rows; bands are rasterised in parallel (rayon). Each
+//! 5. Triangles are binned into bands of rows; bands are rasterized in parallel (rayon). Each
 //!    pixel keeps the nearest sample under a total order (largest `1/zc`, then lowest object
 //!    index, then lowest triangle index), so the result does not depend on scheduling:
 //!    the bytes are deterministic.
-//! 6. Resolve (per band, while it is in cache, then one normalising pass): depth normalised to 0..1 over the visible `zc` range (background
+//! 6. Resolve (per band, while it is in cache, then one normalizing pass): depth normalized to 0..1 over the visible `zc` range (background
 //!    `f32::INFINITY`), object index + 1 (0 on background), unit world-space face normal flipped
 //!    to face the eye (zero on background).
 
@@ -67,7 +67,7 @@ impl Stage for RenderBuffers {
     }
 
     fn doc(&self) -> &'static str {
-        "Rasterises the scene on the CPU at depth_scale times the camera's image size: normalised \
+        "Rasterizes the scene on the CPU at depth_scale times the camera's image size: normalized \
          depth (background = infinity), world-space normals facing the eye, and object ids (index + 1)."
     }
 
@@ -89,7 +89,7 @@ impl Stage for RenderBuffers {
 
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![
-            PortSpec::new("scene", ValueKind::Scene, "the meshes to rasterise"),
+            PortSpec::new("scene", ValueKind::Scene, "the meshes to rasterize"),
             PortSpec::new("camera", ValueKind::Camera, "the camera and image size"),
         ]
     }
@@ -103,7 +103,7 @@ impl Stage for RenderBuffers {
             input(inputs, "scene")?.as_scene().ok_or_else(|| StageError::new("input `scene` is not a Scene"))?;
         let camera =
             input(inputs, "camera")?.as_camera().ok_or_else(|| StageError::new("input `camera` is not a Camera"))?;
-        let buffers = render(ctx, scene, camera, p.depth_scale)?;
+        let buffers = rasterize_scene(ctx, scene, camera, p.depth_scale)?;
         if buffers.object.iter().all(|&o| o == 0) {
             ctx.warn("nothing is visible: every buffer pixel is background");
         }
@@ -179,7 +179,7 @@ struct Vert {
     code: u8,
 }
 
-/// A triangle ready to rasterise.
+/// A triangle ready to rasterize.
 #[derive(Clone, Copy)]
 struct Setup {
     x: [i32; 3],
@@ -319,7 +319,7 @@ fn triangle_setups(object_verts: &[Vert], tri: [u32; 3], id: u32, view: &View, o
     }
 }
 
-/// Rasterises `t` into a band whose first row is `row0`.
+/// Rasterizes `t` into a band whose first row is `row0`.
 fn raster(t: &Setup, row0: usize, rows: usize, width: usize, wbuf: &mut [f32], ibuf: &mut [u32]) {
     let y_lo = (t.y_lo as usize).max(row0);
     let y_hi = (t.y_hi as usize).min(row0 + rows - 1);
@@ -440,7 +440,7 @@ impl View {
     }
 }
 
-/// Every triangle projected, clipped and set up for the rasteriser, in scene order (vertices
+/// Every triangle projected, clipped and set up for the rasterizer, in scene order (vertices
 /// and triangles in parallel chunks); and each object's first triangle id.
 fn triangle_setups_of(ctx: &Context, scene: &Scene, view: &View) -> Result<(Vec<Setup>, Vec<u32>), StageError> {
     let total_tris = scene.triangle_count();
@@ -494,7 +494,7 @@ fn triangle_setups_of(ctx: &Context, scene: &Scene, view: &View) -> Result<(Vec<
 }
 
 /// Renders `scene` through `camera` at `scale` buffer pixels per image pixel.
-pub fn render(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32) -> Result<Buffers, StageError> {
+pub fn rasterize_scene(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32) -> Result<Buffers, StageError> {
     if !(scale.is_finite() && scale > 0.0 && scale <= MAX_DEPTH_SCALE) {
         return Err(StageError::param("depth_scale", format!("must be in (0, {MAX_DEPTH_SCALE}], got {scale}")));
     }
@@ -508,7 +508,7 @@ pub fn render(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32) -> Resu
     let forward = view.forward;
     let (setups, offsets) = triangle_setups_of(ctx, scene, &view)?;
 
-    // 4–5. Bin into bands and rasterise bands in parallel.
+    // 4–5. Bin into bands and rasterize bands in parallel.
     let bands = height.div_ceil(BAND);
     let mut bins: Vec<Vec<u32>> = vec![Vec::new(); bands];
     for (i, t) in setups.iter().enumerate() {
@@ -540,7 +540,7 @@ pub fn render(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32) -> Resu
     let mut depth = vec![0.0f32; width * height];
     let mut object = vec![0u32; width * height];
     let mut normal = vec![[0.0f32; 3]; width * height];
-    // Each band is rasterised, then resolved while it is in cache: 1/zc becomes zc, the
+    // Each band is rasterized, then resolved while it is in cache: 1/zc becomes zc, the
     // triangle id becomes object index + 1, and the normal is filled in.
     let (zmin, zmax) = depth
         .par_chunks_mut(BAND * width)
@@ -580,7 +580,7 @@ pub fn render(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32) -> Resu
     drop(setups);
     drop(bins);
 
-    // Normalise the visible depths to 0..1 over their zc range (background stays infinite).
+    // Normalize the visible depths to 0..1 over their zc range (background stays infinite).
     let depth_range = if zmin <= zmax { [zmin, zmax] } else { [0.0, 0.0] };
     let span = depth_range[1] - depth_range[0];
     depth.par_chunks_mut(BAND * width).for_each(|d| {
@@ -627,15 +627,15 @@ mod tests {
         // Every pixel of a screen-filling quad is covered exactly once: count coverage per triangle.
         let scene = quad_scene(0.0);
         let camera = cam(DVec3::new(0.013, -0.007, 0.5), 61, 47);
-        let b = render(&ctx(), &scene, &camera, 1.0).unwrap();
+        let b = rasterize_scene(&ctx(), &scene, &camera, 1.0).unwrap();
         assert!(b.object.iter().all(|&o| o == 1), "no background pixel inside the quad");
         // Re-render the two halves alone and check they partition the pixels.
         let mut one = scene.clone();
         one.objects[0].triangles = vec![[0, 1, 2]];
         let mut two = scene.clone();
         two.objects[0].triangles = vec![[0, 2, 3]];
-        let b1 = render(&ctx(), &one, &camera, 1.0).unwrap();
-        let b2 = render(&ctx(), &two, &camera, 1.0).unwrap();
+        let b1 = rasterize_scene(&ctx(), &one, &camera, 1.0).unwrap();
+        let b2 = rasterize_scene(&ctx(), &two, &camera, 1.0).unwrap();
         for i in 0..b.object.len() {
             assert_eq!((b1.object[i] != 0) as u8 + (b2.object[i] != 0) as u8, 1, "pixel {i}");
         }
@@ -659,7 +659,7 @@ mod tests {
             cameras: vec![],
         };
         let camera = Camera::look_at(DVec3::new(0.0, 0.0, 5.0), DVec3::ZERO, DVec3::Y, 60.0, 64, 64).unwrap();
-        let b = render(&ctx(), &scene, &camera, 1.0).unwrap();
+        let b = rasterize_scene(&ctx(), &scene, &camera, 1.0).unwrap();
         let k = camera.focal_px();
         for (x, y) in [(32usize, 32usize), (20, 20), (45, 40)] {
             let i = y * 64 + x;
@@ -697,7 +697,7 @@ mod tests {
             cameras: vec![],
         };
         let camera = Camera::look_at(DVec3::ZERO, DVec3::new(0.0, 0.0, -1.0), DVec3::Y, 90.0, 80, 60).unwrap();
-        let b = render(&ctx(), &scene, &camera, 1.0).unwrap();
+        let b = rasterize_scene(&ctx(), &scene, &camera, 1.0).unwrap();
         // The floor fills the lower half of the image, the upper half is background.
         let covered_low = (0..80).filter(|&x| b.object[59 * 80 + x] == 1).count();
         let covered_top = (0..80).filter(|&x| b.object[x] == 1).count();
@@ -712,11 +712,11 @@ mod tests {
         front.name = "front".into();
         scene.objects.push(front.clone());
         let camera = cam(DVec3::new(0.0, 0.0, 3.0), 32, 32);
-        let b = render(&ctx(), &scene, &camera, 1.0).unwrap();
+        let b = rasterize_scene(&ctx(), &scene, &camera, 1.0).unwrap();
         assert_eq!(b.object[16 * 32 + 16], 2);
         // Identical coplanar copies: the first object wins everywhere.
         let twin = Scene { objects: vec![front.clone(), front], cameras: vec![] };
-        let b = render(&ctx(), &twin, &camera, 1.0).unwrap();
+        let b = rasterize_scene(&ctx(), &twin, &camera, 1.0).unwrap();
         assert!(b.object.iter().all(|&o| o != 2));
     }
 
@@ -736,11 +736,11 @@ mod tests {
             cameras: vec![],
         };
         let camera = cam(DVec3::new(0.0, 0.0, 3.0), 16, 16);
-        let b = render(&ctx(), &scene, &camera, 1.0).unwrap();
+        let b = rasterize_scene(&ctx(), &scene, &camera, 1.0).unwrap();
         assert_eq!(b.depth.len(), 256);
-        assert!(render(&ctx(), &scene, &camera, f32::NAN).is_err());
+        assert!(rasterize_scene(&ctx(), &scene, &camera, f32::NAN).is_err());
         let huge = Camera { width: 32768, height: 32768, ..camera };
-        assert!(render(&ctx(), &scene, &huge, 16.0).unwrap_err().message.contains("too large"));
+        assert!(rasterize_scene(&ctx(), &scene, &huge, 16.0).unwrap_err().message.contains("too large"));
         assert_eq!(RenderBuffers.validate(&RenderBuffersParams { depth_scale: -1.0 })[0].param, "depth_scale");
     }
 }

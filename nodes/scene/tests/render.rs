@@ -13,7 +13,7 @@ use regionink_core::{Buffers, Camera, Inputs, Stage, Value};
 use regionink_scene::camera::{CameraMode, CameraParams, CameraStage, orbit};
 use regionink_scene::load_mesh::{UpAxis, load_scene};
 use regionink_scene::procedural::{Procedural, ProceduralParams, build};
-use regionink_scene::{RenderBuffers, RenderBuffersParams, render};
+use regionink_scene::{RenderBuffers, RenderBuffersParams, rasterize_scene};
 
 fn run_stages(camera: CameraParams) -> (Arc<Camera>, Arc<Buffers>) {
     let c = ctx(Path::new("."));
@@ -59,7 +59,7 @@ fn check_contract(b: &Buffers, camera: &Camera) -> usize {
             assert!(n.dot(camera.eye - p) > -1e-4 * zc, "normal facing away at pixel {i}");
         }
     }
-    assert!(saw0 && saw1, "normalised depth spans 0..1");
+    assert!(saw0 && saw1, "normalized depth spans 0..1");
     assert!(b.depth_range[0] > 0.0 && b.depth_range[1] > b.depth_range[0]);
     objects.len()
 }
@@ -89,10 +89,10 @@ fn rendering_is_deterministic_and_independent_of_threads() {
     let scene = build(&ProceduralParams::default());
     let camera = orbit(&scene, &CameraParams { azimuth: -50.0, elevation: 35.0, ..Default::default() }).unwrap();
     let c = ctx(Path::new("."));
-    let a = render(&c, &scene, &camera, 1.0).unwrap();
-    let b = render(&c, &scene, &camera, 1.0).unwrap();
+    let a = rasterize_scene(&c, &scene, &camera, 1.0).unwrap();
+    let b = rasterize_scene(&c, &scene, &camera, 1.0).unwrap();
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-    let serial = one.install(|| render(&c, &scene, &camera, 1.0).unwrap());
+    let serial = one.install(|| rasterize_scene(&c, &scene, &camera, 1.0).unwrap());
     for other in [&b, &serial] {
         assert_eq!(a.object, other.object);
         assert!(a.depth.iter().zip(&other.depth).all(|(x, y)| x.to_bits() == y.to_bits()));
@@ -132,7 +132,7 @@ fn real_models_render() {
         let c = ctx(&dir);
         let scene = load_scene(&c, &dir.join(rel), UpAxis::Y).unwrap();
         let camera = orbit(&scene, &CameraParams::default()).unwrap();
-        let b = render(&c, &scene, &camera, 0.5).unwrap();
+        let b = rasterize_scene(&c, &scene, &camera, 0.5).unwrap();
         check_contract(&b, &camera);
         let name = rel.split('/').next().unwrap();
         insta::assert_yaml_snapshot!(format!("buffers_{name}"), buffer_summary(&b));
@@ -145,7 +145,7 @@ fn box_depth_range_is_the_nearest_and_farthest_visible_corner_depth() {
     let c = ctx(&dir);
     let scene = load_scene(&c, &dir.join("Box/Box.glb"), UpAxis::Y).unwrap();
     let camera = orbit(&scene, &CameraParams::default()).unwrap();
-    let b = render(&c, &scene, &camera, 2.0).unwrap();
+    let b = rasterize_scene(&c, &scene, &camera, 2.0).unwrap();
     // The nearest corner (0.5, 0.5, 0.5) is visible; the farthest visible depth is at the
     // silhouette, below the depth of the hidden far corner.
     let near = camera.to_camera(DVec3::splat(0.5)).z;

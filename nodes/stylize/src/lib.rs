@@ -2,19 +2,19 @@
 //!
 //! - [`geometry`]: curves resampled and displaced (smoothing, wobble) once; strokes and fills
 //!   both read them, so fills meet lines after stylization.
-//! - [`chain`]: curves joined through junctions into long strokes.
+//! - [`long_strokes`]: curves joined through junctions into long strokes.
 //! - [`rings`]: each region's boundary as rings of curves and frame edges.
 //! - [`style`]: the stroke modifiers, the region styles, and [`style::stylize`].
-//! - [`outline`]: a stroke's width profile as polygons; [`render`]: PNG (tiny-skia) and SVG.
+//! - [`outline`]: a stroke's width profile as polygons; [`composite`]: the styled drawing rasterized (tiny-skia) and as SVG.
 //! - [`stage`]: the stages `stylize` and `composite`.
 //!
 //! **Invariant:** deterministic: seeds drive every random choice and parallel work is collected
 //! in order.
 
-pub mod chain;
+pub mod composite;
 pub mod geometry;
+pub mod long_strokes;
 pub mod outline;
-pub mod render;
 pub mod rings;
 pub mod stage;
 pub mod style;

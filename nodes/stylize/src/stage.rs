@@ -10,7 +10,7 @@ use regionink_core::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::render::{check_size, raster, svg};
+use crate::composite::{check_size, rasterize_styled, styled_svg};
 use crate::style::{StyleParams, stylize};
 
 pub use regionink_planar::unsimplified;
@@ -185,12 +185,12 @@ impl Stage for CompositeStage {
         let styled: &Arc<Styled> =
             input(inputs, "styled")?.as_styled().ok_or_else(|| StageError::new("input `styled` is not Styled"))?;
         check_size(styled, p.scale).map_err(|e| StageError::new(format!("parameter `scale`: {e}")))?;
-        let (w, h, rgba) = raster(styled, p.scale).map_err(StageError::new)?;
+        let (w, h, rgba) = rasterize_styled(styled, p.scale).map_err(StageError::new)?;
         if !p.png.trim().is_empty() {
             write_sink(ctx, p.png.trim(), || encode_png(w, h, &rgba))?;
         }
         if !p.svg.trim().is_empty() {
-            write_sink(ctx, p.svg.trim(), || Ok(svg(styled).into_bytes()))?;
+            write_sink(ctx, p.svg.trim(), || Ok(styled_svg(styled).into_bytes()))?;
         }
         Ok(outputs([("image", Value::image(w, h, ImageData::Rgba8(rgba)))]))
     }

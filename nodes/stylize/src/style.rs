@@ -5,8 +5,8 @@ use glam::{DVec2, Vec3};
 use regionink_core::{Fill, Simplified, Stroke, Styled};
 use serde::{Deserialize, Serialize};
 
-use crate::chain::{Chain, chain};
 use crate::geometry::{CurveLine, NoiseField, append_joined, curve_lines, normals, smooth, wobble};
+use crate::long_strokes::{Chain, chain};
 use crate::rings::{region_rings, ring_points};
 
 /// One stroke modifier. The stack is applied in order: geometric modifiers (`Smooth`, `Wobble`)
@@ -101,7 +101,7 @@ pub enum RegionStyle {
         /// Ambient term in [0, 1].
         ambient: f32,
     },
-    /// As `Shaded`, with the light quantised into `bands` steps.
+    /// As `Shaded`, with the light quantized into `bands` steps.
     Toon {
         /// The colour lit.
         base: Base,
@@ -264,7 +264,7 @@ fn region_colours(s: &Simplified, style: &RegionStyle) -> Vec<Option<[u8; 3]>> {
         let normal = Vec3::from(s.regions[r].mean_normal);
         let mut light = diffuse(normal, lights);
         if let Some(bands) = bands {
-            // Quantise the light's brightness, keep its hue.
+            // Quantize the light's brightness, keep its hue.
             let level = light.max_element();
             if level > 0.0 {
                 let q = (level * bands as f32).floor().min(bands as f32 - 1.0) / (bands as f32 - 1.0);

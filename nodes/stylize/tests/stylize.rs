@@ -12,7 +12,7 @@ use regionink_optimize::optimizer::{OptimizeParams, optimize};
 use regionink_planar::threshold::threshold;
 use regionink_planar::{PrefilterParams, planar_map, prefilter};
 use regionink_scene::camera::{CameraParams, orbit};
-use regionink_stylize::render::{raster, svg};
+use regionink_stylize::composite::{rasterize_styled, styled_svg};
 use regionink_stylize::stage::{encode_png, unsimplified};
 use regionink_stylize::style::{Base, Light, RegionStyle, StrokeModifier, StyleParams, stylize};
 
@@ -31,12 +31,12 @@ fn drawings() -> &'static Drawings {
         let ctx = Context::detached("test", Path::new("."));
         let scene = regionink_scene::procedural::build(&Default::default());
         let camera = orbit(&scene, &CameraParams { width: 960, height: 540, ..Default::default() }).unwrap();
-        let buffers: Buffers = regionink_scene::render(&ctx, &scene, &camera, 2.0).unwrap();
+        let buffers: Buffers = regionink_scene::rasterize_scene(&ctx, &scene, &camera, 2.0).unwrap();
         let lines = regionink_lines::extract(&ctx, &scene, &camera, &buffers, &Default::default()).unwrap();
         let original = planar_map(&lines, &buffers, &Default::default()).unwrap();
         let pre =
             prefilter(&original, &buffers, &PrefilterParams { alpha: 17.5, ..Default::default() }, &|| Ok(())).unwrap();
-        let p = OptimizeParams { alpha: 17.5, rounds: 40, ..Default::default() };
+        let p = OptimizeParams { alpha: Some(17.5), rounds: 40, ..Default::default() };
         let ours = threshold(&pre, &optimize(&pre, &p, &mut |_| Ok(())).unwrap(), &buffers, 0.1, 1).unwrap();
         let naive_p = OptimizeParams { ablation: Ablation::NoRegionGrouping, ..p };
         let naive =
@@ -110,7 +110,7 @@ fn coverage(styled: &Styled) -> (Vec<f32>, Vec<f32>, usize, usize) {
         ..styled.clone()
     };
     let alpha = |s: &Styled| {
-        let (w, h, px) = raster(s, 1.0).unwrap();
+        let (w, h, px) = rasterize_styled(s, 1.0).unwrap();
         (px.chunks_exact(4).map(|p| f32::from(p[3]) / 255.0).collect::<Vec<f32>>(), w as usize, h as usize)
     };
     let (f, w, h) = alpha(&fills);
@@ -188,7 +188,7 @@ fn fills_stay_inside_the_closed_regions_and_meet_their_strokes_in_every_look() {
         let first = styled.strokes.iter().filter(|s| s.pass == 0).count();
         assert!(first < d.ours.map.curves.len(), "{name}: {first} strokes for {} curves", d.ours.map.curves.len());
         if std::env::var_os("STYLIZE_DEBUG").is_some() {
-            let (w, h, px) = raster(&styled, 1.0).unwrap();
+            let (w, h, px) = rasterize_styled(&styled, 1.0).unwrap();
             std::fs::write(format!("/tmp/stylize-{name}.png"), encode_png(w, h, &px).unwrap()).unwrap();
         }
         assert_eq!(spill(&styled), 0, "{name}: fill pixels outside the closed regions");
@@ -214,10 +214,10 @@ fn the_svg_renders_to_the_png() {
     let d = drawings();
     for (name, style) in looks() {
         let styled = stylize(&d.ours, &style, None);
-        let doc = svg(&styled);
+        let doc = styled_svg(&styled);
         let tree = resvg::usvg::Tree::from_str(&doc, &Default::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
         for scale in [1.0f32, 0.5] {
-            let (w, h, png) = raster(&styled, f64::from(scale)).unwrap();
+            let (w, h, png) = rasterize_styled(&styled, f64::from(scale)).unwrap();
             let mut pixmap = resvg::tiny_skia::Pixmap::new(w, h).unwrap();
             resvg::render(&tree, resvg::tiny_skia::Transform::from_scale(scale, scale), &mut pixmap.as_mut());
             // resvg's pixels are premultiplied; everything here is opaque (white paper).
@@ -243,14 +243,14 @@ fn same_parameters_give_the_same_bytes() {
     for (name, style) in looks() {
         let a = stylize(&d.ours, &style, None);
         let b = stylize(&d.ours, &style, None);
-        assert_eq!(svg(&a), svg(&b), "{name}");
-        assert_eq!(raster(&a, 0.5).unwrap().2, raster(&b, 0.5).unwrap().2, "{name}");
+        assert_eq!(styled_svg(&a), styled_svg(&b), "{name}");
+        assert_eq!(rasterize_styled(&a, 0.5).unwrap().2, rasterize_styled(&b, 0.5).unwrap().2, "{name}");
     }
     // A different seed changes a wobbled drawing.
     let mut style = looks().remove(4).1;
-    let a = svg(&stylize(&d.ours, &style, None));
+    let a = styled_svg(&stylize(&d.ours, &style, None));
     style.strokes[1] = StrokeModifier::Wobble { amplitude: 3.0, wavelength: 40.0, seed: 3 };
-    assert_ne!(a, svg(&stylize(&d.ours, &style, None)));
+    assert_ne!(a, styled_svg(&stylize(&d.ours, &style, None)));
 }
 
 #[test]
@@ -277,7 +277,7 @@ fn snapshots_of_each_look() {
         let styled = stylize(&d.ours, &style, None);
         let summary = Value::Styled(std::sync::Arc::new(styled.clone())).summary();
         insta::assert_json_snapshot!(format!("{name}_summary"), summary);
-        let (w, h, px) = raster(&styled, 0.5).unwrap();
+        let (w, h, px) = rasterize_styled(&styled, 0.5).unwrap();
         insta::assert_binary_snapshot!(&format!("{name}_render.png"), encode_png(w, h, &px).unwrap());
     }
 }

@@ -24,7 +24,7 @@ pub fn orbit_camera(scene: &Scene, azimuth: f64, elevation: f64, width: u32, hei
 }
 
 pub fn buffers(scene: &Scene, camera: &Camera) -> Buffers {
-    regionink_scene::render(&ctx(), scene, camera, 2.0).expect("render")
+    regionink_scene::rasterize_scene(&ctx(), scene, camera, 2.0).expect("render")
 }
 
 /// Buffers and lines of `scene` from `camera` with `params`, and the invariants checked.

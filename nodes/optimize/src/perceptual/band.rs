@@ -1,4 +1,4 @@
-//! A level's band pass: the band made from the low-pass images, normalised, its squared difference to the
+//! A level's band pass: the band made from the low-pass images, normalized, its squared difference to the
 //! reference's summed and its gradient taken, in parallel blocks of rows that recompute the few rows at their
 //! seams; `U^T` of the gradient is taken on the way. The sums are fixed in order: the same bits whatever the
 //! blocks and the threads.
@@ -9,7 +9,7 @@ use rayon::prelude::*;
 
 use super::buffer::Buffer;
 use super::nlpd::{Band, Nlpd, Step};
-use super::normalise::{Level, shifted_sum, sign};
+use super::normalize::{Level, shifted_sum, sign};
 use super::planes::{min_len, up_transposed};
 use super::spans::{RowSpans, gaps, split_spans};
 use super::white_paper::LevelSpans;
@@ -22,11 +22,11 @@ pub(super) struct GradOut<'a> {
 }
 
 impl Nlpd {
-    /// Level `l`: the sum of squared differences of the normalised bands, and with `grad`, the unscaled gradient
+    /// Level `l`: the sum of squared differences of the normalized bands, and with `grad`, the unscaled gradient
     /// with respect to the band, `q + sign(band) * F2^T g` (`q = 2 d / den`, `g = -q Y`, `d = Y - Y_reference`),
     /// computed on the columns of `spans` (0 elsewhere: `grad.out` is written whole), and `U^T` of it on the columns
     /// of `grad.up`. Rows are shared among tasks, each computing the few rows around its own that the
-    /// normalisation reads; the sum is taken row by row, then over the rows of `band_task_pixels` tasks, then over
+    /// normalization reads; the sum is taken row by row, then over the rows of `band_task_pixels` tasks, then over
     /// those.
     pub(super) fn band_pass(
         &self,
@@ -88,7 +88,7 @@ impl Nlpd {
 struct BandTask<'a> {
     level: &'a Level,
     band: Band<'a>,
-    /// The columns of each row to compute: of the outputs; of the normalised values, where the outputs of the rows
+    /// The columns of each row to compute: of the outputs; of the normalized values, where the outputs of the rows
     /// within `reach` read them; of the band, where those read it.
     spans: &'a LevelSpans,
     /// Level 0's columns that `U^T` reads, with the gradient (see `white_paper`).
@@ -112,7 +112,7 @@ impl BandTask<'_> {
     fn run(&self, c: usize, out: Option<&mut [f32]>, ut: Option<&mut [f32]>, sums: &mut [f64]) {
         let (w, h, reach) = (self.level.width, self.level.height, self.level.reach);
         let (y0, y1) = (c * self.rows, ((c + 1) * self.rows).min(h));
-        // Normalised rows needed: the task's own, and for the gradient `reach` more each side for F2^T;
+        // Normalized rows needed: the task's own, and for the gradient `reach` more each side for F2^T;
         // band rows: `reach` more again for the denominators.
         let halo = if out.is_some() { reach } else { 0 };
         let (n0, n1) = (y0.saturating_sub(halo), (y1 + halo).min(h));
@@ -154,7 +154,7 @@ impl BandTask<'_> {
             let rrow = &level.reference[y * w..][..w];
             let mut row_sum = RowSum::new(w);
             let (values, count, at) = (band.values, band.count, y - band.first);
-            level.normalise::<false>(values, count, at, spans, rrow, &mut d, &mut [], &mut [], &mut den);
+            level.normalize::<false>(values, count, at, spans, rrow, &mut d, &mut [], &mut [], &mut den);
             for s in spans {
                 row_sum.add(s.start, &d[s.clone()]);
             }
@@ -162,26 +162,26 @@ impl BandTask<'_> {
         }
     }
 
-    /// The sums of rows `own` of the task and their gradient into `out` (from the normalised rows `normalised`),
+    /// The sums of rows `own` of the task and their gradient into `out` (from the normalized rows `normalized`),
     /// and with `ut`, `U^T` of it where it reads the task's rows only.
     fn gradient_rows(
         &self,
         band: &BandRows<'_>,
         own: Range<usize>,
-        normalised: Range<usize>,
+        normalized: Range<usize>,
         out: &mut [f32],
         ut: Option<&mut [f32]>,
         sums: &mut [f64],
     ) {
         let (level, w) = (self.level, self.level.width);
-        let (y0, n0) = (own.start, normalised.start);
+        let (y0, n0) = (own.start, normalized.start);
         let own_cols = |y: usize| self.spans.own.row(y);
         let mut den = Buffer::new(w);
         let mut d = Buffer::new(w);
-        let mut g = Buffer::new(normalised.len() * w);
+        let mut g = Buffer::new(normalized.len() * w);
         let mut spare = Buffer::new(w);
-        for y in normalised.clone() {
-            let spans = self.spans.normalised.row(y);
+        for y in normalized.clone() {
+            let spans = self.spans.normalized.row(y);
             if spans.is_empty() {
                 continue;
             }
@@ -192,7 +192,7 @@ impl BandTask<'_> {
             let mine = own.contains(&y);
             let qrow = if mine { &mut out[(y - y0) * w..][..w] } else { &mut spare[..] };
             let (values, count, at) = (band.values, band.count, y - band.first);
-            level.normalise::<true>(values, count, at, spans, rrow, &mut d, qrow, grow, &mut den);
+            level.normalize::<true>(values, count, at, spans, rrow, &mut d, qrow, grow, &mut den);
             if mine {
                 let mut row_sum = RowSum::new(w);
                 for s in own_cols(y) {
@@ -204,7 +204,7 @@ impl BandTask<'_> {
         for y in own.clone() {
             let orow = &mut out[(y - y0) * w..][..w];
             let lrow = &band.values[(y - band.first) * w..][..w];
-            let (g, n) = (&g, normalised.len());
+            let (g, n) = (&g, normalized.len());
             shifted_sum::<false>(&level.kernel_t, g, w, n, y - n0, own_cols(y), Some(lrow), orow, |a, b, o| {
                 o + sign(b) * a
             });

@@ -2,7 +2,7 @@
 //! part; the mean at level `k` over `frame / 4^k`.
 
 use super::nlpd::LEVELS;
-use super::normalise::{DN_FILTERS, SIGMAS};
+use super::normalize::{DN_FILTERS, SIGMAS};
 use super::taps::{FILTER, mirror};
 
 #[derive(Clone)]
@@ -59,7 +59,7 @@ fn upsample(i: &Plane, odd: (usize, usize)) -> Plane {
     Plane::from_fn(c - 4 - odd.0, r - 4 - odd.1, |y, x| f.at(y + 2, x + 2))
 }
 
-/// The bands of `laplacian_pyramid_s` and their normalised values.
+/// The bands of `laplacian_pyramid_s` and their normalized values.
 pub fn nlp(image: &[f64], w: usize, h: usize) -> (Vec<Plane>, Vec<Plane>) {
     let mut j = Plane { v: image.to_vec(), w, h };
     let mut bands = Vec::new();
@@ -70,7 +70,7 @@ pub fn nlp(image: &[f64], w: usize, h: usize) -> (Vec<Plane>, Vec<Plane>) {
         j = i;
     }
     bands.push(j);
-    let normalised = bands
+    let normalized = bands
         .iter()
         .enumerate()
         .map(|(l, p)| {
@@ -90,7 +90,7 @@ pub fn nlp(image: &[f64], w: usize, h: usize) -> (Vec<Plane>, Vec<Plane>) {
             })
         })
         .collect();
-    (normalised, bands)
+    (normalized, bands)
 }
 
 pub fn distance(a: &[Plane], b: &[Plane], frame: f64) -> f64 {

@@ -1,4 +1,4 @@
-//! [`Nlpd`]: the levels and the operators between them, the reference's normalised pyramid built once, the
+//! [`Nlpd`]: the levels and the operators between them, the reference's normalized pyramid built once, the
 //! low-pass images of a call and the value (the gradient is `adjoint`'s).
 
 use std::borrow::Cow;
@@ -9,7 +9,7 @@ use std::sync::Mutex;
 use super::Perceptual;
 use super::band::GradOut;
 use super::buffer::Buffer;
-use super::normalise::Level;
+use super::normalize::Level;
 use super::planes::{TASK_PIXELS_BAND, columns_first, expand_rows};
 use super::spans::RowSpans;
 use super::taps::Taps;
@@ -18,7 +18,7 @@ use super::white_paper::{Activity, SUM_BOUND};
 /// Pyramid levels (`N_levels` of `NLP_dist.m`).
 pub(super) const LEVELS: usize = 6;
 
-/// The normalised Laplacian pyramid distance (Laparra, Ballé, Berardino, Simoncelli 2016).
+/// The normalized Laplacian pyramid distance (Laparra, Ballé, Berardino, Simoncelli 2016).
 pub struct Nlpd {
     pub(super) width: usize,
     pub(super) height: usize,
@@ -31,9 +31,9 @@ pub struct Nlpd {
     pub(super) reference_free: Option<RowSpans>,
     /// The columns to compute where the image is 1 at those columns, pixel-exact.
     pub(super) reference_activity: Option<Activity>,
-    /// Pixels of one task of the normalisation pass (a field so that tests can put seams everywhere).
+    /// Pixels of one task of the normalization pass (a field so that tests can put seams everywhere).
     pub(super) band_task_pixels: usize,
-    /// Rows of one task of the normalisation pass (0: from the thread count); the results do not depend on it.
+    /// Rows of one task of the normalization pass (0: from the thread count); the results do not depend on it.
     pub(super) band_task_rows: usize,
     pub(super) pool: Mutex<Vec<Scratch>>,
 }
@@ -89,7 +89,7 @@ impl Nlpd {
         let mut scratch = Scratch::new(&nlpd.levels);
         let bands = nlpd.pyramid(&reference, &mut scratch);
         for (level, band) in nlpd.levels.iter_mut().zip(&bands) {
-            level.reference = level.normalised_band(band);
+            level.reference = level.normalized_band(band);
         }
         nlpd.give_back(scratch);
         nlpd.prepare_white_paper(&reference);

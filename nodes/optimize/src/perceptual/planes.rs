@@ -18,7 +18,7 @@ pub(super) const TASK_PIXELS: usize = 16 * 1024;
 /// a task, fewer rows filtered twice at the seams).
 const TASK_PIXELS_ROWS_FIRST: usize = 64 * 1024;
 
-/// Pixels of one task of the normalisation pass, which recomputes a few rows at its seams.
+/// Pixels of one task of the normalization pass, which recomputes a few rows at its seams.
 pub(super) const TASK_PIXELS_BAND: usize = 96 * 1024;
 
 /// Planes of fewer pixels are computed by one thread (sharing them would cost more than it saves).

@@ -8,7 +8,7 @@ use std::ops::Range;
 /// The 1-D pyramid filter of Burt & Adelson (1983).
 pub(super) const FILTER: [f32; 5] = [0.05, 0.25, 0.4, 0.25, 0.05];
 
-/// Most taps of one output of any operator here (the pyramid's have at most 5, the normalisation's too).
+/// Most taps of one output of any operator here (the pyramid's have at most 5, the normalization's too).
 pub(super) const MAX_TAPS: usize = 8;
 
 /// Up to `MAX_TAPS` (row, weight) pairs, kept on the stack.

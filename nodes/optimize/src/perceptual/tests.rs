@@ -214,7 +214,7 @@ fn a_window_with_a_white_margin_gives_the_frame_value() {
             assert!((g - f).abs() <= 1e-5 * largest, "gradient at ({x}, {y}): window {g}, frame {f}");
         }
     }
-    // With 64 px of white only, the coarsest level's normalisation (which reads 32 px neighbours of a
+    // With 64 px of white only, the coarsest level's normalization (which reads 32 px neighbours of a
     // low-pass image that is 1 on white paper, 0 past the window) still sees the drawing: close, not equal.
     let (x0, y0, ww, wh) = (96, 96, 200, 184);
     let cut =

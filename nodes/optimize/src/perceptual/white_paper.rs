@@ -1,12 +1,12 @@
 //! White paper costs nothing. Where the image and the reference are exactly 1 over an operator's whole support,
-//! every low-pass value is exactly 1, every band value exactly 0, and so is every normalised difference and every
+//! every low-pass value is exactly 1, every band value exactly 0, and so is every normalized difference and every
 //! value of the gradient (`prepare_white_paper` checks that the taps turn 1 into exactly 1). A call computes only
 //! the columns, row by row, that may hold something else, and writes everything else as white paper gives it: the
 //! same bits as computing every pixel. Those columns ([`Activity`]) come from the reference alone, once and
 //! through every operator's taps pixel by pixel ([`Support`]); they serve every image that is 1 outside the
 //! chunks (8 columns of a row) where the reference is not, as in the pipeline, where strokes only fade (a scan of
 //! the image checks it). Any other image has every pixel computed. Runs of columns closer than 96 px are computed
-//! as one. This holds while every value computed is finite: a reference with a normalised value past 1e15, a
+//! as one. This holds while every value computed is finite: a reference with a normalized value past 1e15, a
 //! level's sum of squared differences past 1e30, or an infinite scale of a level's gradient, and every pixel is
 //! computed. Level 0's output is written by its band pass on its band's columns and where `U^T` reads, the rest by
 //! the last adjoint pass.
@@ -27,7 +27,7 @@ const CHUNK: usize = 8;
 /// spans: each costs more than computing a few dozen pixels).
 const MIN_GAP: usize = 96;
 
-/// The largest magnitude of a value of the reference's normalised bands for which the activity maps are used...
+/// The largest magnitude of a value of the reference's normalized bands for which the activity maps are used...
 const BOUNDED: f32 = 1e15;
 
 /// ... and of a level's sum of squared differences for which their results are kept: below both, every value of the
@@ -40,7 +40,7 @@ pub(super) const SUM_BOUND: f64 = 1e30;
 pub(super) struct Activity {
     /// Index `l >= 1`: where `J_l`, of the image or of the reference, may differ from 1.
     pub(super) low: Vec<RowSpans>,
-    /// The band pass: where the normalised difference, and the gradient with respect to the band, may be
+    /// The band pass: where the normalized difference, and the gradient with respect to the band, may be
     /// non-zero.
     pub(super) work: Vec<LevelSpans>,
     /// Index `l + 1`: where `U^T dL_l` may be non-zero (index 0 unused).
@@ -58,9 +58,9 @@ pub(super) struct Activity {
 pub(super) struct LevelSpans {
     /// Of the band pass's outputs (its `work` pixels).
     pub(super) own: RowSpans,
-    /// Of its normalised values: the outputs' within the normalisation's reach.
-    pub(super) normalised: RowSpans,
-    /// Of its band: the normalised values' within the normalisation's reach.
+    /// Of its normalized values: the outputs' within the normalization's reach.
+    pub(super) normalized: RowSpans,
+    /// Of its band: the normalized values' within the normalization's reach.
     pub(super) band: RowSpans,
     /// Per row of the next level, of its rows filtered along rows for the band's expansion: the band's of the
     /// rows that read it (none at the last level).
@@ -103,7 +103,7 @@ impl Nlpd {
             .map(|l| {
                 let (w, h) = (lv[l].width, lv[l].height);
                 let next = lv.get(l + 1).map_or(0, |n| n.height);
-                LevelSpans { own: full(h, w), normalised: full(h, w), band: full(h, w), coarse: full(next, w) }
+                LevelSpans { own: full(h, w), normalized: full(h, w), band: full(h, w), coarse: full(next, w) }
             })
             .collect();
         let (mut up, mut fine, mut fine_readers) = (Vec::new(), Vec::new(), Vec::new());
@@ -134,9 +134,9 @@ impl Nlpd {
             let next = low[l].through(&step.down_y, &step.down_x, lv[l + 1].width, lv[l + 1].height);
             low.push(next);
         }
-        // Outside `work`, levels 0..4: J_l = 1 and U J_{l+1} = 1, the band 0, its normalised value 0 for both
+        // Outside `work`, levels 0..4: J_l = 1 and U J_{l+1} = 1, the band 0, its normalized value 0 for both
         // images, the gradient with respect to it 0. Level 5: the band is J_5, 1 for both images past the
-        // normalisation's reach, twice (the gradient spreads back through it).
+        // normalization's reach, twice (the gradient spreads back through it).
         let top = &lv[LEVELS - 1];
         let work: Vec<Support> = (0..LEVELS)
             .map(|l| match self.steps.get(l) {
@@ -169,7 +169,7 @@ impl Nlpd {
                 let mask = p.chunks();
                 LevelSpans {
                     own: RowSpans::from_mask(&mask, h, |y| window(y, 0), 0),
-                    normalised: RowSpans::from_mask(&mask, h, |y| window(y, r), rx),
+                    normalized: RowSpans::from_mask(&mask, h, |y| window(y, r), rx),
                     band: RowSpans::from_mask(&mask, h, |y| window(y, 2 * r), 2 * rx),
                     coarse: RowSpans::from_mask(&mask, next, coarse_rows, 2 * rx),
                 }
@@ -180,8 +180,8 @@ impl Nlpd {
         Activity { low, work, up, fine, fine_readers, margin }
     }
 
-    /// Row windows of the tables of a level's band pass: the outputs' own row, the normalised values' rows within
-    /// the normalisation's reach, the band's within twice; per row of the next level, its rows filtered for the
+    /// Row windows of the tables of a level's band pass: the outputs' own row, the normalized values' rows within
+    /// the normalization's reach, the band's within twice; per row of the next level, its rows filtered for the
     /// band's expansion: those of the rows that read it.
     fn band_windows(&self, l: usize) -> (usize, usize, impl Fn(usize) -> Range<usize> + '_) {
         let r = self.levels[l].reach;

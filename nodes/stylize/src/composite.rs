@@ -1,5 +1,5 @@
-//! Compositing a [`Styled`] scene: paper, fills, strokes, in that order. [`raster`] draws it
-//! with tiny-skia (anti-aliased, any scale); [`svg`] writes the same polygons as SVG paths, one
+//! Compositing a [`Styled`] scene: paper, fills, strokes, in that order. [`rasterize_styled`] draws it
+//! with tiny-skia (anti-aliased, any scale); [`styled_svg`] writes the same polygons as SVG paths, one
 //! per region (`id="region-N"`) and per stroke (`id="curves-A-B-..."`, `-pass-K` for sketchy
 //! overdraw), so the two pictures agree.
 
@@ -57,7 +57,7 @@ pub fn check_size(styled: &Styled, scale: f64) -> Result<(u32, u32), String> {
 }
 
 /// The scene drawn at `scale`, as straight (not premultiplied) RGBA8.
-pub fn raster(styled: &Styled, scale: f64) -> Result<(u32, u32, Vec<u8>), String> {
+pub fn rasterize_styled(styled: &Styled, scale: f64) -> Result<(u32, u32, Vec<u8>), String> {
     let (w, h) = check_size(styled, scale)?;
     let mut pixmap = Pixmap::new(w, h).ok_or("the picture could not be allocated")?;
     let p = styled.paper;
@@ -106,7 +106,7 @@ fn path_data(svg: &Svg, polys: impl IntoIterator<Item = impl AsRef<[DVec2]>>) ->
 
 /// The scene as an SVG document in pixel units (`width` x `height` at scale 1), written with
 /// `regionink_draw::svg`.
-pub fn svg(styled: &Styled) -> String {
+pub fn styled_svg(styled: &Styled) -> String {
     let (w, h) = (styled.width, styled.height);
     let mut svg = Svg::new(w, h);
     svg.element("rect")

@@ -13,7 +13,13 @@ const UNSET: u32 = u32::MAX;
 /// centre `((x + 0.5) / scale, (y + 0.5) / scale)` (boundaries inclusive, later triangles win,
 /// so the result is deterministic). Returns the labels and the number of pixels no triangle
 /// claimed (filled from the previous pixel in scan order, or the next).
-pub fn rasterize(vertices: &[DVec2], triangles: &[Triangle], width: u32, height: u32, scale: f64) -> (Vec<u32>, usize) {
+pub fn rasterize_region_labels(
+    vertices: &[DVec2],
+    triangles: &[Triangle],
+    width: u32,
+    height: u32,
+    scale: f64,
+) -> (Vec<u32>, usize) {
     let (w, h) = (width as usize, height as usize);
     if w == 0 || h == 0 {
         return (Vec::new(), 0);
@@ -108,7 +114,8 @@ pub fn finish(topo: Topology, buffers: &Buffers) -> Result<PlanarMap, StageError
     if !(scale.is_finite() && scale > 0.0) {
         return Err(StageError::new(format!("buffers: scale {scale} is not a positive number")));
     }
-    let (labels, unclaimed) = rasterize(&topo.vertices, &topo.triangles, buffers.width, buffers.height, scale);
+    let (labels, unclaimed) =
+        rasterize_region_labels(&topo.vertices, &topo.triangles, buffers.width, buffers.height, scale);
     let n = topo.areas.len();
     let mut pixels = vec![0u32; n];
     let mut bg = vec![0u32; n];

@@ -33,7 +33,7 @@ pub struct Tagged {
 const FREE: u32 = u32::MAX;
 
 /// Chains `pieces` (sorted by object, kind, edge) into polylines; `depth` maps a camera depth to
-/// normalised depth.
+/// normalized depth.
 pub fn chain(pieces: &[Tagged], min_length: f64, depth: &dyn Fn(f64) -> f32) -> Vec<Polyline> {
     // link[2 i + e]: the (piece, end) joined to end e of piece i, packed as 2 q + f, or FREE.
     let mut link = vec![FREE; pieces.len() * 2];

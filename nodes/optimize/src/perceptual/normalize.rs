@@ -1,5 +1,5 @@
-//! One pyramid level's divisive normalisation: `band / (sigma + conv2(|band|, F2, 'same'))` with the constants
-//! of `NLP_dist.m`, the difference to the reference's normalised band and its pointwise gradient, fused in one
+//! One pyramid level's divisive normalization: `band / (sigma + conv2(|band|, F2, 'same'))` with the constants
+//! of `NLP_dist.m`, the difference to the reference's normalized band and its pointwise gradient, fused in one
 //! pass over a row away from the borders.
 
 use std::ops::Range;
@@ -10,10 +10,10 @@ use super::nlpd::LEVELS;
 use super::planes::TASK_PIXELS;
 use super::taps::{MAX_TAPS, RowTaps, weighted_sum_map};
 
-/// The normalisation constants `sigma_b` of `NLP_dist.m`.
+/// The normalization constants `sigma_b` of `NLP_dist.m`.
 pub(super) const SIGMAS: [f32; LEVELS] = [0.0248, 0.0185, 0.0179, 0.0191, 0.0220, 0.2782];
 
-/// The non-zero entries (row, column, weight), 0-based, of each level's 5x5 normalisation filter `F2`.
+/// The non-zero entries (row, column, weight), 0-based, of each level's 5x5 normalization filter `F2`.
 pub(super) const DN_FILTERS: [&[(usize, usize, f32)]; LEVELS] = [
     &[(1, 2, 0.1011), (2, 1, 0.1493), (2, 3, 0.1460), (2, 4, 0.0072), (3, 2, 0.1015)],
     &[(1, 2, 0.0757), (2, 1, 0.1986), (2, 3, 0.1846), (3, 2, 0.0837)],
@@ -31,7 +31,7 @@ const _: () = {
     }
 };
 
-/// One pyramid level: its size, its normalisation and the reference's normalised band.
+/// One pyramid level: its size, its normalization and the reference's normalized band.
 pub(super) struct Level {
     pub(super) width: usize,
     pub(super) height: usize,
@@ -46,7 +46,7 @@ pub(super) struct Level {
     pub(super) reach_x: usize,
     /// The count the level's squared differences are averaged over.
     pub(super) count: f64,
-    /// The reference's normalised band.
+    /// The reference's normalized band.
     pub(super) reference: Vec<f32>,
 }
 
@@ -63,8 +63,8 @@ impl Level {
         Self { width, height, sigma: SIGMAS[l], kernel, kernel_t, reach, reach_x, count, reference: Vec::new() }
     }
 
-    /// The whole `band` (this level's size) normalised.
-    pub(super) fn normalised_band(&self, band: &[f32]) -> Vec<f32> {
+    /// The whole `band` (this level's size) normalized.
+    pub(super) fn normalized_band(&self, band: &[f32]) -> Vec<f32> {
         let (w, rows) = (self.width, (TASK_PIXELS / self.width).max(1));
         let mut target = vec![0.0f32; self.pixels()];
         target.par_chunks_mut(rows * w).enumerate().for_each(|(c, chunk)| {
@@ -73,7 +73,7 @@ impl Level {
                 let y = c * rows + r;
                 self.denominator(band, self.height, y, 0..w, &mut den);
                 for ((o, &b), &n) in o.iter_mut().zip(&band[y * w..][..w]).zip(den.iter()) {
-                    *o = normalised(b, n).0;
+                    *o = normalized(b, n).0;
                 }
             }
         });
@@ -91,12 +91,12 @@ impl Level {
         shifted_sum::<true>(&self.kernel, band, self.width, rows, y, &[cols], None, out, |a, _, _| a + sigma);
     }
 
-    /// Row `y` of `band` (`rows` rows, 0 outside) normalised on the columns `cols`, its denominator as
+    /// Row `y` of `band` (`rows` rows, 0 outside) normalized on the columns `cols`, its denominator as
     /// `denominator` computes it (in the same pass away from the borders): `d = v - r` (`(v, inv) =
-    /// normalised(band, den)`), and with `GRAD` `q = 2 d inv` and `g = -q v`, into the whole rows `d`, `q`, `g`
+    /// normalized(band, den)`), and with `GRAD` `q = 2 d inv` and `g = -q v`, into the whole rows `d`, `q`, `g`
     /// (`q` and `g` unused without `GRAD`); `den` is a whole row of scratch.
     #[allow(clippy::too_many_arguments)]
-    pub(super) fn normalise<const GRAD: bool>(
+    pub(super) fn normalize<const GRAD: bool>(
         &self,
         band: &[f32],
         rows: usize,
@@ -154,11 +154,11 @@ impl Level {
             let (bs, rs) = (&brow[ia..ib], &rrow[ia..ib]);
             let (ds, qs, gs) = (&mut d[ia..ib], pick::<GRAD>(q, ia..ib), pick::<GRAD>(g, ia..ib));
             match len {
-                1 => fused_normalise::<1, GRAD>(inner, sigma, bs, rs, ds, qs, gs),
-                2 => fused_normalise::<2, GRAD>(inner, sigma, bs, rs, ds, qs, gs),
-                3 => fused_normalise::<3, GRAD>(inner, sigma, bs, rs, ds, qs, gs),
-                4 => fused_normalise::<4, GRAD>(inner, sigma, bs, rs, ds, qs, gs),
-                _ => fused_normalise::<5, GRAD>(inner, sigma, bs, rs, ds, qs, gs),
+                1 => fused_normalize::<1, GRAD>(inner, sigma, bs, rs, ds, qs, gs),
+                2 => fused_normalize::<2, GRAD>(inner, sigma, bs, rs, ds, qs, gs),
+                3 => fused_normalize::<3, GRAD>(inner, sigma, bs, rs, ds, qs, gs),
+                4 => fused_normalize::<4, GRAD>(inner, sigma, bs, rs, ds, qs, gs),
+                _ => fused_normalize::<5, GRAD>(inner, sigma, bs, rs, ds, qs, gs),
             }
         }
     }
@@ -216,9 +216,9 @@ pub(super) fn shifted_sum<const ABS: bool>(
     }
 }
 
-/// The normalised coefficient `band / den` and `1 / den` (one division: the pass is bound by it).
+/// The normalized coefficient `band / den` and `1 / den` (one division: the pass is bound by it).
 #[inline]
-pub(super) fn normalised(band: f32, den: f32) -> (f32, f32) {
+pub(super) fn normalized(band: f32, den: f32) -> (f32, f32) {
     let inv = 1.0 / den;
     (band * inv, inv)
 }
@@ -235,7 +235,7 @@ pub(super) fn sign(b: f32) -> f32 {
     }
 }
 
-/// `d = v - r` with `(v, inv) = normalised(b[x], den(x))`, and with `GRAD` `q = 2 d inv`, `g = -q v`.
+/// `d = v - r` with `(v, inv) = normalized(b[x], den(x))`, and with `GRAD` `q = 2 d inv`, `g = -q v`.
 #[inline(always)]
 fn pointwise<const GRAD: bool>(
     den: impl Fn(usize) -> f32,
@@ -250,21 +250,21 @@ fn pointwise<const GRAD: bool>(
     if GRAD {
         let (q, g) = (&mut q[..n], &mut g[..n]);
         for x in 0..n {
-            let (v, inv) = normalised(b[x], den(x));
+            let (v, inv) = normalized(b[x], den(x));
             d[x] = v - r[x];
             q[x] = 2.0 * d[x] * inv;
             g[x] = -q[x] * v;
         }
     } else {
         for x in 0..n {
-            d[x] = normalised(b[x], den(x)).0 - r[x];
+            d[x] = normalized(b[x], den(x)).0 - r[x];
         }
     }
 }
 
 /// `pointwise` with `den = sigma + sum_k w_k |taps_k|` (in tap order, as `denominator` computes it) in the same
 /// pass.
-fn fused_normalise<const N: usize, const GRAD: bool>(
+fn fused_normalize<const N: usize, const GRAD: bool>(
     taps: &[(&[f32], f32)],
     sigma: f32,
     b: &[f32],
