@@ -466,6 +466,8 @@ fn stage_json(stage: &dyn regionink_core::DynStage) -> serde_json::Value {
                 "name": name,
                 "default": default,
                 "required": doc.is_some_and(|d| d.required),
+                "type": doc.map_or("", |d| d.ty),
+                "range": doc.and_then(|d| d.range).map(|(lo, hi)| serde_json::json!([lo, hi])),
                 "doc": doc.map_or("", |d| d.doc),
             })
         })
@@ -558,7 +560,11 @@ pub fn describe_stage(stage: &dyn regionink_core::DynStage) -> String {
         for (name, default) in defaults {
             let doc = docs.iter().find(|d| d.name == name);
             let req = if doc.is_some_and(|d| d.required) { " (required)" } else { "" };
-            out.push_str(&format!("    {name} = {default}{req}  {}\n", doc.map_or("", |d| d.doc)));
+            let range = match doc.and_then(|d| d.range) {
+                Some((lo, hi)) => format!(" in [{lo}, {hi}]"),
+                None => String::new(),
+            };
+            out.push_str(&format!("    {name} = {default}{req}{range}  {}\n", doc.map_or("", |d| d.doc)));
         }
     }
     out.push('\n');

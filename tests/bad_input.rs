@@ -141,10 +141,16 @@ fn model(path: &str) -> Vec<String> {
     vec!["model.ron".into(), "--set".into(), format!("model.path={path}")]
 }
 
+/// Every row, in the order of the table.
 fn cases() -> Vec<Case> {
+    [graph_text_cases(), graph_file_and_trust_cases(), model_cases()].into_iter().flatten().collect()
+}
+
+/// Graph files whose text is wrong.
+fn graph_text_cases() -> Vec<Case> {
     let good_graph = graph_file("g.ron", MODEL_GRAPH);
     let truncated = &MODEL_GRAPH[..MODEL_GRAPH.len() / 2];
-    let mut c = vec![
+    vec![
         // Graph files.
         case("empty graph", vec![graph_file("g.ron", "")], &["g.ron"], 2, &["g.ron is empty"]),
         case("truncated graph", vec![graph_file("g.ron", truncated)], &["g.ron"], 2, &["g.ron:"]),
@@ -225,6 +231,13 @@ fn cases() -> Vec<Case> {
             2,
             &["g.ron:1:", "nested too deeply"],
         ),
+    ]
+}
+
+/// Graph paths that are not graph files, and what a graph may not do without trust.
+fn graph_file_and_trust_cases() -> Vec<Case> {
+    let good_graph = graph_file("g.ron", MODEL_GRAPH);
+    vec![
         case("missing graph file", vec![], &["nope.ron"], 2, &["nope.ron"]),
         case("graph path is a directory", vec![("adir/.keep", vec![])], &["adir"], 2, &["adir"]),
         case("graph path is a device", vec![], &["/dev/zero"], 2, &["/dev/zero", "not a regular file"]),
@@ -323,8 +336,12 @@ fn cases() -> Vec<Case> {
             1,
             &["good.obj: is an input of this run"],
         ),
-    ];
-    // Models (through model.ron, which writes the same out/lines.png as the good run).
+    ]
+}
+
+/// Models (through model.ron, which writes the same out/lines.png as the good run).
+fn model_cases() -> Vec<Case> {
+    let mut c = Vec::new();
     let tri = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".to_vec();
     let m = |name: &'static str, files: Vec<(&'static str, Vec<u8>)>, path: &str, exit: i32, says: &[&'static str]| {
         let mut files = files;

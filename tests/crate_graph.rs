@@ -6,7 +6,7 @@
 //! The rule, as ARCHITECTURE.md states it: node crates depend on the layers `regionink-core` and
 //! `regionink-draw` only; the one exception is `regionink-planar`, which owns every algorithm
 //! that builds or rebuilds a planar map, and which `regionink-optimize` and `regionink-stylize`
-//! may use. `regionink-core` depends on no regionink crate, `regionink-draw` on core alone, and
+//! may use. `regionink-core` depends on `regionink-derive` (its proc macro) alone, which depends on none, `regionink-draw` on core alone, and
 //! no node crate depends on the engine (`regionink`).
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -14,7 +14,8 @@ use std::process::Command;
 
 /// Every regionink crate a node crate may depend on; a node crate not listed gets [`DEFAULT`].
 const ALLOWED: &[(&str, &[&str])] = &[
-    ("regionink-core", &[]),
+    ("regionink-core", &["regionink-derive"]),
+    ("regionink-derive", &[]),
     ("regionink-draw", &["regionink-core"]),
     ("regionink-optimize", &["regionink-core", "regionink-draw", "regionink-planar"]),
     ("regionink-stylize", &["regionink-core", "regionink-draw", "regionink-planar"]),

@@ -12,7 +12,7 @@ use regionink::diagnostics::SourceFile;
 use regionink::engine::{Engine, RunOptions, RunReport, Status};
 use regionink::graph::{self, Override};
 use regionink_core::stage::{input, outputs};
-use regionink_core::{Context, Inputs, Outputs, ParamDoc, PortSpec, Registry, Stage, StageError, Value, ValueKind};
+use regionink_core::{Context, Inputs, Outputs, Params, PortSpec, Registry, Stage, StageError, Value, ValueKind};
 use serde::{Deserialize, Serialize};
 
 type Log = Arc<Mutex<Vec<String>>>;
@@ -40,10 +40,12 @@ impl Probe {
     }
 }
 
-#[derive(Serialize, Deserialize, Default, Clone, Debug)]
+#[derive(Serialize, Deserialize, Default, Clone, Debug, Params)]
 #[serde(default, deny_unknown_fields)]
 struct NumberParams {
+    /// the number
     value: f64,
+    /// pause, to overlap branches
     sleep_ms: u64,
 }
 
@@ -59,12 +61,6 @@ impl Stage for Number {
     fn doc(&self) -> &'static str {
         "A constant."
     }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![ParamDoc::opt("value", "the number"), ParamDoc::opt("sleep_ms", "pause, to overlap branches")]
-    }
-    fn inputs(&self, _: &NumberParams) -> Vec<PortSpec> {
-        vec![]
-    }
     fn outputs(&self, _: &NumberParams) -> Vec<PortSpec> {
         vec![PortSpec::new("out", ValueKind::Data, "the number")]
     }
@@ -76,7 +72,7 @@ impl Stage for Number {
     }
 }
 
-#[derive(Serialize, Deserialize, Default, Clone, Debug)]
+#[derive(Serialize, Deserialize, Default, Clone, Debug, Params)]
 #[serde(default, deny_unknown_fields)]
 struct NoParams {}
 
@@ -91,9 +87,6 @@ impl Stage for Add {
     }
     fn doc(&self) -> &'static str {
         "a + b"
-    }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![]
     }
     fn inputs(&self, _: &NoParams) -> Vec<PortSpec> {
         vec![PortSpec::new("a", ValueKind::Data, "a"), PortSpec::new("b", ValueKind::Data, "b").optional()]
@@ -110,9 +103,11 @@ impl Stage for Add {
     }
 }
 
-#[derive(Serialize, Deserialize, Default, Clone, Debug)]
+#[derive(Serialize, Deserialize, Default, Clone, Debug, Params)]
 #[serde(default, deny_unknown_fields)]
 struct PathParams {
+    /// the file
+    #[param(required)]
     path: String,
 }
 
@@ -127,12 +122,6 @@ impl Stage for ReadText {
     }
     fn doc(&self) -> &'static str {
         "Reads a number from a text file."
-    }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![ParamDoc::req("path", "the file")]
-    }
-    fn inputs(&self, _: &PathParams) -> Vec<PortSpec> {
-        vec![]
     }
     fn outputs(&self, _: &PathParams) -> Vec<PortSpec> {
         vec![PortSpec::new("out", ValueKind::Data, "the number")]
@@ -159,14 +148,8 @@ impl Stage for WriteText {
     fn doc(&self) -> &'static str {
         "Writes a value as JSON."
     }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![ParamDoc::req("path", "the file")]
-    }
     fn inputs(&self, _: &PathParams) -> Vec<PortSpec> {
         vec![PortSpec::any_of("value", &[], "anything")]
-    }
-    fn outputs(&self, _: &PathParams) -> Vec<PortSpec> {
-        vec![]
     }
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &PathParams) -> Result<Outputs, StageError> {
         self.0.enter(ctx);
@@ -191,12 +174,6 @@ impl Stage for Fail {
     }
     fn doc(&self) -> &'static str {
         "Fails (or panics)."
-    }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![]
-    }
-    fn inputs(&self, _: &NoParams) -> Vec<PortSpec> {
-        vec![]
     }
     fn outputs(&self, _: &NoParams) -> Vec<PortSpec> {
         vec![PortSpec::new("out", ValueKind::Data, "never")]

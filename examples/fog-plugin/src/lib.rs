@@ -6,21 +6,21 @@ use std::sync::Arc;
 
 use regionink_core::stage::{input, outputs, require_finite};
 use regionink_core::{
-    Context, ImageData, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Registry, Stage, StageError, Value, ValueKind,
+    Context, ImageData, Inputs, Outputs, ParamIssue, Params, PortSpec, Registry, Stage, StageError, Value, ValueKind,
 };
 use serde::{Deserialize, Serialize};
 
 /// Parameters of `fog_shade`.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct FogParams {
-    /// Colour of the nearest surface (RGB, 0..255).
+    /// colour of the nearest surface, [r, g, b]
     pub near: [u8; 3],
-    /// Colour of the farthest surface.
+    /// colour of the farthest surface
     pub far: [u8; 3],
-    /// Background colour.
+    /// background colour
     pub background: [u8; 3],
-    /// Exponent of the depth ramp (1 is linear).
+    /// exponent of the depth ramp, > 0
     pub gamma: f32,
 }
 
@@ -43,14 +43,6 @@ impl Stage for FogShade {
     }
     fn doc(&self) -> &'static str {
         "Shades depth buffers as fog: near surfaces dark, far ones light, at image resolution."
-    }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![
-            ParamDoc::opt("near", "colour of the nearest surface, [r, g, b]"),
-            ParamDoc::opt("far", "colour of the farthest surface"),
-            ParamDoc::opt("background", "background colour"),
-            ParamDoc::opt("gamma", "exponent of the depth ramp, > 0"),
-        ]
     }
     fn validate(&self, p: &FogParams) -> Vec<ParamIssue> {
         let mut issues = Vec::new();

@@ -7,7 +7,7 @@
 //!   (scenes, cameras, buffers, images, lines, planar maps, priorities, simplified drawings,
 //!   structured data).
 //! - [`rng::SplitMix64`], the one seeded generator, and [`union_find::UnionFind`], the one
-//!   union-find, shared by the stage crates.
+//!   union-find, shared by the stage crates; [`frame::clip_to_frame`], the one segment clipper.
 //! - [`Context`]: what a running stage may touch of the world — files it reads and writes
 //!   (recorded, so the engine can key caches on their content and watch them), progress,
 //!   cancellation and warnings.
@@ -21,6 +21,7 @@
 pub mod camera;
 pub mod context;
 pub mod error;
+pub mod frame;
 pub mod image;
 pub mod lines;
 pub mod planar;
@@ -42,10 +43,11 @@ pub use error::StageError;
 pub use image::{Image, ImageData};
 pub use lines::{LineKind, LineVertex, Lines, MeshEdge, Polyline};
 pub use planar::PlanarMap;
+pub use regionink_derive::Params;
 pub use registry::Registry;
 pub use scene::{MeshObject, Scene, SceneCamera};
 pub use simplify::{Priorities, PriorityIndex, RoundRecord, Simplified, SimplifiedRegion};
-pub use stage::{DynStage, Effects, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Stage, WrittenFile};
+pub use stage::{DynStage, Effects, Inputs, Outputs, ParamDoc, ParamIssue, ParamTable, PortSpec, Stage, WrittenFile};
 pub use styled::{Fill, Stroke, Styled};
 pub use value::{Value, ValueKind};
 

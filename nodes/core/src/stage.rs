@@ -65,25 +65,78 @@ impl PortSpec {
     }
 }
 
-/// Documentation of one parameter.
+/// Documentation of one parameter, as `#[derive(Params)]` reads it from the field.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ParamDoc {
     /// Field name in the parameter struct.
     pub name: &'static str,
-    /// What it does, with its unit.
+    /// What it does, with its unit: the field's `///` comment.
     pub doc: &'static str,
     /// A required parameter has no meaningful default and must be set by the node.
     pub required: bool,
+    /// The closed range a number must lie in (`#[param(min = .., max = ..)]`), checked by
+    /// validation.
+    pub range: Option<(f64, f64)>,
+    /// The field's Rust type as written, e.g. `f64`, `Option<f64>`, `RegionStyle`.
+    pub ty: &'static str,
 }
 
-impl ParamDoc {
-    /// An optional parameter (its default applies when unset).
-    pub const fn opt(name: &'static str, doc: &'static str) -> Self {
-        Self { name, doc, required: false }
+/// A parameter struct's table: what `#[derive(Params)]` (re-exported as
+/// [`crate::Params`]) generates from the fields, their `///` comments and their `#[param(..)]`
+/// attributes. Stages get their parameter docs, range and required-path checks, and the files
+/// they write from it.
+pub trait ParamTable {
+    /// Every parameter, in the struct's order.
+    fn param_docs() -> Vec<ParamDoc>;
+    /// What the declared checks find wrong: a number outside its range, a required path blank.
+    fn table_issues(&self) -> Vec<ParamIssue>;
+    /// The files the `#[param(writes = ..)]` fields name (blank ones write nothing).
+    fn written_files(&self) -> Effects;
+}
+
+/// A number a `#[param(min, max)]` range applies to (an `Option` of one is checked when set).
+pub trait RangeValue {
+    /// The value as f64, `None` when unset.
+    fn range_value(&self) -> Option<f64>;
+    /// Integers are reported as integers.
+    const INTEGER: bool;
+}
+
+macro_rules! range_value {
+    ($integer:expr => $($t:ty),*) => {$(
+        impl RangeValue for $t {
+            fn range_value(&self) -> Option<f64> {
+                Some(*self as f64)
+            }
+            const INTEGER: bool = $integer;
+        }
+    )*};
+}
+range_value!(false => f64, f32);
+range_value!(true => u8, u16, u32, u64, usize, i32, i64);
+
+impl<T: RangeValue> RangeValue for Option<T> {
+    fn range_value(&self) -> Option<f64> {
+        self.as_ref().and_then(RangeValue::range_value)
     }
-    /// A parameter the node must set.
-    pub const fn req(name: &'static str, doc: &'static str) -> Self {
-        Self { name, doc, required: true }
+    const INTEGER: bool = T::INTEGER;
+}
+
+/// Checks a `#[param(positive)]` number: finite and > 0, adding an issue otherwise.
+pub fn check_positive<T: RangeValue>(issues: &mut Vec<ParamIssue>, name: &str, value: &T) {
+    if let Some(v) = value.range_value() {
+        require_positive(issues, name, v);
+    }
+}
+
+/// Checks a `#[param(min, max)]` number: finite and in `[lo, hi]`, adding an issue otherwise.
+pub fn check_range<T: RangeValue>(issues: &mut Vec<ParamIssue>, name: &str, value: &T, lo: f64, hi: f64) {
+    match value.range_value() {
+        Some(v) if T::INTEGER && !(lo..=hi).contains(&v) => {
+            issues.push(ParamIssue::new(name, format!("must be an integer in [{lo}, {hi}], got {v}")));
+        }
+        Some(v) => require_in_range(issues, name, v, lo, hi),
+        None => {}
     }
 }
 
@@ -190,7 +243,7 @@ impl Effects {
 /// A pipeline stage.
 pub trait Stage: Send + Sync + 'static {
     /// The parameter struct (`#[serde(default, deny_unknown_fields)]`).
-    type Params: Serialize + DeserializeOwned + Default + Send + Sync + 'static;
+    type Params: Serialize + DeserializeOwned + Default + ParamTable + Send + Sync + 'static;
 
     /// The stage name used in graph files, e.g. `load_mesh`.
     fn name(&self) -> &'static str;
@@ -199,20 +252,24 @@ pub trait Stage: Send + Sync + 'static {
     fn version(&self) -> u32;
     /// One paragraph on what the stage does.
     fn doc(&self) -> &'static str;
-    /// Documentation of every parameter, in the struct's order.
-    fn param_docs(&self) -> Vec<ParamDoc>;
-    /// Semantic checks of parsed parameters, run before any work starts.
+    /// Semantic checks of parsed parameters beyond those their [`ParamTable`] declares (ranges,
+    /// required paths), run before any work starts.
     fn validate(&self, _params: &Self::Params) -> Vec<ParamIssue> {
         Vec::new()
     }
-    /// Input ports (may depend on the parameters, as for `exec`).
-    fn inputs(&self, params: &Self::Params) -> Vec<PortSpec>;
-    /// Output ports; a stage with none is a sink, evaluated by default.
-    fn outputs(&self, params: &Self::Params) -> Vec<PortSpec>;
-    /// Every file the node writes and the program it runs. A stage that writes files declares
-    /// them here; a write it did not declare that leaves the graph folder is refused at run time.
-    fn effects(&self, _params: &Self::Params) -> Effects {
-        Effects::default()
+    /// Input ports (may depend on the parameters, as for `exec`); none by default (a source).
+    fn inputs(&self, _params: &Self::Params) -> Vec<PortSpec> {
+        Vec::new()
+    }
+    /// Output ports; a stage with none (the default) is a sink, evaluated by default.
+    fn outputs(&self, _params: &Self::Params) -> Vec<PortSpec> {
+        Vec::new()
+    }
+    /// Every file the node writes and the program it runs; by default the files its
+    /// `#[param(writes)]` fields name. A write it did not declare that leaves the graph folder
+    /// is refused at run time.
+    fn effects(&self, params: &Self::Params) -> Effects {
+        params.written_files()
     }
     /// Does the work. Every input port that is required is present and of an accepted kind.
     fn run(&self, ctx: &Context, inputs: &Inputs, params: &Self::Params) -> Result<Outputs, StageError>;
@@ -246,13 +303,13 @@ pub trait DynStage: Send + Sync {
     fn version(&self) -> u32;
     /// See [`Stage::doc`].
     fn doc(&self) -> &'static str;
-    /// See [`Stage::param_docs`].
+    /// The parameters' docs ([`ParamTable::param_docs`]).
     fn param_docs(&self) -> Vec<ParamDoc>;
     /// The default parameters as RON text, e.g. `(path:"",up:Y)`.
     fn default_params_ron(&self) -> String;
     /// Parses a RON parameter struct.
     fn parse_params(&self, ron_text: &str) -> Result<ParsedParams, ron::error::SpannedError>;
-    /// See [`Stage::validate`].
+    /// The declared checks ([`ParamTable::table_issues`]), then [`Stage::validate`].
     fn validate(&self, params: &ParsedParams) -> Vec<ParamIssue>;
     /// See [`Stage::inputs`].
     fn inputs(&self, params: &ParsedParams) -> Vec<PortSpec>;
@@ -279,7 +336,7 @@ impl<S: Stage> DynStage for S {
         Stage::doc(self)
     }
     fn param_docs(&self) -> Vec<ParamDoc> {
-        Stage::param_docs(self)
+        S::Params::param_docs()
     }
     fn default_params_ron(&self) -> String {
         ron::to_string(&S::Params::default()).unwrap_or_else(|_| "()".into())
@@ -291,7 +348,7 @@ impl<S: Stage> DynStage for S {
         Ok(ParsedParams { value: Arc::new(value), canonical })
     }
     fn validate(&self, params: &ParsedParams) -> Vec<ParamIssue> {
-        Stage::validate(self, typed::<S::Params>(params))
+        param_issues(self, typed::<S::Params>(params))
     }
     fn inputs(&self, params: &ParsedParams) -> Vec<PortSpec> {
         Stage::inputs(self, typed::<S::Params>(params))
@@ -307,10 +364,25 @@ impl<S: Stage> DynStage for S {
     }
 }
 
+/// Everything validation finds wrong with a stage's parameters: the checks their
+/// [`ParamTable`] declares, then the stage's own [`Stage::validate`].
+pub fn param_issues<S: Stage>(stage: &S, params: &S::Params) -> Vec<ParamIssue> {
+    let mut issues = params.table_issues();
+    issues.extend(stage.validate(params));
+    issues
+}
+
 /// Fetches a required input of a given kind; the engine guarantees presence and kind, so a
 /// failure here is a stage bug reported as an error rather than a panic.
 pub fn input<'a>(inputs: &'a Inputs, port: &str) -> Result<&'a Value, StageError> {
     inputs.get(port).ok_or_else(|| StageError::new(format!("input `{port}` is not connected")))
+}
+
+/// Fetches a required input carrying a `T`; the engine guarantees presence and kind, so a
+/// failure here is a stage bug reported as an error rather than a panic.
+pub fn typed_input<'a, T: crate::value::Carried>(inputs: &'a Inputs, port: &str) -> Result<&'a Arc<T>, StageError> {
+    T::carried(input(inputs, port)?)
+        .ok_or_else(|| StageError::new(format!("input `{port}` is not a {}", T::KIND.name())))
 }
 
 /// Builds an [`Outputs`] map from `(port, value)` pairs.

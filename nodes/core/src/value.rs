@@ -245,47 +245,6 @@ impl Value {
         }
     }
 
-    /// The scene inside, if this is one.
-    pub fn as_scene(&self) -> Option<&Arc<Scene>> {
-        if let Self::Scene(s) = self { Some(s) } else { None }
-    }
-    /// The camera inside, if this is one.
-    pub fn as_camera(&self) -> Option<&Arc<Camera>> {
-        if let Self::Camera(c) = self { Some(c) } else { None }
-    }
-    /// The buffers inside, if this is one.
-    pub fn as_buffers(&self) -> Option<&Arc<Buffers>> {
-        if let Self::Buffers(b) = self { Some(b) } else { None }
-    }
-    /// The image inside, if this is one.
-    pub fn as_image(&self) -> Option<&Arc<Image>> {
-        if let Self::Image(i) = self { Some(i) } else { None }
-    }
-    /// The lines inside, if this is one.
-    pub fn as_lines(&self) -> Option<&Arc<Lines>> {
-        if let Self::Lines(l) = self { Some(l) } else { None }
-    }
-    /// The planar map inside, if this is one.
-    pub fn as_planar_map(&self) -> Option<&Arc<PlanarMap>> {
-        if let Self::PlanarMap(p) = self { Some(p) } else { None }
-    }
-    /// The priorities inside, if this is one.
-    pub fn as_priorities(&self) -> Option<&Arc<Priorities>> {
-        if let Self::Priorities(p) = self { Some(p) } else { None }
-    }
-    /// The simplified drawing inside, if this is one.
-    pub fn as_simplified(&self) -> Option<&Arc<Simplified>> {
-        if let Self::Simplified(s) = self { Some(s) } else { None }
-    }
-    /// The stylized drawing inside, if this is one.
-    pub fn as_styled(&self) -> Option<&Arc<Styled>> {
-        if let Self::Styled(s) = self { Some(s) } else { None }
-    }
-    /// The data inside, if this is one.
-    pub fn as_data(&self) -> Option<&Arc<serde_json::Value>> {
-        if let Self::Data(d) = self { Some(d) } else { None }
-    }
-
     /// Wraps an image.
     pub fn image(width: u32, height: u32, data: ImageData) -> Self {
         Self::Image(Arc::new(Image { width, height, data }))
@@ -303,4 +262,52 @@ fn significant4(x: f64) -> f64 {
 
 fn round4(x: f64) -> f64 {
     (x * 1e4).round() / 1e4
+}
+
+/// A value type that travels on graph edges as one [`Value`] variant.
+pub trait Carried: Sized {
+    /// Its kind.
+    const KIND: ValueKind;
+    /// The value inside `v`, if `v` carries this type.
+    fn carried(v: &Value) -> Option<&Arc<Self>>;
+}
+
+macro_rules! carried {
+    ($($variant:ident => $fn:ident,)*) => {
+        impl Value {
+            $(
+                #[doc = concat!("The [`", stringify!($variant), "`] inside, if this is one.")]
+                pub fn $fn(&self) -> Option<&Arc<$variant>> {
+                    <$variant as Carried>::carried(self)
+                }
+            )*
+        }
+        $(
+            impl Carried for $variant {
+                const KIND: ValueKind = ValueKind::$variant;
+                fn carried(v: &Value) -> Option<&Arc<Self>> {
+                    if let Value::$variant(x) = v { Some(x) } else { None }
+                }
+            }
+        )*
+    };
+}
+
+carried! {
+    Scene => as_scene,
+    Camera => as_camera,
+    Buffers => as_buffers,
+    Image => as_image,
+    Lines => as_lines,
+    PlanarMap => as_planar_map,
+    Priorities => as_priorities,
+    Simplified => as_simplified,
+    Styled => as_styled,
+}
+
+impl Value {
+    /// The data inside, if this is one.
+    pub fn as_data(&self) -> Option<&Arc<serde_json::Value>> {
+        if let Self::Data(d) = self { Some(d) } else { None }
+    }
 }

@@ -76,7 +76,7 @@ use std::time::{Duration, Instant};
 
 use regionink_core::stage::{input, require_positive};
 use regionink_core::{
-    Context, ImageData, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Stage, StageError, Value, ValueKind,
+    Context, ImageData, Inputs, Outputs, ParamIssue, Params, PortSpec, Stage, StageError, Value, ValueKind,
 };
 use serde::{Deserialize, Serialize};
 
@@ -126,22 +126,24 @@ pub enum StructuredFormat {
 }
 
 /// Parameters of `exec`.
-#[derive(Serialize, Deserialize, Clone, Debug)]
+#[derive(Serialize, Deserialize, Clone, Debug, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct ExecParams {
-    /// A command on `PATH`, or a file relative to the graph folder when it contains a `/`.
+    /// command on PATH (python3), or a file relative to the graph folder when it contains a /
+    #[param(required)]
     pub program: String,
-    /// Arguments, with `{manifest}`, `{dir}`, `{in:NAME}`, `{out:NAME}` substituted.
+    /// arguments; {manifest}, {dir}, {in:NAME}, {out:NAME} are replaced by paths
     pub args: Vec<String>,
-    /// Input ports: name → kind.
+    /// input ports, name: kind, e.g. {"image": Image}
     pub inputs: BTreeMap<String, ValueKind>,
-    /// Output ports: name → kind.
+    /// output ports, name: kind, e.g. {"image": Image}
     pub outputs: BTreeMap<String, ValueKind>,
-    /// How structured inputs are written.
+    /// how non-image inputs are written: Json | Ron
     pub format: StructuredFormat,
-    /// Seconds the program may run before it is killed.
+    /// seconds before the program is killed
     pub timeout_s: f64,
-    /// Names of further environment variables passed to the program (see [`BASE_ENV`]).
+    /// names of environment variables passed to the program besides PATH, HOME, LANG, TZ, TMPDIR,
+    /// LC_* and a few more
     pub env: Vec<String>,
 }
 
@@ -174,27 +176,6 @@ impl Stage for Exec {
     fn doc(&self) -> &'static str {
         "Runs an external program as a stage: writes the inputs and a manifest.json into a temporary folder \
          (images as PNG/EXR, other values as JSON), runs the program, reads the outputs it wrote back."
-    }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![
-            ParamDoc::req(
-                "program",
-                "command on PATH (python3), or a file relative to the graph folder when it contains a /",
-            ),
-            ParamDoc::opt(
-                "args",
-                "arguments; {manifest}, {dir}, {in:NAME}, {out:NAME} are replaced by paths (default [])",
-            ),
-            ParamDoc::opt("inputs", "input ports, name: kind, e.g. {\"image\": Image} (default {})"),
-            ParamDoc::opt("outputs", "output ports, name: kind, e.g. {\"image\": Image} (default {})"),
-            ParamDoc::opt("format", "how non-image inputs are written: Json | Ron (default Json)"),
-            ParamDoc::opt("timeout_s", "seconds before the program is killed (default 60)"),
-            ParamDoc::opt(
-                "env",
-                "names of environment variables passed to the program besides PATH, HOME, LANG, TZ, TMPDIR, LC_* \
-                 and a few more (default [])",
-            ),
-        ]
     }
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
         let mut issues = Vec::new();

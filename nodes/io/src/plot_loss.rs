@@ -13,9 +13,9 @@
 //! visibly sum to the total. `log_scale` is there for losses spanning decades; on it, values
 //! <= 0 are skipped like NaN and infinities.
 
-use regionink_core::stage::{input, write_sink};
+use regionink_core::stage::{typed_input, write_sink};
 use regionink_core::{
-    Context, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Priorities, RoundRecord, Stage, StageError, ValueKind,
+    Context, Inputs, Outputs, ParamIssue, Params, PortSpec, Priorities, RoundRecord, Stage, StageError, ValueKind,
 };
 use regionink_draw::chart::{
     Anchor, Axis, Chart, INK, MUTED, Metrics, Panel, Rgb, Tick, linear_axis, short_number, usable, value_axis,
@@ -28,18 +28,20 @@ pub const MIN_SIDE: u32 = 64;
 pub const MAX_SIDE: u32 = 8192;
 
 /// Parameters of `plot_loss`.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlotLossParams {
-    /// Output SVG file, relative to the graph folder; empty: no SVG.
+    /// output SVG file, relative to the graph folder (empty: none; set svg or png)
+    #[param(writes = "SVG")]
     pub svg: String,
-    /// Output PNG file, relative to the graph folder; empty: no PNG.
+    /// output PNG file, relative to the graph folder (empty: none; set svg or png)
+    #[param(writes = "PNG")]
     pub png: String,
-    /// Width of the plot in pixels, in [`MIN_SIDE`, `MAX_SIDE`].
+    /// plot width in pixels, 64 to 8192
     pub width: u32,
-    /// Height of the plot in pixels, in [`MIN_SIDE`, `MAX_SIDE`].
+    /// plot height in pixels, 64 to 8192
     pub height: u32,
-    /// Logarithmic y axis for the objective (values <= 0 are then not drawn).
+    /// logarithmic y axis for the objective; values <= 0 are not drawn
     pub log_scale: bool,
 }
 
@@ -66,18 +68,6 @@ impl Stage for PlotLossStage {
          on one axis (a term with weight 0 is left out), with the count of z below tau in a panel below; as SVG \
          and/or PNG. An empty history gives a plot saying `no rounds`."
     }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![
-            ParamDoc::opt("svg", "output SVG file, relative to the graph folder (empty: none; set svg or png)"),
-            ParamDoc::opt("png", "output PNG file, relative to the graph folder (empty: none; set svg or png)"),
-            ParamDoc::opt("width", "plot width in pixels, 64 to 8192 (default 960)"),
-            ParamDoc::opt("height", "plot height in pixels, 64 to 8192 (default 540)"),
-            ParamDoc::opt(
-                "log_scale",
-                "logarithmic y axis for the objective; values <= 0 are not drawn (default false)",
-            ),
-        ]
-    }
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
         let mut issues = Vec::new();
         let (svg, png) = (p.svg.trim(), p.png.trim());
@@ -96,16 +86,8 @@ impl Stage for PlotLossStage {
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::new("priorities", ValueKind::Priorities, "the optimization whose history to plot")]
     }
-    fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
-        vec![]
-    }
-    fn effects(&self, p: &Self::Params) -> regionink_core::Effects {
-        regionink_core::Effects::writes(&[("svg", &p.svg), ("png", &p.png)])
-    }
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
-        let priorities = input(inputs, "priorities")?
-            .as_priorities()
-            .ok_or_else(|| StageError::new("input `priorities` is not Priorities"))?;
+        let priorities = typed_input::<regionink_core::Priorities>(inputs, "priorities")?;
         if priorities.history.is_empty() {
             ctx.warn("the optimization history is empty: the plot says `no rounds`");
         }

@@ -30,10 +30,9 @@
 
 use std::sync::Arc;
 
-use regionink_core::stage::{input, outputs, require_positive};
+use regionink_core::stage::{input, outputs};
 use regionink_core::{
-    Buffers, Context, Image, ImageData, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Stage, StageError, Value,
-    ValueKind,
+    Buffers, Context, Image, ImageData, Inputs, Outputs, Params, PortSpec, Stage, StageError, Value, ValueKind,
 };
 use serde::{Deserialize, Serialize};
 
@@ -55,12 +54,13 @@ pub enum Channel {
 }
 
 /// Parameters of `visualize`.
-#[derive(Serialize, Deserialize, Clone, Debug)]
+#[derive(Serialize, Deserialize, Clone, Debug, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct VisualizeParams {
-    /// The raster drawn when the input is `Buffers`.
+    /// for Buffers input: Depth | Normal | Object
     pub channel: Channel,
-    /// Resize factor (box filter).
+    /// resize factor, box-filtered (0.5 shows 2x buffers at image size)
+    #[param(positive)]
     pub scale: f32,
 }
 
@@ -86,17 +86,6 @@ impl Stage for Visualize {
         "Turns an image, or one channel of buffers, into an 8-bit RGBA image with the pixels write_png \
          would write: depth as grey (near dark, far light), normals as RGB (n*0.5+0.5), object ids as \
          palette colours; background white, alpha 255."
-    }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![
-            ParamDoc::opt("channel", "for Buffers input: Depth | Normal | Object (default Depth)"),
-            ParamDoc::opt("scale", "resize factor, box-filtered (default 1.0; 0.5 shows 2x buffers at image size)"),
-        ]
-    }
-    fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
-        let mut issues = Vec::new();
-        require_positive(&mut issues, "scale", p.scale as f64);
-        issues
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::any_of(
@@ -412,12 +401,16 @@ mod tests {
     #[test]
     fn validate_rejects_non_positive_or_non_finite_scale_naming_it() {
         for scale in [0.0, -0.0, -1.0, f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
-            let issues = Visualize.validate(&VisualizeParams { scale, ..Default::default() });
+            let issues =
+                regionink_core::stage::param_issues(&Visualize, &VisualizeParams { scale, ..Default::default() });
             let names: Vec<&str> = issues.iter().map(|i| i.param.as_str()).collect();
             assert_eq!(names, ["scale"], "scale {scale}");
         }
-        assert!(Visualize.validate(&VisualizeParams::default()).is_empty());
-        assert!(Visualize.validate(&VisualizeParams { channel: Channel::Object, scale: 0.25 }).is_empty());
+        assert!(regionink_core::stage::param_issues(&Visualize, &VisualizeParams::default()).is_empty());
+        assert!(
+            regionink_core::stage::param_issues(&Visualize, &VisualizeParams { channel: Channel::Object, scale: 0.25 })
+                .is_empty()
+        );
         // Through the engine's parser: defaults, channel names, unknown fields.
         let stage: &dyn regionink_core::DynStage = &Visualize;
         let parsed = stage.parse_params("(channel: Normal, scale: 0.5)").unwrap();

@@ -15,10 +15,9 @@
 //! Compression `Zip` (default, lossless ZIP over 16 scan lines) or `None`. Encoding is
 //! single-threaded and deterministic: same value, same bytes.
 
-use regionink_core::stage::{input, path_issues, write_sink};
+use regionink_core::stage::{input, write_sink};
 use regionink_core::{
-    Buffers, Context, Image, ImageData, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Stage, StageError, Value,
-    ValueKind,
+    Buffers, Context, Image, ImageData, Inputs, Outputs, Params, PortSpec, Stage, StageError, Value, ValueKind,
 };
 use serde::{Deserialize, Serialize};
 
@@ -26,12 +25,13 @@ pub use crate::codec::ExrCompression;
 use crate::codec::{check_buffers, check_image, encode_exr};
 
 /// Parameters of `write_exr`.
-#[derive(Serialize, Deserialize, Clone, Debug)]
+#[derive(Serialize, Deserialize, Clone, Debug, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct WriteExrParams {
-    /// Output file, relative to the graph folder.
+    /// output EXR file, relative to the graph folder
+    #[param(required, writes = "EXR")]
     pub path: String,
-    /// Lossless compression of the pixel data.
+    /// None | Zip (lossless)
     pub compression: ExrCompression,
 }
 
@@ -57,27 +57,12 @@ impl Stage for WriteExr {
         "Writes buffers as an OpenEXR file with f32 channels Z (normalized depth, background +inf), \
          N.X/N.Y/N.Z (normal) and id (object index + 1, 0 on background); a float image as one channel Y."
     }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![
-            ParamDoc::req("path", "output EXR file, relative to the graph folder"),
-            ParamDoc::opt("compression", "None | Zip (lossless; default Zip)"),
-        ]
-    }
-    fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
-        path_issues("path", &p.path, "EXR")
-    }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::any_of(
             "image",
             &[ValueKind::Buffers, ValueKind::Image],
             "the buffers, or a float (GrayF32) image, to write",
         )]
-    }
-    fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
-        Vec::new()
-    }
-    fn effects(&self, p: &Self::Params) -> regionink_core::Effects {
-        regionink_core::Effects::writes(&[("path", &p.path)])
     }
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
         let value = input(inputs, "image")?;
@@ -125,7 +110,7 @@ mod tests {
     fn rgba_images_and_empty_paths_are_refused() {
         let v = Value::image(1, 1, ImageData::Rgba8(vec![0; 4]));
         assert!(render_exr(&v, ExrCompression::Zip).unwrap_err().contains("write it with write_png"));
-        let issues = WriteExr.validate(&WriteExrParams::default());
+        let issues = regionink_core::stage::param_issues(&WriteExr, &WriteExrParams::default());
         assert_eq!(issues[0].param, "path");
     }
 }

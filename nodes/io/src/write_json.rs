@@ -7,19 +7,20 @@
 //! depth (`+inf`) is `null`. `pretty: true` (default) indents by two spaces and ends the file
 //! with a newline; `pretty: false` writes one line without a trailing newline.
 
-use regionink_core::stage::{input, path_issues, write_sink};
-use regionink_core::{Context, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Stage, StageError};
+use regionink_core::stage::{input, write_sink};
+use regionink_core::{Context, Inputs, Outputs, Params, PortSpec, Stage, StageError};
 use serde::{Deserialize, Serialize};
 
 use crate::codec::payload_json;
 
 /// Parameters of `write_json`.
-#[derive(Serialize, Deserialize, Clone, Debug)]
+#[derive(Serialize, Deserialize, Clone, Debug, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct WriteJsonParams {
-    /// Output file, relative to the graph folder.
+    /// output JSON file, relative to the graph folder
+    #[param(required, writes = "JSON")]
     pub path: String,
-    /// Indented output (true) or a single line (false).
+    /// indent the output; false writes one line
     pub pretty: bool,
 }
 
@@ -45,23 +46,8 @@ impl Stage for WriteJson {
         "Writes any value's payload (scene, camera, buffers, image or data) as JSON; non-finite numbers \
          (e.g. background depth) become null."
     }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![
-            ParamDoc::req("path", "output JSON file, relative to the graph folder"),
-            ParamDoc::opt("pretty", "indent the output (default true); false writes one line"),
-        ]
-    }
-    fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
-        path_issues("path", &p.path, "JSON")
-    }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::any_of("value", &[], "any value; its payload is written")]
-    }
-    fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
-        Vec::new()
-    }
-    fn effects(&self, p: &Self::Params) -> regionink_core::Effects {
-        regionink_core::Effects::writes(&[("path", &p.path)])
     }
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
         let value = input(inputs, "value")?;
@@ -77,7 +63,7 @@ mod tests {
     fn defaults_and_validation() {
         let p = WriteJsonParams::default();
         assert!(p.pretty);
-        assert_eq!(WriteJson.validate(&p)[0].param, "path");
+        assert_eq!(regionink_core::stage::param_issues(&WriteJson, &p)[0].param, "path");
         assert_eq!(WriteJson.inputs(&p)[0].kinds_text(), "any");
     }
 }

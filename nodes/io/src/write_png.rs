@@ -7,8 +7,8 @@
 //! `Normal` and `Object` as RGB. `scale` resizes with the same box filter. Encoding is
 //! deterministic: same value and parameters, same bytes.
 
-use regionink_core::stage::{input, path_issues, require_positive, write_sink};
-use regionink_core::{Context, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Stage, StageError, Value, ValueKind};
+use regionink_core::stage::{input, write_sink};
+use regionink_core::{Context, Inputs, Outputs, Params, PortSpec, Stage, StageError, Value, ValueKind};
 use serde::{Deserialize, Serialize};
 
 use crate::codec::{PngColour, encode_png};
@@ -16,14 +16,16 @@ use crate::visualize::visualize_raster;
 pub use crate::visualize::{Channel, DEPTH_FAR_GREY, object_colour};
 
 /// Parameters of `write_png`.
-#[derive(Serialize, Deserialize, Clone, Debug)]
+#[derive(Serialize, Deserialize, Clone, Debug, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct WritePngParams {
-    /// Output file, relative to the graph folder.
+    /// output PNG file, relative to the graph folder
+    #[param(required, writes = "PNG")]
     pub path: String,
-    /// The raster drawn when the input is `Buffers`.
+    /// for Buffers input: Depth | Normal | Object
     pub channel: Channel,
-    /// Resize factor applied when writing (box filter).
+    /// resize factor when writing, box-filtered (0.5 writes 2x buffers at image size)
+    #[param(positive)]
     pub scale: f32,
 }
 
@@ -50,33 +52,12 @@ impl Stage for WritePng {
          far light), normals as RGB (n*0.5+0.5), object ids as palette colours; or draws lines as black 1 px \
          anti-aliased strokes; background white."
     }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![
-            ParamDoc::req("path", "output PNG file, relative to the graph folder"),
-            ParamDoc::opt("channel", "for Buffers input: Depth | Normal | Object (default Depth)"),
-            ParamDoc::opt(
-                "scale",
-                "resize factor when writing, box-filtered (default 1.0; 0.5 writes 2x buffers at image size)",
-            ),
-        ]
-    }
-    fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
-        let mut issues = path_issues("path", &p.path, "PNG");
-        require_positive(&mut issues, "scale", p.scale as f64);
-        issues
-    }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::any_of(
             "image",
             &[ValueKind::Image, ValueKind::Buffers, ValueKind::Lines],
             "the image, buffers or lines to write",
         )]
-    }
-    fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
-        Vec::new()
-    }
-    fn effects(&self, p: &Self::Params) -> regionink_core::Effects {
-        regionink_core::Effects::writes(&[("path", &p.path)])
     }
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
         let value = input(inputs, "image")?;
@@ -103,9 +84,15 @@ mod tests {
     #[test]
     fn validate_names_the_parameter() {
         let p = WritePngParams { path: " ".into(), scale: f32::NAN, ..Default::default() };
-        let issues = WritePng.validate(&p);
+        let issues = regionink_core::stage::param_issues(&WritePng, &p);
         let names: Vec<&str> = issues.iter().map(|i| i.param.as_str()).collect();
         assert_eq!(names, ["path", "scale"]);
-        assert!(WritePng.validate(&WritePngParams { path: "a.png".into(), ..Default::default() }).is_empty());
+        assert!(
+            regionink_core::stage::param_issues(
+                &WritePng,
+                &WritePngParams { path: "a.png".into(), ..Default::default() }
+            )
+            .is_empty()
+        );
     }
 }

@@ -171,17 +171,8 @@ pub fn view_of(scene: &Scene, camera: &Camera) -> Result<View, StageError> {
         h: f64::from(camera.height),
         near: 1e-6,
     };
-    if let Some((lo, hi)) = scene.bounds() {
-        let (lo, hi) = (lo.as_dvec3(), hi.as_dvec3());
-        let mut far = (hi - lo).length();
-        for i in 0..8 {
-            let corner = DVec3::new(
-                if i & 1 == 0 { lo.x } else { hi.x },
-                if i & 2 == 0 { lo.y } else { hi.y },
-                if i & 4 == 0 { lo.z } else { hi.z },
-            );
-            far = far.max(view.to_camera(corner).z);
-        }
+    if let Some((corners, diagonal)) = scene.bounding_corners() {
+        let far = corners.iter().fold(diagonal, |far, &c| far.max(view.to_camera(c).z));
         if far.is_finite() && far > 0.0 {
             view.near = far * 1e-5;
         }

@@ -19,28 +19,37 @@
 //!   the faces).
 
 use regionink_core::stage::require_in_range;
-use regionink_core::{ParamDoc, ParamIssue};
+use regionink_core::{ParamIssue, Params};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of `extract_lines`.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct ExtractLinesParams {
-    /// Extract occluding contours.
+    /// extract occluding contours: edges between a front- and a back-facing triangle, facing
+    /// judged from the eye position
     pub contours: bool,
-    /// Extract boundaries (edges with one triangle).
+    /// extract boundaries: edges with exactly one triangle
     pub boundaries: bool,
-    /// Extract creases (and non-manifold edges).
+    /// extract creases: edges whose two triangles face the eye the same way with normals more
+    /// than crease_angle apart; non-manifold edges count as creases
     pub creases: bool,
-    /// Crease threshold: the angle between the two face normals, in degrees.
+    /// crease threshold in degrees between the face normals (45.57 = Freestyle's 134.43 between
+    /// the faces)
+    #[param(min = 0.0, max = 180.0)]
     pub crease_angle: f64,
-    /// Weld distance, relative to the scene's bounding-box diagonal.
+    /// vertices closer than this fraction of the scene's bounding-box diagonal are one vertex for
+    /// adjacency; 0 welds identical positions only
+    #[param(min = 0.0, max = 0.01)]
     pub weld_tolerance: f64,
-    /// Depth-test tolerance, relative to the visible depth range of the buffers.
+    /// depth-test tolerance as a fraction of the visible depth range; a fixed floor of 1e-5 of
+    /// the farthest visible distance absorbs float error
+    #[param(min = 0.0, max = 1.0)]
     pub depth_tolerance: f64,
-    /// Largest distance between depth samples along a line, in image pixels.
+    /// largest distance between depth-test samples along a line, image pixels
+    #[param(min = 0.01, max = 0.5)]
     pub sample_spacing: f64,
-    /// Visible polylines shorter than this (pixels) are dropped.
+    /// visible polylines shorter than this many pixels are dropped, >= 0
     pub min_length: f64,
 }
 
@@ -59,62 +68,22 @@ impl Default for ExtractLinesParams {
     }
 }
 
-/// Smallest accepted `sample_spacing` (keeps the sample count bounded).
-pub const MIN_SPACING: f64 = 0.01;
-/// Largest accepted `sample_spacing` (SPEC 2).
-pub const MAX_SPACING: f64 = 0.5;
-
-/// Documentation of every parameter, in the struct's order.
-pub fn docs() -> Vec<ParamDoc> {
-    vec![
-        ParamDoc::opt(
-            "contours",
-            "extract occluding contours: edges between a front- and a back-facing triangle, facing judged from the eye position (default true)",
-        ),
-        ParamDoc::opt("boundaries", "extract boundaries: edges with exactly one triangle (default true)"),
-        ParamDoc::opt(
-            "creases",
-            "extract creases: edges whose two triangles face the eye the same way with normals more than crease_angle apart; non-manifold edges count as creases (default true)",
-        ),
-        ParamDoc::opt(
-            "crease_angle",
-            "crease threshold in degrees between the face normals, 0..=180 (default 45.57 = Freestyle's 134.43 between the faces)",
-        ),
-        ParamDoc::opt(
-            "weld_tolerance",
-            "vertices closer than this fraction of the scene's bounding-box diagonal are one vertex for adjacency, 0..=0.01; 0 welds identical positions only (default 1e-6)",
-        ),
-        ParamDoc::opt(
-            "depth_tolerance",
-            "depth-test tolerance as a fraction of the visible depth range, 0..=1 (default 1e-3); a fixed floor of 1e-5 of the farthest visible distance absorbs float error",
-        ),
-        ParamDoc::opt(
-            "sample_spacing",
-            "largest distance between depth-test samples along a line, image pixels, 0.01..=0.5 (default 0.5)",
-        ),
-        ParamDoc::opt("min_length", "visible polylines shorter than this many pixels are dropped, >= 0 (default 0.5)"),
-    ]
-}
-
-/// Semantic checks.
+/// The checks the table cannot declare: `min_length` has no upper bound.
 pub fn validate(p: &ExtractLinesParams) -> Vec<ParamIssue> {
     let mut issues = Vec::new();
-    let mut range = |name: &str, v: f64, lo: f64, hi: f64| require_in_range(&mut issues, name, v, lo, hi);
-    range("crease_angle", p.crease_angle, 0.0, 180.0);
-    range("weld_tolerance", p.weld_tolerance, 0.0, 0.01);
-    range("depth_tolerance", p.depth_tolerance, 0.0, 1.0);
-    range("sample_spacing", p.sample_spacing, MIN_SPACING, MAX_SPACING);
-    range("min_length", p.min_length, 0.0, f64::MAX);
+    require_in_range(&mut issues, "min_length", p.min_length, 0.0, f64::MAX);
     issues
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use regionink_core::ParamTable;
 
     #[test]
     fn defaults_pass_and_bad_values_are_named() {
-        assert!(validate(&ExtractLinesParams::default()).is_empty());
+        let issues = |p: &ExtractLinesParams| [p.table_issues(), validate(p)].concat();
+        assert!(issues(&ExtractLinesParams::default()).is_empty());
         let bad = ExtractLinesParams {
             crease_angle: f64::NAN,
             weld_tolerance: -1.0,
@@ -123,8 +92,8 @@ mod tests {
             min_length: f64::INFINITY,
             ..Default::default()
         };
-        let names: Vec<String> = validate(&bad).into_iter().map(|i| i.param).collect();
+        let names: Vec<String> = issues(&bad).into_iter().map(|i| i.param).collect();
         assert_eq!(names, ["crease_angle", "weld_tolerance", "depth_tolerance", "sample_spacing", "min_length"]);
-        assert_eq!(docs().len(), 8);
+        assert_eq!(ExtractLinesParams::param_docs().len(), 8);
     }
 }

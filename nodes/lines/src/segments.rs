@@ -251,26 +251,10 @@ fn push(
     out.push(Piece { ends: [end(start, va), end(stop, vb)] });
 }
 
-/// Liang–Barsky: the parameter range of `p0 + s (p1 - p0)`, `s` in 0..1, inside
-/// `[0, w] x [0, h]`, or `None`.
+/// The parameter range of `p0 + s (p1 - p0)`, `s` in 0..1, inside `[0, w] x [0, h]` with some
+/// length, or `None`.
 pub fn clip_to_frame(p0: DVec2, p1: DVec2, w: f64, h: f64) -> Option<(f64, f64)> {
-    let d = p1 - p0;
-    let (mut lo, mut hi) = (0.0f64, 1.0f64);
-    for (p, q) in [(-d.x, p0.x), (d.x, w - p0.x), (-d.y, p0.y), (d.y, h - p0.y)] {
-        if p == 0.0 {
-            if q < 0.0 {
-                return None;
-            }
-        } else {
-            let r = q / p;
-            if p < 0.0 {
-                lo = lo.max(r);
-            } else {
-                hi = hi.min(r);
-            }
-        }
-    }
-    (hi > lo).then_some((lo, hi))
+    regionink_core::frame::clip_to_frame(p0, p1, w, h).filter(|(lo, hi)| hi > lo)
 }
 
 #[cfg(test)]

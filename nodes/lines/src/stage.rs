@@ -2,8 +2,8 @@
 
 use std::sync::Arc;
 
-use regionink_core::stage::{input, outputs};
-use regionink_core::{Context, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Stage, StageError, Value, ValueKind};
+use regionink_core::stage::{outputs, typed_input};
+use regionink_core::{Context, Inputs, Outputs, ParamIssue, PortSpec, Stage, StageError, Value, ValueKind};
 
 use crate::extract::extract_with_stats;
 use crate::params::{self, ExtractLinesParams};
@@ -28,10 +28,6 @@ impl Stage for ExtractLines {
          them to the image and chains them into polylines at degree-2 vertices."
     }
 
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        params::docs()
-    }
-
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
         params::validate(p)
     }
@@ -49,12 +45,9 @@ impl Stage for ExtractLines {
     }
 
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
-        let scene =
-            input(inputs, "scene")?.as_scene().ok_or_else(|| StageError::new("input `scene` is not a Scene"))?;
-        let camera =
-            input(inputs, "camera")?.as_camera().ok_or_else(|| StageError::new("input `camera` is not a Camera"))?;
-        let buffers =
-            input(inputs, "buffers")?.as_buffers().ok_or_else(|| StageError::new("input `buffers` is not Buffers"))?;
+        let scene = typed_input::<regionink_core::Scene>(inputs, "scene")?;
+        let camera = typed_input::<regionink_core::Camera>(inputs, "camera")?;
+        let buffers = typed_input::<regionink_core::Buffers>(inputs, "buffers")?;
         let (lines, stats) = extract_with_stats(ctx, scene, camera, buffers, p)?;
         if !(p.contours || p.boundaries || p.creases) {
             ctx.warn("every kind is switched off (contours, boundaries, creases): no line is extracted");

@@ -3,6 +3,7 @@
 //! every round.
 
 use glam::DVec2;
+use regionink_core::Params;
 use regionink_core::{PlanarMap, Priorities, PriorityIndex, RoundRecord, StageError};
 use serde::{Deserialize, Serialize};
 
@@ -20,42 +21,54 @@ pub enum Optimizer {
 }
 
 /// Parameters of `optimize`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct OptimizeParams {
-    /// Scale alpha (px); `None`: the prefilter's, which travels in the map (see
-    /// [`OptimizeParams::alpha_for`]).
+    /// scale in px (default: the prefilter's, carried in the map; 35 for a map not prefiltered; a
+    /// value that contradicts the map's is an error)
+    #[param(min = 0.5, max = 1e4)]
     pub alpha: Option<f64>,
-    /// Stroke-width threshold of the density term (px).
+    /// stroke-width threshold of D in px: a lone line this wide costs nothing
+    #[param(min = 1e-3, max = 1e3)]
     pub v: f64,
-    /// Weight of the region cost R.
+    /// weight of R, the region-merging cost
+    #[param(min = 0.0, max = 1e12)]
     pub w1: f64,
-    /// Weight of the perceptual cost P.
+    /// weight of P, the perceptual distance
+    #[param(min = 0.0, max = 1e12)]
     pub w2: f64,
-    /// Weight of the density cost D.
+    /// weight of D, the density cost
+    #[param(min = 0.0, max = 1e12)]
     pub w3: f64,
-    /// Depth of the background regions in R (normalized depth; objects span 0 ..= 1).
+    /// normalized depth of the background in R (objects span 0 to 1)
+    #[param(min = -10.0, max = 10.0)]
     pub b: f64,
-    /// Rounds, each ended by intermittent thresholding.
+    /// rounds, each ended by intermittent thresholding
+    #[param(min = 0, max = 100000)]
     pub rounds: u32,
-    /// Steps per round.
+    /// steps per round
+    #[param(min = 1, max = 10000)]
     pub steps: u32,
-    /// Update rule.
+    /// Adam | GradientDescent
     pub optimizer: Optimizer,
-    /// Step size.
+    /// step size
+    #[param(min = 0.0, max = 1e6)]
     pub learning_rate: f64,
-    /// Seed of the initial z when the map carries none (a map not prefiltered).
+    /// seed of the initial z when the map carries none
     pub seed: u64,
-    /// The paper's figure 9 ablations.
+    /// All | NoRegionGrouping (one z per curve, P + D) | PdOnly | DepthOnlyR (R without areas, + D)
+    /// | AreaOnlyR (R without depths, + D) (paper figure 9)
     pub ablation: Ablation,
-    /// How R's gradient is taken.
+    /// Path (exact subgradient) | Direct (adjacent pairs only)
     pub region_gradient: RegionGradient,
-    /// Width of the strokes the perceptual and density terms see (px).
+    /// px; width of the strokes P and D see
+    #[param(min = 0.05, max = 100.0)]
     pub stroke_width: f64,
-    /// Extension: anneal the intermittent thresholds towards 0.5 over the last rounds, so that
-    /// lines sharing a dense cluster end decided (0 or 1) instead of all parked part-way.
+    /// extension: from decide_from x rounds on, the intermittent thresholds move to 0.5 and what
+    /// they set stays set, so lines sharing a dense cluster end at 0 or 1 (false is SPEC 5 exactly)
     pub decide: bool,
-    /// Fraction of the rounds after which the annealing starts.
+    /// fraction of the rounds before the thresholds start moving
+    #[param(min = 0.0, max = 1.0)]
     pub decide_from: f64,
 }
 

@@ -175,24 +175,7 @@ fn clip(s: [DVec2; 2], w: f64, h: f64) -> Option<[DVec2; 2]> {
     if !d.is_finite() {
         return None;
     }
-    let (mut t0, mut t1) = (0.0f64, 1.0f64);
-    for (p, q) in [(-d.x, s[0].x), (d.x, w - s[0].x), (-d.y, s[0].y), (d.y, h - s[0].y)] {
-        if p == 0.0 {
-            if q < 0.0 {
-                return None;
-            }
-        } else {
-            let r = q / p;
-            if p < 0.0 {
-                t0 = t0.max(r);
-            } else {
-                t1 = t1.min(r);
-            }
-        }
-    }
-    if !(t0 <= t1) {
-        return None;
-    }
+    let (t0, t1) = regionink_core::frame::clip_to_frame(s[0], s[1], w, h)?;
     // Interpolated from both ends (no `s0 + d t` overflow); coordinates so large that the
     // result is not a finite point in the frame are not a drawing, and are dropped.
     let at = |t: f64| s[0] * (1.0 - t) + s[1] * t;

@@ -12,6 +12,7 @@
 //! Then the map is rebuilt with its label image, and one z per variable is drawn uniformly in
 //! [0.1, 0.2] from the seed (SplitMix64, in variable order).
 
+use regionink_core::Params;
 use std::collections::HashMap;
 
 use glam::DVec2;
@@ -23,14 +24,16 @@ use crate::build::{Tolerances, build_topology};
 use crate::labels::finish;
 
 /// Parameters of `prefilter`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct PrefilterParams {
-    /// Scale alpha in pixels (paper: 35).
+    /// scale in px: interior curves below sqrt(alpha) px and islands below alpha px^2 go
+    #[param(min = 0.0, max = 1e6)]
     pub alpha: f64,
-    /// Seed of the initial z.
+    /// seed of the initial z
     pub seed: u64,
-    /// Regions below this area (pixels^2) are slivers and merge into a neighbour (0: off).
+    /// px^2; regions smaller than this are slivers and merge into a neighbour (0 is off)
+    #[param(min = 0.0, max = 1e6)]
     pub sliver_area: f64,
 }
 

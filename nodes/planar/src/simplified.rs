@@ -3,10 +3,10 @@
 
 use std::sync::Arc;
 
-use regionink_core::stage::{input, outputs, require_in_range};
+use regionink_core::stage::{outputs, typed_input};
 use regionink_core::{
-    Context, Image, ImageData, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Priorities, Simplified, Stage,
-    StageError, Value, ValueKind,
+    Context, Image, ImageData, Inputs, Outputs, Params, PortSpec, Priorities, Simplified, Stage, StageError, Value,
+    ValueKind,
 };
 use serde::{Deserialize, Serialize};
 use tiny_skia::Pixmap;
@@ -17,19 +17,20 @@ use crate::threshold::{TAU, threshold};
 
 /// The input `priorities`.
 pub fn priorities_in(inputs: &Inputs) -> Result<&Arc<Priorities>, StageError> {
-    input(inputs, "priorities")?.as_priorities().ok_or_else(|| StageError::new("input `priorities` is not Priorities"))
+    typed_input::<regionink_core::Priorities>(inputs, "priorities")
 }
 fn simplified_in(inputs: &Inputs) -> Result<&Arc<Simplified>, StageError> {
-    input(inputs, "simplified")?.as_simplified().ok_or_else(|| StageError::new("input `simplified` is not Simplified"))
+    typed_input::<regionink_core::Simplified>(inputs, "simplified")
 }
 
 /// Parameters of `threshold`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct ThresholdParams {
-    /// Priorities below this are deleted.
+    /// priorities below this are deleted
+    #[param(min = 0.0, max = 1.0)]
     pub tau: f32,
-    /// Seed of the original regions' colours (as `planar_image`'s).
+    /// seed of the original regions' colours, as planar_image's seed
     pub colour_seed: u64,
 }
 
@@ -55,17 +56,6 @@ impl Stage for ThresholdStage {
          curve separated (transitively), rebuilds the planar map from the kept curves alone and checks that its \
          regions are exactly the merged ones; per region: its original parts, area, depth range, mean normal and \
          the colour of its largest part."
-    }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![
-            ParamDoc::opt("tau", "priorities below this are deleted (default 0.1)"),
-            ParamDoc::opt("colour_seed", "seed of the original regions' colours, as planar_image's seed (default 0)"),
-        ]
-    }
-    fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
-        let mut issues = Vec::new();
-        require_in_range(&mut issues, "tau", f64::from(p.tau), 0.0, 1.0);
-        issues
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![
@@ -97,10 +87,10 @@ pub enum SimplifiedPicture {
 }
 
 /// Parameters of `simplified_image`.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimplifiedImageParams {
-    /// What to draw.
+    /// RegionsAndLines | Regions | Lines
     pub picture: SimplifiedPicture,
 }
 
@@ -161,9 +151,6 @@ impl Stage for SimplifiedImageStage {
         "Draws a simplified drawing at image resolution (paper figure 6c): the merged regions in the colours \
          transferred from their largest original region (the colours planar_image draws the original map in \
          with the same seed) and the kept curves as 1 px black lines."
-    }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![ParamDoc::opt("picture", "RegionsAndLines | Regions | Lines (default RegionsAndLines)")]
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::new("simplified", ValueKind::Simplified, "the simplified drawing")]

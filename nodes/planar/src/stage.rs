@@ -3,10 +3,10 @@
 
 use std::sync::Arc;
 
-use regionink_core::stage::{input, outputs, path_issues, require_in_range, write_sink};
+use regionink_core::stage::{outputs, typed_input, write_sink};
 use regionink_core::{
-    Buffers, Context, ImageData, Inputs, Lines, Outputs, ParamDoc, ParamIssue, PlanarMap, PortSpec, Stage, StageError,
-    Value, ValueKind,
+    Buffers, Context, ImageData, Inputs, Lines, Outputs, Params, PlanarMap, PortSpec, Stage, StageError, Value,
+    ValueKind,
 };
 use serde::{Deserialize, Serialize};
 
@@ -16,12 +16,15 @@ use crate::labels::finish;
 use crate::prefilter::{PrefilterParams, prefilter};
 
 /// Parameters of `planar_map`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlanarMapParams {
-    /// Dangling ends within this distance (px) of a line or the frame snap onto it; 0 is off.
+    /// px; a dangling end within this distance of a line or the frame snaps onto it, closing
+    /// T-junctions that miss by under a pixel (0 is off)
+    #[param(min = 0.0, max = 100.0)]
     pub snap_tolerance: f64,
-    /// Points within this distance (px) merge into one; 0 merges identical points only.
+    /// px; points closer than this merge (0 merges identical points only)
+    #[param(min = 0.0, max = 10.0)]
     pub merge_distance: f64,
 }
 
@@ -39,13 +42,13 @@ impl PlanarMapParams {
 }
 
 fn lines_in(inputs: &Inputs) -> Result<&Arc<Lines>, StageError> {
-    input(inputs, "lines")?.as_lines().ok_or_else(|| StageError::new("input `lines` is not Lines"))
+    typed_input::<regionink_core::Lines>(inputs, "lines")
 }
 pub(crate) fn buffers_in(inputs: &Inputs) -> Result<&Arc<Buffers>, StageError> {
-    input(inputs, "buffers")?.as_buffers().ok_or_else(|| StageError::new("input `buffers` is not Buffers"))
+    typed_input::<regionink_core::Buffers>(inputs, "buffers")
 }
 pub(crate) fn map_in(inputs: &Inputs) -> Result<&Arc<PlanarMap>, StageError> {
-    input(inputs, "map")?.as_planar_map().ok_or_else(|| StageError::new("input `map` is not a PlanarMap"))
+    typed_input::<regionink_core::PlanarMap>(inputs, "map")
 }
 
 /// Buffers must cover the image at their scale.
@@ -87,26 +90,6 @@ impl Stage for PlanarMapStage {
          label image at depth-buffer resolution. Extensions of the paper: near-duplicate points merge and \
          dangling ends within snap_tolerance snap onto the line or frame they miss."
     }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![
-            ParamDoc::opt(
-                "snap_tolerance",
-                "px; a dangling end within this distance of a line or the frame snaps onto it, closing T-junctions \
-                 that miss by under a pixel (default 0.5; 0 is off)",
-            ),
-            ParamDoc::opt(
-                "merge_distance",
-                "px; points closer than this merge (default 0.05, a tenth of a depth pixel at scale 2; 0 merges \
-                 identical points only)",
-            ),
-        ]
-    }
-    fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
-        let mut issues = Vec::new();
-        require_in_range(&mut issues, "snap_tolerance", p.snap_tolerance, 0.0, 100.0);
-        require_in_range(&mut issues, "merge_distance", p.merge_distance, 0.0, 10.0);
-        issues
-    }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![
             PortSpec::new("lines", ValueKind::Lines, "the visible lines"),
@@ -146,26 +129,6 @@ impl Stage for PrefilterStage {
          sub-pixel slivers (merged into the neighbour they share the longest boundary with), until nothing \
          changes; rebuilds the map and draws one z per variable uniformly in [0.1, 0.2] from the seed."
     }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![
-            ParamDoc::opt(
-                "alpha",
-                "scale in px: interior curves below sqrt(alpha) px and islands below alpha px^2 go (default 35, the paper's)",
-            ),
-            ParamDoc::opt("seed", "seed of the initial z (default 0)"),
-            ParamDoc::opt(
-                "sliver_area",
-                "px^2; regions smaller than this are slivers and merge into a neighbour (default 1: invisible at \
-                 image resolution; 0 is off)",
-            ),
-        ]
-    }
-    fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
-        let mut issues = Vec::new();
-        require_in_range(&mut issues, "alpha", p.alpha, 0.0, 1e6);
-        require_in_range(&mut issues, "sliver_area", p.sliver_area, 0.0, 1e6);
-        issues
-    }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![
             PortSpec::new("map", ValueKind::PlanarMap, "the planar map"),
@@ -184,12 +147,12 @@ impl Stage for PrefilterStage {
 }
 
 /// Parameters of `planar_image`.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlanarImageParams {
-    /// What to draw.
+    /// Regions | Topology
     pub picture: Picture,
-    /// Seed of the random colours.
+    /// seed of the colours
     pub seed: u64,
 }
 
@@ -208,12 +171,6 @@ impl Stage for PlanarImageStage {
         "Draws a planar map at image resolution (paper figure 6): `Regions`, one random colour per region from \
          the label image; `Topology`, the curves as 2 px strokes on white, one random colour per variable."
     }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![
-            ParamDoc::opt("picture", "Regions | Topology (default Regions)"),
-            ParamDoc::opt("seed", "seed of the colours (default 0)"),
-        ]
-    }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::new("map", ValueKind::PlanarMap, "the planar map")]
     }
@@ -228,14 +185,15 @@ impl Stage for PlanarImageStage {
 }
 
 /// Parameters of `write_planar_svg`.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct WritePlanarSvgParams {
-    /// Output file, relative to the graph folder.
+    /// output SVG file, relative to the graph folder
+    #[param(required, writes = "SVG")]
     pub path: String,
-    /// What to draw.
+    /// Regions | Topology
     pub picture: Picture,
-    /// Seed of the random colours.
+    /// seed of the colours
     pub seed: u64,
 }
 
@@ -254,24 +212,8 @@ impl Stage for WritePlanarSvgStage {
         "Writes a planar map as SVG: `Regions`, each region's triangles as one filled path in a random colour; \
          `Topology`, each curve as a polyline coloured by its variable (with data-curve / data-variable attributes)."
     }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![
-            ParamDoc::req("path", "output SVG file, relative to the graph folder"),
-            ParamDoc::opt("picture", "Regions | Topology (default Regions)"),
-            ParamDoc::opt("seed", "seed of the colours (default 0)"),
-        ]
-    }
-    fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
-        path_issues("path", &p.path, "SVG")
-    }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::new("map", ValueKind::PlanarMap, "the planar map")]
-    }
-    fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
-        vec![]
-    }
-    fn effects(&self, p: &Self::Params) -> regionink_core::Effects {
-        regionink_core::Effects::writes(&[("path", &p.path)])
     }
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
         let map = map_in(inputs)?;

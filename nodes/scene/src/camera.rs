@@ -14,9 +14,9 @@
 use std::sync::Arc;
 
 use glam::DVec3;
-use regionink_core::stage::{input, outputs, require_finite, require_positive};
+use regionink_core::stage::{outputs, require_finite, typed_input};
 use regionink_core::{
-    Camera, Context, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Scene, Stage, StageError, Value, ValueKind,
+    Camera, Context, Inputs, Outputs, ParamIssue, Params, PortSpec, Scene, Stage, StageError, Value, ValueKind,
 };
 use serde::{Deserialize, Serialize};
 
@@ -33,32 +33,33 @@ pub enum CameraMode {
 }
 
 /// Parameters of `camera` (flat on purpose: every field can be set from the command line).
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct CameraParams {
-    /// Placement mode.
+    /// Orbit (default), LookAt or Gltf
     pub mode: CameraMode,
-    /// Orbit azimuth in degrees (0 on +Z, 90 on +X).
+    /// Orbit: degrees around +Y; 0 puts the camera on +Z, 90 on +X
     pub azimuth: f64,
-    /// Orbit elevation in degrees, -90..=90.
+    /// Orbit: degrees above the horizontal plane, -90..=90
     pub elevation: f64,
-    /// Vertical field of view in degrees (Orbit and LookAt).
+    /// Orbit/LookAt: vertical field of view in degrees, 0 < fov < 180
     pub fov: f64,
-    /// Orbit framing margin (1 = the bounding sphere touches the narrower image side).
+    /// Orbit: framing margin, > 0; 1 makes the bounding sphere touch the image
+    #[param(positive)]
     pub margin: f64,
-    /// LookAt eye position.
+    /// LookAt: eye position in world space
     pub eye: [f64; 3],
-    /// LookAt target.
+    /// LookAt: point looked at
     pub target: [f64; 3],
-    /// LookAt approximate up direction.
+    /// LookAt: approximate up direction
     pub up: [f64; 3],
-    /// Gltf: index into the scene's cameras.
+    /// Gltf: index of the camera among the model file's cameras
     pub gltf_camera: usize,
-    /// Image width in pixels.
+    /// image width in pixels
     pub width: u32,
-    /// Image height in pixels.
+    /// image height in pixels
     pub height: u32,
-    /// LookAt / Gltf: allow the eye inside a closed object (an interior view).
+    /// LookAt/Gltf: allow the eye inside a closed object, for interiors (false: an error, as it is usually a misplaced camera)
     pub allow_inside: bool,
 }
 
@@ -103,30 +104,6 @@ impl Stage for CameraStage {
          azimuth/elevation (SPEC 1), LookAt is explicit, Gltf takes a camera stored in the model file."
     }
 
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![
-            ParamDoc::opt("mode", "Orbit (default), LookAt or Gltf"),
-            ParamDoc::opt("azimuth", "Orbit: degrees around +Y; 0 puts the camera on +Z, 90 on +X (default 30)"),
-            ParamDoc::opt("elevation", "Orbit: degrees above the horizontal plane, -90..=90 (default 20)"),
-            ParamDoc::opt("fov", "Orbit/LookAt: vertical field of view in degrees, 0 < fov < 180 (default 40)"),
-            ParamDoc::opt(
-                "margin",
-                "Orbit: framing margin, > 0; 1 makes the bounding sphere touch the image (default 1.05)",
-            ),
-            ParamDoc::opt("eye", "LookAt: eye position in world space (default (0, 0, 5))"),
-            ParamDoc::opt("target", "LookAt: point looked at (default (0, 0, 0))"),
-            ParamDoc::opt("up", "LookAt: approximate up direction (default (0, 1, 0))"),
-            ParamDoc::opt("gltf_camera", "Gltf: index of the camera among the model file's cameras (default 0)"),
-            ParamDoc::opt("width", "image width in pixels (default 1920)"),
-            ParamDoc::opt("height", "image height in pixels (default 1080)"),
-            ParamDoc::opt(
-                "allow_inside",
-                "LookAt/Gltf: allow the eye inside a closed object, for interiors (default false: an error, as it is \
-                 usually a misplaced camera)",
-            ),
-        ]
-    }
-
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
         let mut issues = Vec::new();
         require_finite(&mut issues, "azimuth", p.azimuth);
@@ -137,7 +114,6 @@ impl Stage for CameraStage {
         if !(p.fov.is_finite() && p.fov > 0.0 && p.fov < 180.0) {
             issues.push(ParamIssue::new("fov", format!("must be strictly between 0 and 180 degrees, got {}", p.fov)));
         }
-        require_positive(&mut issues, "margin", p.margin);
         for (name, v) in [("eye", p.eye), ("target", p.target), ("up", p.up)] {
             if v.iter().any(|x| !x.is_finite()) {
                 issues.push(ParamIssue::new(name, format!("must be three finite numbers, got {v:?}")));
@@ -177,9 +153,7 @@ impl Stage for CameraStage {
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
         let scene = match p.mode {
             CameraMode::LookAt => inputs.get("scene").and_then(Value::as_scene),
-            _ => Some(
-                input(inputs, "scene")?.as_scene().ok_or_else(|| StageError::new("input `scene` is not a Scene"))?,
-            ),
+            _ => Some(typed_input::<regionink_core::Scene>(inputs, "scene")?),
         };
         let camera = match p.mode {
             CameraMode::Orbit => orbit(scene.map(Arc::as_ref).unwrap_or(&Scene::default()), p)?,
@@ -389,14 +363,14 @@ mod tests {
             eye: [f64::INFINITY, 0.0, 0.0],
             ..Default::default()
         };
-        let names: Vec<String> = s.validate(&bad).into_iter().map(|i| i.param).collect();
-        assert_eq!(names, ["elevation", "fov", "margin", "eye", "width"]);
+        let names: Vec<String> = regionink_core::stage::param_issues(&s, &bad).into_iter().map(|i| i.param).collect();
+        assert_eq!(names, ["margin", "elevation", "fov", "eye", "width"]);
         let la =
             CameraParams { mode: CameraMode::LookAt, eye: [0.0, 5.0, 0.0], target: [0.0; 3], ..Default::default() };
         assert_eq!(s.validate(&la)[0].param, "up");
         assert!(s.validate(&CameraParams::default()).is_empty());
         assert!(s.inputs(&la)[0].optional && !s.inputs(&CameraParams::default())[0].optional);
-        assert_eq!(s.param_docs().len(), 12);
+        assert_eq!(regionink_core::DynStage::param_docs(&s).len(), 12);
     }
 
     #[test]

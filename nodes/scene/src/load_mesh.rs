@@ -14,7 +14,7 @@ use std::sync::Arc;
 
 use regionink_core::stage::outputs;
 use regionink_core::{
-    Context, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Scene, Stage, StageError, Value, ValueKind,
+    Context, Inputs, Outputs, ParamIssue, Params, PortSpec, Scene, Stage, StageError, Value, ValueKind,
 };
 use serde::{Deserialize, Serialize};
 
@@ -31,12 +31,13 @@ pub enum UpAxis {
 }
 
 /// Parameters of `load_mesh`.
-#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct LoadMeshParams {
-    /// The model file, relative to the graph file's folder.
+    /// model file (.obj, .gltf, .glb), relative to the graph file's folder
+    #[param(required)]
     pub path: String,
-    /// The file's up axis.
+    /// up axis of the file: Y (default, no change) or Z (turned so +Z becomes +Y)
     pub up: UpAxis,
 }
 
@@ -61,13 +62,6 @@ impl Stage for LoadMesh {
          the file's cameras. Invalid triangles are dropped with a warning; no triangle at all is an error."
     }
 
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![
-            ParamDoc::req("path", "model file (.obj, .gltf, .glb), relative to the graph file's folder"),
-            ParamDoc::opt("up", "up axis of the file: Y (default, no change) or Z (turned so +Z becomes +Y)"),
-        ]
-    }
-
     fn validate(&self, params: &Self::Params) -> Vec<ParamIssue> {
         let mut issues = Vec::new();
         if params.path.trim().is_empty() {
@@ -79,10 +73,6 @@ impl Stage for LoadMesh {
             ));
         }
         issues
-    }
-
-    fn inputs(&self, _params: &Self::Params) -> Vec<PortSpec> {
-        Vec::new()
     }
 
     fn outputs(&self, _params: &Self::Params) -> Vec<PortSpec> {
@@ -171,8 +161,8 @@ mod tests {
         let bad = LoadMeshParams { path: "a.stl".into(), up: UpAxis::Y };
         assert!(s.validate(&bad)[0].message.contains("unknown extension"));
         assert!(ron::from_str::<LoadMeshParams>("(path: \"a.obj\", scale: 2)").is_err());
-        assert_eq!(s.param_docs().len(), 2);
-        assert!(s.param_docs()[0].required);
+        assert_eq!(regionink_core::DynStage::param_docs(&s).len(), 2);
+        assert!(regionink_core::DynStage::param_docs(&s)[0].required);
     }
 
     #[test]

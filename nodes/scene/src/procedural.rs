@@ -20,19 +20,19 @@ use glam::{DVec3, Vec3};
 use regionink_core::rng::SplitMix64;
 use regionink_core::stage::outputs;
 use regionink_core::{
-    Context, Inputs, MeshObject, Outputs, ParamDoc, ParamIssue, PortSpec, Scene, Stage, StageError, Value, ValueKind,
+    Context, Inputs, MeshObject, Outputs, ParamIssue, Params, PortSpec, Scene, Stage, StageError, Value, ValueKind,
 };
 use serde::{Deserialize, Serialize};
 
 /// Parameters of `procedural`.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct ProceduralParams {
-    /// Seed of the small random choices (bolt placement, hex head turns).
+    /// seed of the random choices: which holes get bolts, how hex heads turn
     pub seed: u64,
-    /// Tessellation level, 1..=8; about 24k triangles at 2.
+    /// tessellation level 1..=8; triangles grow with its square
     pub detail: u32,
-    /// Number of bolts, 0..=10 (one per hole at most).
+    /// number of bolts, 0..=10
     pub bolts: u32,
 }
 
@@ -61,14 +61,6 @@ impl Stage for Procedural {
          bore, gussets, and hex-head bolts with washers; several closed, welded meshes, Y up."
     }
 
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![
-            ParamDoc::opt("seed", "seed of the random choices: which holes get bolts, how hex heads turn (default 1)"),
-            ParamDoc::opt("detail", "tessellation level 1..=8; triangles grow with its square (default 2, about 24k)"),
-            ParamDoc::opt("bolts", "number of bolts, 0..=10 (default 6)"),
-        ]
-    }
-
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
         let mut issues = Vec::new();
         if !(1..=8).contains(&p.detail) {
@@ -79,10 +71,6 @@ impl Stage for Procedural {
                 .push(ParamIssue::new("bolts", format!("must be 0..={} (one per hole), got {}", HOLES.len(), p.bolts)));
         }
         issues
-    }
-
-    fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
-        Vec::new()
     }
 
     fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {

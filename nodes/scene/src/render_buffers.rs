@@ -24,18 +24,17 @@ use std::sync::Arc;
 
 use glam::DVec3;
 use rayon::prelude::*;
-use regionink_core::stage::{input, outputs};
+use regionink_core::stage::{outputs, typed_input};
 use regionink_core::{
-    Buffers, Camera, Context, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Scene, Stage, StageError, Value,
-    ValueKind,
+    Buffers, Camera, Context, Inputs, Outputs, ParamIssue, Params, PortSpec, Scene, Stage, StageError, Value, ValueKind,
 };
 use serde::{Deserialize, Serialize};
 
 /// Parameters of `render_buffers`.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct RenderBuffersParams {
-    /// Buffer pixels per image pixel.
+    /// buffer pixels per image pixel, 0 < s <= 16
     pub depth_scale: f32,
 }
 
@@ -71,13 +70,6 @@ impl Stage for RenderBuffers {
          depth (background = infinity), world-space normals facing the eye, and object ids (index + 1)."
     }
 
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![ParamDoc::opt(
-            "depth_scale",
-            "buffer pixels per image pixel, 0 < s <= 16 (default 2: 3840 x 2160 for a 1920 x 1080 image)",
-        )]
-    }
-
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
         let s = p.depth_scale;
         if !(s.is_finite() && s > 0.0 && s <= MAX_DEPTH_SCALE) {
@@ -99,10 +91,8 @@ impl Stage for RenderBuffers {
     }
 
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
-        let scene =
-            input(inputs, "scene")?.as_scene().ok_or_else(|| StageError::new("input `scene` is not a Scene"))?;
-        let camera =
-            input(inputs, "camera")?.as_camera().ok_or_else(|| StageError::new("input `camera` is not a Camera"))?;
+        let scene = typed_input::<regionink_core::Scene>(inputs, "scene")?;
+        let camera = typed_input::<regionink_core::Camera>(inputs, "camera")?;
         let buffers = rasterize_scene(ctx, scene, camera, p.depth_scale)?;
         if buffers.object.iter().all(|&o| o == 0) {
             ctx.warn("nothing is visible: every buffer pixel is background");
@@ -423,17 +413,8 @@ impl View {
         };
         // near = 1e-5 of the farthest scene depth (and of the scene size), so precision stays good.
         let mut far = 0.0f64;
-        if let Some((lo, hi)) = scene.bounds() {
-            let (lo, hi) = (lo.as_dvec3(), hi.as_dvec3());
-            for i in 0..8 {
-                let corner = DVec3::new(
-                    if i & 1 == 0 { lo.x } else { hi.x },
-                    if i & 2 == 0 { lo.y } else { hi.y },
-                    if i & 4 == 0 { lo.z } else { hi.z },
-                );
-                far = far.max(view.to_camera(corner).z);
-            }
-            far = far.max((hi - lo).length());
+        if let Some((corners, diagonal)) = scene.bounding_corners() {
+            far = corners.iter().fold(far, |far, &c| far.max(view.to_camera(c).z)).max(diagonal);
         }
         view.near = if far.is_finite() && far > 0.0 { far * 1e-5 } else { 1e-6 };
         Ok(view)

@@ -3,9 +3,9 @@
 
 use std::sync::Arc;
 
-use regionink_core::stage::{input, outputs, write_sink};
+use regionink_core::stage::{input, outputs, typed_input, write_sink};
 use regionink_core::{
-    Context, ImageData, Inputs, Outputs, ParamDoc, ParamIssue, PortSpec, Simplified, Stage, StageError, Styled, Value,
+    Context, ImageData, Inputs, Outputs, ParamIssue, Params, PortSpec, Simplified, Stage, StageError, Styled, Value,
     ValueKind,
 };
 use serde::{Deserialize, Serialize};
@@ -48,31 +48,6 @@ impl Stage for StylizeStage {
          style (None, Transferred, Palette, Shaded, Toon) inside the same displaced curves the strokes follow. \
          With `fills_from` (a PlanarMap), the fills are that map's regions on its own geometry instead: the naive \
          comparison of paper figure 8b."
-    }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![
-            ParamDoc::opt(
-                "chain_angle",
-                "largest turn (degrees) a stroke takes through a junction (default 40; 0: none)",
-            ),
-            ParamDoc::opt("spacing", "px between the samples of the resampled curves (default 1.5)"),
-            ParamDoc::opt(
-                "strokes",
-                "stroke modifiers in order, e.g. [Smooth(radius: 2.0), Wobble(amplitude: 2.0, wavelength: 60.0, seed: \
-                 1), Width(2.5), Taper(length: 24.0, min: 0.35), Sketchy(passes: 3, jitter: 1.2, overshoot: 5.0, seed: \
-                 1), Colour((28, 28, 32)), Opacity(0.9)]",
-            ),
-            ParamDoc::opt(
-                "regions",
-                "None | Transferred | Palette([(r, g, b), ...]) | Shaded(base: Transferred | Flat((r, g, b)), lights: \
-                 [(direction: (x, y, z), colour: (r, g, b), intensity: 0.8)], ambient: 0.3) | Toon(base, lights, \
-                 ambient, bands: 3) (default Transferred); light directions point towards the light, in world space",
-            ),
-            ParamDoc::opt("fill_background", "fill background regions too (default false: paper shows)"),
-            ParamDoc::opt("fill_opacity", "opacity of the fills, 0 to 1 (default 1)"),
-            ParamDoc::opt("paper", "paper colour (default (255, 255, 255))"),
-            ParamDoc::opt("colour_seed", "seed of the region colours of a PlanarMap input (default 1)"),
-        ]
     }
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
         p.issues().into_iter().map(|(name, msg)| ParamIssue::new(name, msg)).collect()
@@ -117,14 +92,16 @@ impl Stage for StylizeStage {
 }
 
 /// Parameters of `composite`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct CompositeParams {
-    /// Pixels per drawing pixel of the picture (and the PNG).
+    /// output pixels per drawing pixel (4 gives 7680 x 4320 from 1920 x 1080)
     pub scale: f64,
-    /// Output PNG file, relative to the graph folder (empty: none).
+    /// PNG file to write, relative to the graph folder
+    #[param(writes = "PNG")]
     pub png: String,
-    /// Output SVG file, relative to the graph folder (empty: none).
+    /// SVG file to write, relative to the graph folder
+    #[param(writes = "SVG")]
     pub svg: String,
 }
 
@@ -155,13 +132,6 @@ impl Stage for CompositeStage {
          picture and optionally writes it as PNG and as SVG (the same polygons: one path per region, id region-N, \
          and per stroke, id curves-A-B-..., -pass-K for sketchy overdraw)."
     }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![
-            ParamDoc::opt("scale", "output pixels per drawing pixel (default 1; 4 gives 7680 x 4320 from 1920 x 1080)"),
-            ParamDoc::opt("png", "PNG file to write, relative to the graph folder (default none)"),
-            ParamDoc::opt("svg", "SVG file to write, relative to the graph folder (default none)"),
-        ]
-    }
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
         let mut issues = Vec::new();
         if !(p.scale.is_finite() && p.scale > 0.0 && p.scale <= 16.0) {
@@ -178,19 +148,15 @@ impl Stage for CompositeStage {
     fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::new("image", ValueKind::Image, "the picture, straight RGBA")]
     }
-    fn effects(&self, p: &Self::Params) -> regionink_core::Effects {
-        regionink_core::Effects::writes(&[("png", p.png.trim()), ("svg", p.svg.trim())])
-    }
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
-        let styled: &Arc<Styled> =
-            input(inputs, "styled")?.as_styled().ok_or_else(|| StageError::new("input `styled` is not Styled"))?;
+        let styled: &Arc<Styled> = typed_input::<regionink_core::Styled>(inputs, "styled")?;
         check_size(styled, p.scale).map_err(|e| StageError::new(format!("parameter `scale`: {e}")))?;
         let (w, h, rgba) = rasterize_styled(styled, p.scale).map_err(StageError::new)?;
         if !p.png.trim().is_empty() {
-            write_sink(ctx, p.png.trim(), || encode_png(w, h, &rgba))?;
+            write_sink(ctx, &p.png, || encode_png(w, h, &rgba))?;
         }
         if !p.svg.trim().is_empty() {
-            write_sink(ctx, p.svg.trim(), || Ok(styled_svg(styled).into_bytes()))?;
+            write_sink(ctx, &p.svg, || Ok(styled_svg(styled).into_bytes()))?;
         }
         Ok(outputs([("image", Value::image(w, h, ImageData::Rgba8(rgba)))]))
     }

@@ -2,6 +2,7 @@
 //! [`stylize`], which applies them to a simplified drawing to give a [`Styled`] scene.
 
 use glam::{DVec2, Vec3};
+use regionink_core::Params;
 use regionink_core::{Fill, Simplified, Stroke, Styled};
 use serde::{Deserialize, Serialize};
 
@@ -115,25 +116,29 @@ pub enum RegionStyle {
 }
 
 /// Parameters of [`stylize`] (and of the `stylize` stage).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct StyleParams {
-    /// Largest turn (degrees) a stroke takes through a junction; 0: every curve its own stroke.
+    /// largest turn (degrees) a stroke takes through a junction (0: none)
     pub chain_angle: f64,
-    /// Spacing (px) the curves are resampled at before the modifiers.
+    /// px between the samples of the resampled curves
     pub spacing: f64,
-    /// The stroke modifiers, in order.
+    /// stroke modifiers in order, e.g. [Smooth(radius: 2.0), Wobble(amplitude: 2.0, wavelength:
+    /// 60.0, seed: 1), Width(2.5), Taper(length: 24.0, min: 0.35), Sketchy(passes: 3, jitter: 1.2,
+    /// overshoot: 5.0, seed: 1), Colour((28, 28, 32)), Opacity(0.9)]
     pub strokes: Vec<StrokeModifier>,
-    /// The region style.
+    /// None | Transferred | Palette([(r, g, b), ...]) | Shaded(base: Transferred | Flat((r, g, b)),
+    /// lights: [(direction: (x, y, z), colour: (r, g, b), intensity: 0.8)], ambient: 0.3) |
+    /// Toon(base, lights, ambient, bands: 3) ; light directions point towards
+    /// the light, in world space
     pub regions: RegionStyle,
-    /// Fill the background regions too (with their style colour).
+    /// fill background regions too
     pub fill_background: bool,
-    /// Opacity of the fills in [0, 1].
+    /// opacity of the fills, 0 to 1
     pub fill_opacity: f64,
-    /// Paper colour (sRGB).
+    /// paper colour
     pub paper: [u8; 3],
-    /// Seed of the region colours of an unsimplified (PlanarMap) input; a simplified drawing
-    /// carries its own.
+    /// seed of the region colours of a PlanarMap input
     pub colour_seed: u64,
 }
 
