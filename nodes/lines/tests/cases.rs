@@ -16,18 +16,10 @@ fn cube_has_creases_where_faces_meet_and_a_contour_on_its_silhouette() {
     let s = scene(vec![cube(Vec3::ZERO, 1.0)]);
     let cam = look_at([4.0, 3.5, 5.0], [0.0, 0.0, 0.0], 640, 480);
     let l = lines(&s, &cam);
-    let crease_edges: std::collections::BTreeSet<_> = l
-        .polylines
-        .iter()
-        .filter(|p| p.kind == LineKind::Crease)
-        .flat_map(|p| p.vertices.iter().map(|v| v.edge))
-        .collect();
-    let contour_edges: std::collections::BTreeSet<_> = l
-        .polylines
-        .iter()
-        .filter(|p| p.kind == LineKind::Contour)
-        .flat_map(|p| p.vertices.iter().map(|v| v.edge))
-        .collect();
+    let edges_of = |kind: LineKind| -> std::collections::BTreeSet<_> {
+        l.polylines.iter().filter(|p| p.kind == kind).flat_map(|p| p.vertices.iter().map(|v| v.edge)).collect()
+    };
+    let (crease_edges, contour_edges) = (edges_of(LineKind::Crease), edges_of(LineKind::Contour));
     assert_eq!(crease_edges.len(), 3, "{crease_edges:?}");
     assert_eq!(contour_edges.len(), 6, "{contour_edges:?}");
     // Creases all meet at the corner nearest the eye, vertex 7 = (+,+,+).

@@ -129,7 +129,7 @@ pub struct StyleParams {
     pub strokes: Vec<StrokeModifier>,
     /// None | Transferred | Palette([(r, g, b), ...]) | Shaded(base: Transferred | Flat((r, g, b)),
     /// lights: [(direction: (x, y, z), colour: (r, g, b), intensity: 0.8)], ambient: 0.3) |
-    /// Toon(base, lights, ambient, bands: 3) ; light directions point towards
+    /// Toon(base, lights, ambient, bands: 3); light directions point towards
     /// the light, in world space
     pub regions: RegionStyle,
     /// fill background regions too

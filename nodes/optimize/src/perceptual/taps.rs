@@ -294,15 +294,22 @@ impl Taps {
         out: &mut [f32],
         op: impl Fn(f32, f32, f32) -> f32 + Copy,
     ) {
+        let taps = self.row_taps(i, rows, first, width, cols.clone());
+        weighted_sum_map::<false>(taps.as_slice(), extra.map(|e| &e[cols.clone()]), &mut out[cols], op);
+    }
+
+    /// Output row `i`'s taps with a non-zero weight: columns `cols` of the source rows it reads,
+    /// `rows` holding rows `first..` of width `width`.
+    #[inline]
+    fn row_taps<'a>(&self, i: usize, rows: &'a [f32], first: usize, width: usize, cols: Range<usize>) -> RowTaps<'a> {
         let (s, w) = self.of(i);
-        let (x0, len) = (cols.start, cols.len());
         let mut taps = RowTaps::new();
         for (&s, &w) in s.iter().zip(w) {
             if w != 0.0 {
-                taps.push(&rows[(s as usize - first) * width + x0..][..len], w);
+                taps.push(&rows[(s as usize - first) * width + cols.start..][..cols.len()], w);
             }
         }
-        weighted_sum_map::<false>(taps.as_slice(), extra.map(|e| &e[cols.clone()]), &mut out[cols], op);
+        taps
     }
 
     /// `combine_rows_map` on each of `spans`.
@@ -318,13 +325,7 @@ impl Taps {
         out: &mut [f32],
         op: impl Fn(f32, f32, f32) -> f32 + Copy,
     ) {
-        let (s, w) = self.of(i);
-        let mut taps = RowTaps::new();
-        for (&s, &w) in s.iter().zip(w) {
-            if w != 0.0 {
-                taps.push(&rows[(s as usize - first) * width..][..width], w);
-            }
-        }
+        let taps = self.row_taps(i, rows, first, width, 0..width);
         for cols in spans {
             let mut sub = RowTaps::new();
             for &(row, w) in taps.as_slice() {
