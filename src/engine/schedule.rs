@@ -418,7 +418,7 @@ impl<'a> RunState<'a> {
                 cached: status == Status::Cached,
                 seconds: state.seconds,
                 summary: state.entry.as_ref().map(|m| m.summary.clone()).unwrap_or_default(),
-                location: if matches!(status, Status::Failed(_)) { state.failed_at.clone() } else { None },
+                location: state.failed_at.clone(),
                 status,
                 warnings,
             });

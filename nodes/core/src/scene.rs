@@ -54,22 +54,6 @@ impl Scene {
     /// The axis-aligned bounding box of all vertices referenced by a triangle, in world space,
     /// or `None` for an empty scene.
     pub fn bounds(&self) -> Option<(Vec3, Vec3)> {
-        self.bounds_of_triangles()
-    }
-
-    /// The eight corners of [`Scene::bounds`] (corner `i` takes `hi` on axis `k` where bit `k`
-    /// of `i` is set), and the box's diagonal length.
-    pub fn bounding_corners(&self) -> Option<([glam::DVec3; 8], f64)> {
-        let (lo, hi) = self.bounds()?;
-        let (lo, hi) = (lo.as_dvec3(), hi.as_dvec3());
-        let pick = |i: usize, k: usize, l: f64, h: f64| if i & (1 << k) == 0 { l } else { h };
-        let corners = std::array::from_fn(|i| {
-            glam::DVec3::new(pick(i, 0, lo.x, hi.x), pick(i, 1, lo.y, hi.y), pick(i, 2, lo.z, hi.z))
-        });
-        Some((corners, (hi - lo).length()))
-    }
-
-    fn bounds_of_triangles(&self) -> Option<(Vec3, Vec3)> {
         let mut lo = Vec3::splat(f32::INFINITY);
         let mut hi = Vec3::splat(f32::NEG_INFINITY);
         let mut any = false;
@@ -85,5 +69,17 @@ impl Scene {
             }
         }
         any.then_some((lo, hi))
+    }
+
+    /// The eight corners of [`Scene::bounds`] (corner `i` takes `hi` on axis `k` where bit `k`
+    /// of `i` is set), and the box's diagonal length.
+    pub fn bounding_corners(&self) -> Option<([glam::DVec3; 8], f64)> {
+        let (lo, hi) = self.bounds()?;
+        let (lo, hi) = (lo.as_dvec3(), hi.as_dvec3());
+        let pick = |i: usize, k: usize, l: f64, h: f64| if i & (1 << k) == 0 { l } else { h };
+        let corners = std::array::from_fn(|i| {
+            glam::DVec3::new(pick(i, 0, lo.x, hi.x), pick(i, 1, lo.y, hi.y), pick(i, 2, lo.z, hi.z))
+        });
+        Some((corners, (hi - lo).length()))
     }
 }

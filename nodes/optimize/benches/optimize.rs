@@ -90,7 +90,7 @@ fn bench(label: &str, lines: &Lines, buffers: &Buffers) {
     let t_map = t.elapsed().as_secs_f64();
     let p = OptimizeParams::default();
     let t = Instant::now();
-    let objective = Objective::new(&pre, p.settings());
+    let objective = Objective::new(&pre, p.settings_for(&pre).expect("settings"));
     let t_setup = t.elapsed().as_secs_f64();
     let z = pre.z.clone();
     let (r, pp, d) = (
@@ -146,7 +146,7 @@ fn bench(label: &str, lines: &Lines, buffers: &Buffers) {
 fn terms_only(label: &str, lines: &Lines, buffers: &Buffers) {
     let map = planar_map(lines, buffers, &Default::default()).expect("planar map");
     let pre: PlanarMap = prefilter(&map, buffers, &PrefilterParams::default(), &|| Ok(())).expect("prefilter");
-    let objective = Objective::new(&pre, OptimizeParams::default().settings());
+    let objective = Objective::new(&pre, OptimizeParams::default().settings_for(&pre).expect("settings"));
     let z = pre.z.clone();
     let adjacencies = pre.variables.iter().filter(|v| !v.is_interior()).count();
     println!(

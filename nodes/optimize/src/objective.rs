@@ -125,6 +125,11 @@ fn margin(alpha: f64) -> u32 {
 }
 
 impl Objective {
+    /// The scale alpha the objective was built with (px).
+    pub fn alpha(&self) -> f64 {
+        self.settings.alpha
+    }
+
     /// Builds the objective of `map` (its curves are the strokes).
     pub fn new(map: &PlanarMap, settings: ObjectiveSettings) -> Self {
         let paths: Vec<StrokePath> = map

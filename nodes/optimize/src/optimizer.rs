@@ -102,11 +102,6 @@ impl Default for OptimizeParams {
 pub const DEFAULT_ALPHA: f64 = 35.0;
 
 impl OptimizeParams {
-    /// The scale these parameters give (the default when unset and not resolved from a map).
-    pub fn alpha(&self) -> f64 {
-        self.alpha.unwrap_or(DEFAULT_ALPHA)
-    }
-
     /// The scale for `map`: the prefilter's, which the map carries, unless these parameters set
     /// one; an explicit one that contradicts the map's is an error (alpha is typed once).
     pub fn alpha_for(&self, map: &PlanarMap) -> Result<f64, StageError> {
@@ -127,17 +122,17 @@ impl OptimizeParams {
         }
     }
 
-    /// The objective's settings.
-    pub fn settings(&self) -> ObjectiveSettings {
-        ObjectiveSettings {
-            alpha: self.alpha(),
+    /// The objective's settings for `map`, its alpha resolved by [`OptimizeParams::alpha_for`].
+    pub fn settings_for(&self, map: &PlanarMap) -> Result<ObjectiveSettings, StageError> {
+        Ok(ObjectiveSettings {
+            alpha: self.alpha_for(map)?,
             v: self.v,
             weights: [self.w1, self.w2, self.w3],
             b: self.b,
             ablation: self.ablation,
             region_gradient: self.region_gradient,
             stroke_width: self.stroke_width,
-        }
+        })
     }
 }
 
@@ -248,8 +243,7 @@ pub fn optimize(
     p: &OptimizeParams,
     on_round: &mut dyn FnMut(&RoundRecord) -> Result<(), StageError>,
 ) -> Result<Priorities, StageError> {
-    let p = &OptimizeParams { alpha: Some(p.alpha_for(map)?), ..p.clone() };
-    let objective = Objective::new(map, p.settings());
+    let objective = Objective::new(map, p.settings_for(map)?);
     run(map, &objective, p, on_round)
 }
 
@@ -300,7 +294,7 @@ pub fn run(
         }
         let (low, high) = thresholds(p, round);
         let before = z.clone();
-        intermittent_threshold_at(&mut z, &bounds, p.alpha(), low, high);
+        intermittent_threshold_at(&mut z, &bounds, objective.alpha(), low, high);
         if (low, high) != (LOW, HIGH) {
             for i in 0..n {
                 frozen[i] |= z[i] != before[i];

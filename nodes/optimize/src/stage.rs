@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use crate::optimizer::{OptimizeParams, optimize};
 
 fn map_in(inputs: &Inputs) -> Result<&Arc<PlanarMap>, StageError> {
-    typed_input::<regionink_core::PlanarMap>(inputs, "map")
+    typed_input(inputs, "map")
 }
 
 /// The `optimize` stage.

@@ -17,10 +17,10 @@ use crate::threshold::{TAU, threshold};
 
 /// The input `priorities`.
 pub fn priorities_in(inputs: &Inputs) -> Result<&Arc<Priorities>, StageError> {
-    typed_input::<regionink_core::Priorities>(inputs, "priorities")
+    typed_input(inputs, "priorities")
 }
 fn simplified_in(inputs: &Inputs) -> Result<&Arc<Simplified>, StageError> {
-    typed_input::<regionink_core::Simplified>(inputs, "simplified")
+    typed_input(inputs, "simplified")
 }
 
 /// Parameters of `threshold`.

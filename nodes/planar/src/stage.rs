@@ -42,13 +42,13 @@ impl PlanarMapParams {
 }
 
 fn lines_in(inputs: &Inputs) -> Result<&Arc<Lines>, StageError> {
-    typed_input::<regionink_core::Lines>(inputs, "lines")
+    typed_input(inputs, "lines")
 }
 pub(crate) fn buffers_in(inputs: &Inputs) -> Result<&Arc<Buffers>, StageError> {
-    typed_input::<regionink_core::Buffers>(inputs, "buffers")
+    typed_input(inputs, "buffers")
 }
 pub(crate) fn map_in(inputs: &Inputs) -> Result<&Arc<PlanarMap>, StageError> {
-    typed_input::<regionink_core::PlanarMap>(inputs, "map")
+    typed_input(inputs, "map")
 }
 
 /// Buffers must cover the image at their scale.

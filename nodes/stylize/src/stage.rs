@@ -149,7 +149,7 @@ impl Stage for CompositeStage {
         vec![PortSpec::new("image", ValueKind::Image, "the picture, straight RGBA")]
     }
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
-        let styled: &Arc<Styled> = typed_input::<regionink_core::Styled>(inputs, "styled")?;
+        let styled: &Arc<Styled> = typed_input(inputs, "styled")?;
         check_size(styled, p.scale).map_err(|e| StageError::new(format!("parameter `scale`: {e}")))?;
         let (w, h, rgba) = rasterize_styled(styled, p.scale).map_err(StageError::new)?;
         if !p.png.trim().is_empty() {
