@@ -49,59 +49,9 @@ struct NumberParams {
     sleep_ms: u64,
 }
 
-struct Number(Probe);
-impl Stage for Number {
-    type Params = NumberParams;
-    fn name(&self) -> &'static str {
-        "number"
-    }
-    fn version(&self) -> u32 {
-        1
-    }
-    fn doc(&self) -> &'static str {
-        "A constant."
-    }
-    fn outputs(&self, _: &NumberParams) -> Vec<PortSpec> {
-        vec![PortSpec::new("out", ValueKind::Data, "the number")]
-    }
-    fn run(&self, ctx: &Context, _: &Inputs, p: &NumberParams) -> Result<Outputs, StageError> {
-        self.0.enter(ctx);
-        std::thread::sleep(std::time::Duration::from_millis(p.sleep_ms));
-        self.0.leave();
-        Ok(outputs([("out", Value::Data(Arc::new(p.value.into())))]))
-    }
-}
-
 #[derive(Serialize, Deserialize, Default, Clone, Debug, Params)]
 #[serde(default, deny_unknown_fields)]
 struct NoParams {}
-
-struct Add(Probe);
-impl Stage for Add {
-    type Params = NoParams;
-    fn name(&self) -> &'static str {
-        "add"
-    }
-    fn version(&self) -> u32 {
-        1
-    }
-    fn doc(&self) -> &'static str {
-        "a + b"
-    }
-    fn inputs(&self, _: &NoParams) -> Vec<PortSpec> {
-        vec![PortSpec::new("a", ValueKind::Data, "a"), PortSpec::new("b", ValueKind::Data, "b").optional()]
-    }
-    fn outputs(&self, _: &NoParams) -> Vec<PortSpec> {
-        vec![PortSpec::new("out", ValueKind::Data, "sum")]
-    }
-    fn run(&self, ctx: &Context, inputs: &Inputs, _: &NoParams) -> Result<Outputs, StageError> {
-        self.0.enter(ctx);
-        self.0.leave();
-        let get = |v: Option<&Value>| v.and_then(|v| v.as_data()).and_then(|d| d.as_f64()).unwrap_or(0.0);
-        let sum = get(Some(input(inputs, "a")?)) + get(inputs.get("b"));
-        Ok(outputs([("out", Value::Data(Arc::new(sum.into())))]))
-    }
-}
 
 #[derive(Serialize, Deserialize, Default, Clone, Debug, Params)]
 #[serde(default, deny_unknown_fields)]
@@ -111,92 +61,118 @@ struct PathParams {
     path: String,
 }
 
-struct ReadText(Probe);
-impl Stage for ReadText {
-    type Params = PathParams;
-    fn name(&self) -> &'static str {
-        "read_text"
-    }
-    fn version(&self) -> u32 {
-        1
-    }
-    fn doc(&self) -> &'static str {
-        "Reads a number from a text file."
-    }
-    fn outputs(&self, _: &PathParams) -> Vec<PortSpec> {
-        vec![PortSpec::new("out", ValueKind::Data, "the number")]
-    }
-    fn run(&self, ctx: &Context, _: &Inputs, p: &PathParams) -> Result<Outputs, StageError> {
-        self.0.enter(ctx);
-        self.0.leave();
-        let path = ctx.resolve(&p.path);
-        let text = String::from_utf8_lossy(&ctx.read_file(&path)?).trim().to_string();
-        let v: f64 = text.parse().map_err(|_| StageError::file(&path, format!("`{text}` is not a number")))?;
-        Ok(outputs([("out", Value::Data(Arc::new(v.into())))]))
+/// What a test stage does; it logs itself through the probe.
+type Work<P> = fn(&Probe, &Context, &Inputs, &P) -> Result<Outputs, StageError>;
+
+/// A test stage: a name, its ports and its work, over the parameters `P`.
+struct TestStage<P> {
+    name: &'static str,
+    doc: &'static str,
+    inputs: Vec<PortSpec>,
+    outputs: Vec<PortSpec>,
+    probe: Probe,
+    work: Work<P>,
+}
+
+impl<P> TestStage<P> {
+    fn new(
+        name: &'static str,
+        doc: &'static str,
+        inputs: Vec<PortSpec>,
+        outputs: Vec<PortSpec>,
+        probe: &Probe,
+        work: Work<P>,
+    ) -> Self {
+        Self { name, doc, inputs, outputs, probe: probe.clone(), work }
     }
 }
 
-struct WriteText(Probe);
-impl Stage for WriteText {
-    type Params = PathParams;
+impl<P> Stage for TestStage<P>
+where
+    P: Serialize + serde::de::DeserializeOwned + Default + regionink_core::ParamTable + Send + Sync + 'static,
+{
+    type Params = P;
     fn name(&self) -> &'static str {
-        "write_text"
+        self.name
     }
     fn version(&self) -> u32 {
         1
     }
     fn doc(&self) -> &'static str {
-        "Writes a value as JSON."
+        self.doc
     }
-    fn inputs(&self, _: &PathParams) -> Vec<PortSpec> {
-        vec![PortSpec::any_of("value", &[], "anything")]
+    fn inputs(&self, _: &P) -> Vec<PortSpec> {
+        self.inputs.clone()
     }
-    fn run(&self, ctx: &Context, inputs: &Inputs, p: &PathParams) -> Result<Outputs, StageError> {
-        self.0.enter(ctx);
-        self.0.leave();
-        let text = serde_json::to_string(
-            input(inputs, "value")?.as_data().map(|d| d.as_ref()).unwrap_or(&serde_json::Value::Null),
-        )
-        .unwrap();
-        ctx.write_file(&ctx.resolve(&p.path), text.as_bytes())?;
-        Ok(Outputs::new())
+    fn outputs(&self, _: &P) -> Vec<PortSpec> {
+        self.outputs.clone()
+    }
+    fn run(&self, ctx: &Context, inputs: &Inputs, p: &P) -> Result<Outputs, StageError> {
+        (self.work)(&self.probe, ctx, inputs, p)
     }
 }
 
-struct Fail(Probe, bool);
-impl Stage for Fail {
-    type Params = NoParams;
-    fn name(&self) -> &'static str {
-        if self.1 { "boom" } else { "fail" }
-    }
-    fn version(&self) -> u32 {
-        1
-    }
-    fn doc(&self) -> &'static str {
-        "Fails (or panics)."
-    }
-    fn outputs(&self, _: &NoParams) -> Vec<PortSpec> {
-        vec![PortSpec::new("out", ValueKind::Data, "never")]
-    }
-    fn run(&self, ctx: &Context, _: &Inputs, _: &NoParams) -> Result<Outputs, StageError> {
-        self.0.enter(ctx);
-        self.0.leave();
-        ctx.warn("about to fail");
-        if self.1 {
-            panic!("kaboom");
-        }
-        Err(StageError::new("it failed on purpose"))
-    }
+fn data(port: &str, doc: &str) -> PortSpec {
+    PortSpec::new(port, ValueKind::Data, doc)
+}
+
+fn number(probe: &Probe, ctx: &Context, _: &Inputs, p: &NumberParams) -> Result<Outputs, StageError> {
+    probe.enter(ctx);
+    std::thread::sleep(std::time::Duration::from_millis(p.sleep_ms));
+    probe.leave();
+    Ok(outputs([("out", Value::Data(Arc::new(p.value.into())))]))
+}
+
+fn add(probe: &Probe, ctx: &Context, inputs: &Inputs, _: &NoParams) -> Result<Outputs, StageError> {
+    probe.enter(ctx);
+    probe.leave();
+    let get = |v: Option<&Value>| v.and_then(|v| v.as_data()).and_then(|d| d.as_f64()).unwrap_or(0.0);
+    let sum = get(Some(input(inputs, "a")?)) + get(inputs.get("b"));
+    Ok(outputs([("out", Value::Data(Arc::new(sum.into())))]))
+}
+
+fn read_text(probe: &Probe, ctx: &Context, _: &Inputs, p: &PathParams) -> Result<Outputs, StageError> {
+    probe.enter(ctx);
+    probe.leave();
+    let path = ctx.resolve(&p.path);
+    let text = String::from_utf8_lossy(&ctx.read_file(&path)?).trim().to_string();
+    let v: f64 = text.parse().map_err(|_| StageError::file(&path, format!("`{text}` is not a number")))?;
+    Ok(outputs([("out", Value::Data(Arc::new(v.into())))]))
+}
+
+fn write_text(probe: &Probe, ctx: &Context, inputs: &Inputs, p: &PathParams) -> Result<Outputs, StageError> {
+    probe.enter(ctx);
+    probe.leave();
+    let value = input(inputs, "value")?.as_data().map(|d| d.as_ref()).unwrap_or(&serde_json::Value::Null);
+    ctx.write_file(&ctx.resolve(&p.path), serde_json::to_string(value).unwrap().as_bytes())?;
+    Ok(Outputs::new())
+}
+
+fn fail(probe: &Probe, ctx: &Context, _: &Inputs, _: &NoParams) -> Result<Outputs, StageError> {
+    probe.enter(ctx);
+    probe.leave();
+    ctx.warn("about to fail");
+    Err(StageError::new("it failed on purpose"))
+}
+
+fn boom(probe: &Probe, ctx: &Context, _: &Inputs, _: &NoParams) -> Result<Outputs, StageError> {
+    probe.enter(ctx);
+    probe.leave();
+    ctx.warn("about to fail");
+    panic!("kaboom");
 }
 
 fn registry(probe: &Probe) -> Registry {
     let mut r = Registry::new();
-    r.register(Number(probe.clone()));
-    r.register(Add(probe.clone()));
-    r.register(ReadText(probe.clone()));
-    r.register(WriteText(probe.clone()));
-    r.register(Fail(probe.clone(), false));
-    r.register(Fail(probe.clone(), true));
+    let (out, never) = (|| vec![data("out", "the number")], || vec![data("out", "never")]);
+    r.register(TestStage::new("number", "A constant.", vec![], out(), probe, number));
+    let sum = vec![data("a", "a"), data("b", "b").optional()];
+    r.register(TestStage::new("add", "a + b", sum, vec![data("out", "sum")], probe, add));
+    r.register(TestStage::new("read_text", "Reads a number from a text file.", vec![], out(), probe, read_text));
+    let value = vec![PortSpec::any_of("value", &[], "anything")];
+    r.register(TestStage::new("write_text", "Writes a value as JSON.", value, vec![], probe, write_text));
+    r.register(TestStage::new("fail", "Fails.", vec![], never(), probe, fail));
+    r.register(TestStage::new("boom", "Panics.", vec![], never(), probe, boom));
     r
 }
 

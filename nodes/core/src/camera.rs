@@ -39,6 +39,19 @@ impl Camera {
         self.forward.cross(self.up)
     }
 
+    /// The orthonormal view basis `(right, up, forward)`, `up` made perpendicular to the view
+    /// direction; `None` for a camera that cannot see: a degenerate or non-finite direction, a
+    /// non-finite eye, or a vertical field of view outside (0, 180) degrees.
+    pub fn view_basis(&self) -> Option<(DVec3, DVec3, DVec3)> {
+        let fov_ok = self.vfov_deg.is_finite() && self.vfov_deg > 0.0 && self.vfov_deg < 180.0;
+        if !fov_ok || !self.eye.is_finite() {
+            return None;
+        }
+        let forward = self.forward.try_normalize()?;
+        let right = self.right().try_normalize()?;
+        Some((right, right.cross(forward), forward))
+    }
+
     /// Horizontal field of view in degrees, from the vertical one and the aspect ratio.
     pub fn hfov_deg(&self) -> f64 {
         let half = (self.vfov_deg.to_radians() / 2.0).tan() * self.width as f64 / self.height as f64;

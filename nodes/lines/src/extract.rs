@@ -151,16 +151,12 @@ fn kind_index(kind: LineKind) -> usize {
 
 /// The camera in f64 with the near plane of `render_buffers` (1e-5 of the farthest scene depth).
 pub fn view_of(scene: &Scene, camera: &Camera) -> Result<View, StageError> {
-    let fov_ok = camera.vfov_deg.is_finite() && camera.vfov_deg > 0.0 && camera.vfov_deg < 180.0;
-    let forward = camera.forward.try_normalize();
-    let right = camera.right().try_normalize();
-    let (Some(forward), Some(right), true, true) = (forward, right, fov_ok, camera.eye.is_finite()) else {
+    let Some((right, up, forward)) = camera.view_basis() else {
         return Err(StageError::new(format!("invalid camera: {camera:?}")));
     };
     if camera.width == 0 || camera.height == 0 {
         return Err(StageError::new(format!("invalid camera image size {} x {}", camera.width, camera.height)));
     }
-    let up = right.cross(forward);
     let mut view = View {
         eye: camera.eye,
         right,

@@ -386,18 +386,9 @@ impl View {
     /// The view of `camera` at `s` buffer pixels per image pixel, its near plane set from the
     /// scene's extent; an invalid camera is an error.
     fn new(scene: &Scene, camera: &Camera, s: f64, width: usize, height: usize) -> Result<Self, StageError> {
-        let fov_ok = camera.vfov_deg.is_finite() && camera.vfov_deg > 0.0 && camera.vfov_deg < 180.0;
-        if !fov_ok
-            || !camera.eye.is_finite()
-            || camera.forward.try_normalize().is_none()
-            || camera.up.try_normalize().is_none()
-            || camera.right().try_normalize().is_none()
-        {
+        let Some((right, up, forward)) = camera.view_basis() else {
             return Err(StageError::new(format!("invalid camera: {camera:?}")));
-        }
-        let forward = camera.forward.normalize();
-        let right = camera.right().normalize();
-        let up = right.cross(forward);
+        };
         let mut view = View {
             eye: camera.eye,
             right,
