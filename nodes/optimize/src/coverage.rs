@@ -324,30 +324,22 @@ pub fn composite_backward(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn line(a: (f64, f64), b: (f64, f64)) -> StrokePath {
-        StrokePath { points: vec![DVec2::new(a.0, a.1), DVec2::new(b.0, b.1)], closed: false }
-    }
+    use crate::testutil::line;
 
     #[test]
     fn a_line_covers_its_width_across() {
-        let cov = Coverage::rasterize_strokes(&[line((10.0, 20.3), (90.0, 20.3))], (128, 64), 1.0, 8, 8);
-        // Column x = 50: coverage summed over y is the stroke width.
-        let x = 50 - cov.window.x0;
-        let sum: f32 = (0..cov.pixels.len())
-            .filter(|&k| cov.pixels[k] % cov.window.width == x)
-            .flat_map(|k| cov.entries_of(k))
-            .map(|e| cov.cover[e])
-            .sum();
-        assert!((sum - 1.0).abs() < 1e-5, "{sum}");
-        let wide = Coverage::rasterize_strokes(&[line((10.0, 20.3), (90.0, 20.3))], (128, 64), 2.0, 8, 8);
-        let x = 50 - wide.window.x0;
-        let sum: f32 = (0..wide.pixels.len())
-            .filter(|&k| wide.pixels[k] % wide.window.width == x)
-            .flat_map(|k| wide.entries_of(k))
-            .map(|e| wide.cover[e])
-            .sum();
-        assert!((sum - 2.0).abs() < 1e-5, "{sum}");
+        for width in [1.0f32, 2.0] {
+            let cov =
+                Coverage::rasterize_strokes(&[line((10.0, 20.3), (90.0, 20.3))], (128, 64), f64::from(width), 8, 8);
+            // Column x = 50: coverage summed over y is the stroke width.
+            let x = 50 - cov.window.x0;
+            let sum: f32 = (0..cov.pixels.len())
+                .filter(|&k| cov.pixels[k] % cov.window.width == x)
+                .flat_map(|k| cov.entries_of(k))
+                .map(|e| cov.cover[e])
+                .sum();
+            assert!((sum - width).abs() < 1e-5, "{sum}");
+        }
     }
 
     #[test]

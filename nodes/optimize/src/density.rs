@@ -151,14 +151,9 @@ impl Density {
 
 #[cfg(test)]
 mod tests {
-    use glam::DVec2;
-
     use super::*;
     use crate::coverage::StrokePath;
-
-    fn line(a: (f64, f64), b: (f64, f64)) -> StrokePath {
-        StrokePath { points: vec![DVec2::new(a.0, a.1), DVec2::new(b.0, b.1)], closed: false }
-    }
+    use crate::testutil::line;
 
     #[test]
     fn a_lone_line_costs_nothing_and_crowded_lines_do() {

@@ -24,6 +24,7 @@ use regionink_core::{Context, Scene, StageError};
 use regionink_scene::load_mesh::{UpAxis, load_scene};
 use serde_json::{Value, json};
 
+mod common;
 #[path = "../../../tests/common/fuzz.rs"]
 mod fuzz;
 use fuzz::runner;
@@ -445,26 +446,13 @@ fn base64(bytes: &[u8]) -> String {
     data_encoding::BASE64.encode(bytes)
 }
 
+/// A GLB of `json` and `bin`, the binary chunk padded to 4 bytes as the format wants.
 fn glb(json: &[u8], bin: &[u8]) -> Vec<u8> {
-    let mut j = json.to_vec();
-    while !j.len().is_multiple_of(4) {
-        j.push(b' ');
-    }
     let mut bin = bin.to_vec();
     while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
-    let total = 12 + 8 + j.len() + 8 + bin.len();
-    let mut out = b"glTF".to_vec();
-    out.extend(2u32.to_le_bytes());
-    out.extend((total as u32).to_le_bytes());
-    out.extend((j.len() as u32).to_le_bytes());
-    out.extend(b"JSON");
-    out.extend(&j);
-    out.extend((bin.len() as u32).to_le_bytes());
-    out.extend(b"BIN\0");
-    out.extend(&bin);
-    out
+    common::glb(json, &bin)
 }
 
 #[derive(Clone, Debug)]

@@ -86,3 +86,23 @@ pub fn buffer_summary(b: &Buffers) -> Value {
         "objects_32x18": ascii_objects(b),
     })
 }
+
+/// A GLB container of `json` (padded with spaces to 4 bytes) and the binary chunk `bin` as given
+/// (unpadded, so a test can make it malformed).
+pub fn glb(json: &[u8], bin: &[u8]) -> Vec<u8> {
+    let mut j = json.to_vec();
+    while !j.len().is_multiple_of(4) {
+        j.push(b' ');
+    }
+    let total = 12 + 8 + j.len() + 8 + bin.len();
+    let mut out = b"glTF".to_vec();
+    out.extend(2u32.to_le_bytes());
+    out.extend((total as u32).to_le_bytes());
+    out.extend((j.len() as u32).to_le_bytes());
+    out.extend(b"JSON");
+    out.extend(&j);
+    out.extend((bin.len() as u32).to_le_bytes());
+    out.extend(b"BIN\0");
+    out.extend(bin);
+    out
+}
