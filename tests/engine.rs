@@ -201,6 +201,15 @@ impl Fixture {
         std::fs::write(dir.path().join("g.ron"), GRAPH).unwrap();
         Self { dir, probe: Probe::default() }
     }
+    /// A fixture, and an engine (with a disk cache in the fixture's folder if `disk`) that has
+    /// run its graph once (the log emptied).
+    fn after_one_run(disk: bool) -> (Self, Engine) {
+        let f = Self::new();
+        let mut engine = f.engine(disk);
+        f.run(&mut engine, &[]);
+        f.probe.take();
+        (f, engine)
+    }
     fn path(&self, p: &str) -> std::path::PathBuf {
         self.dir.path().join(p)
     }
@@ -219,6 +228,16 @@ impl Fixture {
     fn read(&self, p: &str) -> String {
         std::fs::read_to_string(self.path(p)).unwrap()
     }
+}
+
+/// A memory-cached engine on the test stages, its probe, and `text` as the graph `t.ron` of the
+/// folder `dir`.
+fn engine_on_text(dir: &Path, text: &str) -> (Probe, Engine, graph::Graph) {
+    let probe = Probe::default();
+    let engine = Engine::new(registry(&probe), None);
+    let src = SourceFile { path: "t.ron".into(), text: text.into() };
+    let g = graph::load_text(src, dir, engine.registry(), &[], &Permissions::none()).unwrap();
+    (probe, engine, g)
 }
 
 fn status(report: &RunReport, name: &str) -> Status {
@@ -254,10 +273,7 @@ fn second_run_is_cached_and_overrides_recompute_only_downstream() {
 
 #[test]
 fn file_content_is_part_of_the_key() {
-    let f = Fixture::new();
-    let mut engine = f.engine(false);
-    f.run(&mut engine, &[]);
-    f.probe.take();
+    let (f, mut engine) = Fixture::after_one_run(false);
     std::fs::write(f.path("input.txt"), "20").unwrap();
     let r = f.run(&mut engine, &[]);
     assert_eq!(f.probe.take(), ["file", "out", "total"]);
@@ -267,10 +283,7 @@ fn file_content_is_part_of_the_key() {
 
 #[test]
 fn an_unchanged_output_keeps_downstream_cached() {
-    let f = Fixture::new();
-    let mut engine = f.engine(false);
-    f.run(&mut engine, &[]);
-    f.probe.take();
+    let (f, mut engine) = Fixture::after_one_run(false);
     // Same number, different text: `file` re-runs (the file it read changed), but its output
     // is byte-identical, and keys are made of input contents: nothing after it runs.
     std::fs::write(f.path("input.txt"), "10.0").unwrap();
@@ -307,10 +320,7 @@ fn early_cutoff_an_edit_that_leaves_a_node_output_unchanged_reruns_nothing_after
 
 #[test]
 fn deleted_output_is_written_again() {
-    let f = Fixture::new();
-    let mut engine = f.engine(false);
-    f.run(&mut engine, &[]);
-    f.probe.take();
+    let (f, mut engine) = Fixture::after_one_run(false);
     std::fs::remove_file(f.path("out/y.json")).unwrap();
     f.run(&mut engine, &[]);
     assert_eq!(f.probe.take(), ["side"], "only the sink whose file vanished runs; y is loaded from the cache");
@@ -319,9 +329,8 @@ fn deleted_output_is_written_again() {
 
 #[test]
 fn disk_cache_serves_a_new_engine_and_survives_corruption() {
-    let f = Fixture::new();
-    f.run(&mut f.engine(true), &[]);
-    f.probe.take();
+    // A fresh engine on the same disk cache for the second run.
+    let (f, _) = Fixture::after_one_run(true);
     let r = f.run(&mut f.engine(true), &[]);
     assert!(f.probe.take().is_empty(), "a fresh engine finds everything on disk");
     assert!(r.nodes.iter().all(|n| n.cached));
@@ -349,9 +358,8 @@ fn disk_cache_serves_a_new_engine_and_survives_corruption() {
 
 #[test]
 fn truncated_meta_record_is_recomputed() {
-    let f = Fixture::new();
-    f.run(&mut f.engine(true), &[]);
-    f.probe.take();
+    // A fresh engine on the same disk cache for the second run.
+    let (f, _) = Fixture::after_one_run(true);
     for e in std::fs::read_dir(f.path(".regionink-cache/v1/meta")).unwrap() {
         let p = e.unwrap().path();
         let b = std::fs::read(&p).unwrap();
@@ -375,10 +383,7 @@ fn failure_stops_only_what_depends_on_it_and_panics_are_caught() {
         "ok": (stage: "number", params: (value: 1)),
         "fine": (stage: "write_text", inputs: (value: "ok"), params: (path: "ok.json")),
     })"#;
-    let probe = Probe::default();
-    let mut engine = Engine::new(registry(&probe), None);
-    let src = SourceFile { path: "t.ron".into(), text: text.into() };
-    let g = graph::load_text(src, dir.path(), engine.registry(), &[], &Permissions::none()).unwrap();
+    let (probe, mut engine, g) = engine_on_text(dir.path(), text);
     let r = engine.run(&g, &RunOptions::default()).unwrap();
     assert!(r.failed());
     assert_eq!(status(&r, "bad"), Status::Failed("it failed on purpose".into()));
@@ -421,29 +426,11 @@ fn independent_branches_run_in_parallel() {
         "sa": (stage: "write_text", inputs: (value: "a"), params: (path: "a.json")),
         "sb": (stage: "write_text", inputs: (value: "b"), params: (path: "b.json")),
     })"#;
-    let probe = Probe::default();
-    let mut engine = Engine::new(registry(&probe), None);
-    let g = graph::load_text(
-        SourceFile { path: "t.ron".into(), text: text.into() },
-        dir.path(),
-        engine.registry(),
-        &[],
-        &Permissions::none(),
-    )
-    .unwrap();
+    let (probe, mut engine, g) = engine_on_text(dir.path(), text);
     let options = RunOptions { jobs: 2, ..RunOptions::default() };
     engine.run(&g, &options).unwrap();
     assert_eq!(probe.max_active.load(Ordering::SeqCst), 2, "the two branches overlapped");
-    let probe = Probe::default();
-    let mut engine = Engine::new(registry(&probe), None);
-    let g = graph::load_text(
-        SourceFile { path: "t.ron".into(), text: text.into() },
-        dir.path(),
-        engine.registry(),
-        &[],
-        &Permissions::none(),
-    )
-    .unwrap();
+    let (probe, mut engine, g) = engine_on_text(dir.path(), text);
     let options = RunOptions { jobs: 1, ..RunOptions::default() };
     engine.run(&g, &options).unwrap();
     assert_eq!(probe.max_active.load(Ordering::SeqCst), 1);
@@ -474,9 +461,8 @@ fn the_same_graph_in_two_folders_does_not_share_results() {
 
 #[test]
 fn a_values_record_that_cannot_be_read_or_deleted_is_recomputed_once() {
-    let f = Fixture::new();
-    f.run(&mut f.engine(true), &[]);
-    f.probe.take();
+    // A fresh engine on the same disk cache for the second run.
+    let (f, _) = Fixture::after_one_run(true);
     // Every values record becomes a directory: unreadable, and remove_file cannot delete it.
     let values = f.path(".regionink-cache/v1/values");
     for e in std::fs::read_dir(&values).unwrap() {
@@ -493,9 +479,8 @@ fn a_values_record_that_cannot_be_read_or_deleted_is_recomputed_once() {
 
 #[test]
 fn a_record_copied_onto_another_key_is_not_trusted() {
-    let f = Fixture::new();
-    f.run(&mut f.engine(true), &[]);
-    f.probe.take();
+    // A fresh engine on the same disk cache for the second run.
+    let (f, _) = Fixture::after_one_run(true);
     let values = f.path(".regionink-cache/v1/values");
     // Every record gets the (valid) record of another key.
     let files: Vec<_> = std::fs::read_dir(&values).unwrap().map(|e| e.unwrap().path()).collect();
@@ -519,16 +504,7 @@ fn two_sinks_writing_one_file_is_an_error() {
         "sa": (stage: "write_text", inputs: (value: "a"), params: (path: "same.json")),
         "sb": (stage: "write_text", inputs: (value: "b"), params: (path: "same.json")),
     })"#;
-    let probe = Probe::default();
-    let mut engine = Engine::new(registry(&probe), None);
-    let g = graph::load_text(
-        SourceFile { path: "t.ron".into(), text: text.into() },
-        dir.path(),
-        engine.registry(),
-        &[],
-        &Permissions::none(),
-    )
-    .unwrap();
+    let (_probe, mut engine, g) = engine_on_text(dir.path(), text);
     let r = engine.run(&g, &RunOptions::default()).unwrap();
     assert!(r.failed());
     let failed: Vec<_> = r.nodes.iter().filter(|n| matches!(n.status, Status::Failed(_))).collect();
