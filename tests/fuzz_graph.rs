@@ -15,7 +15,6 @@
 
 use regionink::trust::Permissions;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use proptest::prelude::*;
 use proptest::sample::{Index, select};
@@ -25,27 +24,25 @@ use regionink_core::Registry;
 
 #[path = "common/fuzz.rs"]
 mod fuzz;
-use fuzz::runner;
+use fuzz::{Tally, runner};
 
 /// Ok / Err counts, printed at the end (`--nocapture`).
 #[derive(Default)]
 struct Counts {
-    ok: AtomicUsize,
-    err: AtomicUsize,
+    tally: Tally,
 }
 
 impl Counts {
     fn record(&self, r: &Result<graph::Graph, regionink::diagnostics::Diagnostics>) -> Result<(), TestCaseError> {
+        self.tally.count(r);
         match r {
             Ok(g) => {
-                self.ok.fetch_add(1, Ordering::Relaxed);
                 // What `check`, `graph` and `run` do next with a loaded graph.
                 let sinks = g.sinks();
                 prop_assert!(g.ancestors(&sinks).len() <= g.nodes.len());
                 prop_assert!(g.to_dot().starts_with("digraph"));
             }
             Err(d) => {
-                self.err.fetch_add(1, Ordering::Relaxed);
                 prop_assert!(!d.0.is_empty(), "an error with no diagnostic");
                 // Rendering the diagnostics (carets, line text) must not panic either.
                 prop_assert!(!d.to_string().is_empty());
@@ -55,12 +52,7 @@ impl Counts {
     }
 
     fn report(&self, name: &str, cases: u32, start: std::time::Instant) {
-        eprintln!(
-            "{name}: {cases} cases in {:.1} s: {} ok, {} err",
-            start.elapsed().as_secs_f64(),
-            self.ok.load(Ordering::Relaxed),
-            self.err.load(Ordering::Relaxed)
-        );
+        self.tally.report(name, cases, start, "");
     }
 }
 

@@ -27,12 +27,11 @@ use serde_json::{Value, json};
 mod common;
 #[path = "../../../tests/common/fuzz.rs"]
 mod fuzz;
-use fuzz::runner;
+use fuzz::{Tally, runner};
 
 #[derive(Default)]
 struct Counts {
-    ok: AtomicUsize,
-    err: AtomicUsize,
+    tally: Tally,
     /// Errors that are a third-party parser's panic, caught.
     caught_panics: AtomicUsize,
     /// Error kinds (the message without the path, cut short) and their counts.
@@ -42,9 +41,9 @@ struct Counts {
 impl Counts {
     /// `Ok` with only valid triangles, or an `Err` naming the file.
     fn check(&self, path: &Path, r: &Result<Scene, StageError>) -> Result<(), TestCaseError> {
+        self.tally.count(r);
         match r {
             Ok(scene) => {
-                self.ok.fetch_add(1, Ordering::Relaxed);
                 prop_assert!(scene.triangle_count() > 0);
                 for o in &scene.objects {
                     let n = o.positions.len();
@@ -56,7 +55,6 @@ impl Counts {
                 }
             }
             Err(e) => {
-                self.err.fetch_add(1, Ordering::Relaxed);
                 if e.message.contains("parser failed") {
                     self.caught_panics.fetch_add(1, Ordering::Relaxed);
                 }
@@ -70,13 +68,8 @@ impl Counts {
     }
 
     fn report(&self, name: &str, cases: u32, start: std::time::Instant) {
-        eprintln!(
-            "{name}: {cases} cases in {:.1} s: {} ok, {} err ({} of them caught parser panics)",
-            start.elapsed().as_secs_f64(),
-            self.ok.load(Ordering::Relaxed),
-            self.err.load(Ordering::Relaxed),
-            self.caught_panics.load(Ordering::Relaxed),
-        );
+        let caught = self.caught_panics.load(Ordering::Relaxed);
+        self.tally.report(name, cases, start, &format!(" ({caught} of them caught parser panics)"));
         let kinds = self.kinds.lock().unwrap();
         let mut top: Vec<_> = kinds.iter().collect();
         top.sort_by(|a, b| b.1.cmp(a.1));
