@@ -377,32 +377,14 @@ mod tests {
     fn a_camera_facing_away_or_inside_a_closed_object_is_an_error() {
         // A closed unit cube around the origin (12 triangles) and an open square beneath it.
         let v = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
+        let corner = |i: usize| {
+            v(if i & 1 == 0 { -1. } else { 1. }, if i & 2 == 0 { -1. } else { 1. }, if i & 4 == 0 { -1. } else { 1. })
+        };
+        let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
         let cube = MeshObject {
             name: "cube".into(),
-            positions: vec![
-                v(-1., -1., -1.),
-                v(1., -1., -1.),
-                v(1., 1., -1.),
-                v(-1., 1., -1.),
-                v(-1., -1., 1.),
-                v(1., -1., 1.),
-                v(1., 1., 1.),
-                v(-1., 1., 1.),
-            ],
-            triangles: vec![
-                [0, 3, 2],
-                [0, 2, 1],
-                [4, 5, 6],
-                [4, 6, 7],
-                [0, 1, 5],
-                [0, 5, 4],
-                [1, 2, 6],
-                [1, 6, 5],
-                [2, 3, 7],
-                [2, 7, 6],
-                [3, 0, 4],
-                [3, 4, 7],
-            ],
+            positions: (0..8).map(corner).collect(),
+            triangles: quads.iter().flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]).collect(),
         };
         let floor = MeshObject {
             name: "floor".into(),
