@@ -57,10 +57,8 @@ fn procedural_scene() {
 
 #[test]
 fn real_models() {
-    let Some(dir) = models_dir() else { return };
-    for (name, file) in MODELS {
-        let scene =
-            regionink_scene::load_mesh::load_scene(&ctx(), &dir.join(file), regionink_scene::UpAxis::Y).expect(name);
+    let Some(scenes) = regionink_scene::reference::reference_scenes() else { return };
+    for (name, scene) in scenes {
         run(&format!("model_{name}"), &scene);
     }
 }

@@ -46,6 +46,20 @@ pub fn models_dir() -> Option<PathBuf> {
     shared("models")
 }
 
+/// Every reference model loaded (Y up), in [`REFERENCE_MODELS`] order, when the models folder is
+/// present.
+///
+/// # Panics
+/// When a model does not load (the reference models are known good), or as [`shared`].
+pub fn reference_scenes() -> Option<impl Iterator<Item = (&'static str, regionink_core::Scene)>> {
+    let dir = models_dir()?;
+    let ctx = regionink_core::Context::detached("reference", &dir);
+    Some(REFERENCE_MODELS.into_iter().map(move |(name, file)| {
+        let scene = crate::load_mesh::load_scene(&ctx, &dir.join(file), crate::UpAxis::Y);
+        (name, scene.unwrap_or_else(|e| panic!("{name}: {}", e.message)))
+    }))
+}
+
 /// The Freestyle drawings folder, when present.
 pub fn freestyle_dir() -> Option<PathBuf> {
     shared("freestyle")
