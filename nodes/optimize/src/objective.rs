@@ -178,6 +178,11 @@ impl Objective {
         }
     }
 
+    /// R's fixed data, when the weights use R (the benchmark times the exact closure with it).
+    pub fn region_cost(&self) -> Option<&RegionCost> {
+        self.region.as_ref()
+    }
+
     /// Number of priorities (the length of z).
     pub fn priorities(&self) -> usize {
         self.priorities

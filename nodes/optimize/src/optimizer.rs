@@ -70,6 +70,13 @@ pub struct OptimizeParams {
     /// fraction of the rounds before the thresholds start moving
     #[param(min = 0.0, max = 1.0)]
     pub decide_from: f64,
+    /// extension: end early once a round decided nothing new and no z moved more than `settle`
+    /// in it, when no later round can decide more (with `decide`, settled rounds before the
+    /// thresholds move are skipped to where they start); `rounds` stays the cap
+    pub stop_when_done: bool,
+    /// the largest change of any z over a round that counts as settled
+    #[param(min = 0.0, max = 1.0)]
+    pub settle: f64,
 }
 
 /// The default weight of the perceptual term for the normalized Laplacian pyramid distance.
@@ -94,6 +101,8 @@ impl Default for OptimizeParams {
             stroke_width: 1.0,
             decide: true,
             decide_from: 0.5,
+            stop_when_done: true,
+            settle: 1e-3,
         }
     }
 }
@@ -236,6 +245,33 @@ pub fn thresholds(p: &OptimizeParams, round: u32) -> (f32, f32) {
     (LOW + (0.5 - LOW) * t, HIGH + (0.5 - HIGH) * t)
 }
 
+/// The round after `round` under `stop_when_done`: `p.rounds` (stop) once the round settled
+/// (no z moved more than `p.settle` over its steps: `start` to `stepped`) and its thresholding
+/// decided nothing (`stepped` to `thresholded`) while nothing is left that a later round could
+/// decide (every z at 0 or 1 or frozen, or fixed thresholds); with `decide`, a settled round
+/// before the thresholds start moving skips to the round where they do (the rounds between
+/// would repeat it).
+fn next_round(
+    p: &OptimizeParams,
+    round: u32,
+    start: &[f32],
+    stepped: &[f32],
+    thresholded: &[f32],
+    frozen: &[bool],
+) -> u32 {
+    let settled = start.iter().zip(stepped).all(|(a, b)| f64::from((a - b).abs()) <= p.settle);
+    let decided_nothing = stepped == thresholded;
+    if !(settled && decided_nothing) {
+        return round + 1;
+    }
+    let open = thresholded.iter().zip(frozen).any(|(&z, &f)| !f && z > 0.0 && z < 1.0);
+    if !open || !p.decide {
+        return p.rounds;
+    }
+    let moving_from = (p.decide_from.clamp(0.0, 1.0) * f64::from(p.rounds)).floor() as u32;
+    (round + 1).max(moving_from)
+}
+
 /// Runs the optimization of `map`. `on_round` is called after every round with its record (for
 /// progress and cancellation).
 pub fn optimize(
@@ -266,7 +302,10 @@ pub fn run(
     let mut last = Terms::default();
     // Decisions taken while the thresholds anneal are final.
     let mut frozen = vec![false; n];
-    for round in 0..p.rounds {
+    // The next round to run, and the rounds run so far (the last one's number + 1).
+    let (mut round, mut ran) = (0, 0);
+    while round < p.rounds {
+        let start_of_round = z.clone();
         for step in 0..p.steps {
             let terms = objective.evaluate(&z, Some(&mut grad));
             last = terms;
@@ -302,9 +341,11 @@ pub fn run(
         }
         // The terms of the round's last step, with the counts after thresholding.
         on_round(&record(round + 1, &last, &z))?;
+        ran = round + 1;
+        round = if p.stop_when_done { next_round(p, round, &start_of_round, &before, &z, &frozen) } else { round + 1 };
     }
     let terms = objective.evaluate(&z, None);
-    history.push(record(p.rounds, &terms, &z));
+    history.push(record(ran, &terms, &z));
     Ok(Priorities { index, z, history, weights: objective.weights })
 }
 
@@ -360,6 +401,58 @@ mod tests {
         assert_eq!(e.param.as_deref(), Some("alpha"));
         assert!(e.message.contains("35") && e.message.contains("12.5"), "{}", e.message);
         assert!(optimize(&map, &OptimizeParams { alpha: Some(35.0), ..unset }, &mut |_| Ok(())).is_err());
+    }
+
+    /// A map of squares `side` px wide, `gap` px apart, `count` in a row.
+    fn squares(count: usize, side: f64, gap: f64) -> PlanarMap {
+        let (w, h) = ((count as f64 * (side + gap) + gap) as u32, (side + 2.0 * gap) as u32);
+        let mut segs = Vec::new();
+        for i in 0..count {
+            let (x, y) = (gap + i as f64 * (side + gap) + 0.5, gap + 0.5);
+            let c =
+                [DVec2::new(x, y), DVec2::new(x + side, y), DVec2::new(x + side, y + side), DVec2::new(x, y + side)];
+            segs.extend((0..4).map(|k| [c[k], c[(k + 1) % 4]]));
+        }
+        let exact = regionink_planar::Tolerances { snap_tolerance: 0.0, merge_distance: 0.0 };
+        let topo = regionink_planar::build_topology(w, h, &segs, exact).unwrap();
+        let mut map = regionink_planar::labels::finish(topo, &crate::testutil::fake_buffers(w, h)).unwrap();
+        map.z = regionink_planar::initial_z(map.variables.len(), 5);
+        map
+    }
+
+    /// The outlines of lone squares: nothing to decide, so the run ends long before the cap, with
+    /// what the full schedule keeps.
+    #[test]
+    fn a_drawing_with_nothing_to_decide_stops_early_and_keeps_the_same_lines() {
+        let map = squares(3, 40.0, 30.0);
+        let p = OptimizeParams { alpha: Some(8.0), ..Default::default() };
+        let early = optimize(&map, &p, &mut |_| Ok(())).unwrap();
+        let full = optimize(&map, &OptimizeParams { stop_when_done: false, ..p.clone() }, &mut |_| Ok(())).unwrap();
+        let ran = early.history.last().unwrap().round;
+        assert!(ran < p.rounds / 4, "stopped after {ran} of {} rounds", p.rounds);
+        assert_eq!(full.history.last().unwrap().round, p.rounds);
+        let kept = |z: &[f32]| z.iter().map(|&z| z >= LOW).collect::<Vec<_>>();
+        assert_eq!(kept(&early.z), kept(&full.z));
+        assert!(early.z.iter().all(|&z| z == 1.0), "{:?}", early.z);
+    }
+
+    /// The skip rule: settled rounds before the thresholds move jump to where they start; a
+    /// round still moving, or deciding, goes on; nothing open ends the run.
+    #[test]
+    fn a_settled_round_skips_to_the_moving_thresholds_or_ends_the_run() {
+        let p = OptimizeParams { rounds: 80, decide_from: 0.5, ..Default::default() };
+        let open = [0.4f32, 1.0];
+        let none_frozen = [false; 2];
+        assert_eq!(next_round(&p, 3, &open, &open, &open, &none_frozen), 40);
+        assert_eq!(next_round(&p, 50, &open, &open, &open, &none_frozen), 51);
+        let moved = [0.41f32, 1.0];
+        assert_eq!(next_round(&p, 3, &moved, &open, &open, &none_frozen), 4);
+        assert_eq!(next_round(&p, 3, &open, &open, &[0.4, 0.0], &none_frozen), 4, "its thresholding decided");
+        let decided = [0.0f32, 1.0];
+        assert_eq!(next_round(&p, 3, &decided, &decided, &decided, &none_frozen), 80);
+        assert_eq!(next_round(&p, 50, &open, &open, &open, &[true, false]), 80, "frozen is decided");
+        let fixed = OptimizeParams { decide: false, ..p };
+        assert_eq!(next_round(&fixed, 3, &open, &open, &open, &none_frozen), 80);
     }
 
     #[test]

@@ -47,9 +47,12 @@ impl Stage for OptimizeStage {
             ctx.warn("the map carries no initial z (was it prefiltered?): drawing one from `seed`");
         }
         ctx.progress_length(u64::from(p.rounds));
+        // Rounds skipped or left out by `stop_when_done` advance the bar too.
+        let mut shown = 0;
         let mut on_round = |r: &regionink_core::RoundRecord| {
             ctx.check_cancelled()?;
-            ctx.progress_inc(1);
+            ctx.progress_inc(u64::from(r.round.saturating_sub(shown)));
+            shown = r.round;
             ctx.progress_message(&format!(
                 "S {:.4}  R {:.4}  P {:.4}  D {:.4}  below tau {}",
                 r.total, r.region, r.perceptual, r.density, r.below_tau
