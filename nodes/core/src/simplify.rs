@@ -94,4 +94,11 @@ pub struct Simplified {
     pub original_regions: usize,
     /// Seed of the original regions' colours (the same colours `planar_image` draws with it).
     pub colour_seed: u64,
+    /// Outlines `threshold` kept although their priorities were below tau, because lines inside
+    /// them were kept (silhouettes before details, `regionink_planar::silhouettes`).
+    #[serde(default)]
+    pub restored_outlines: usize,
+    /// Curves kept again along those outlines (counted in `kept_curves`).
+    #[serde(default)]
+    pub restored_outline_curves: usize,
 }

@@ -214,15 +214,24 @@ impl Value {
                     "density": significant4(last.density),
                 })
             }
-            Self::Simplified(s) => json!({
-                "regions": s.map.regions.len(),
-                "curves": s.map.curves.len(),
-                "kept_original_curves": s.kept_curves.len(),
-                "original_regions": s.original_regions,
-                "original_curves": s.original_curves,
-                "background_regions": s.map.background_count(),
-                "tau": (f64::from(s.tau) * 1e6).round() / 1e6,
-            }),
+            Self::Simplified(s) => {
+                let mut m = json!({
+                    "regions": s.map.regions.len(),
+                    "curves": s.map.curves.len(),
+                    "kept_original_curves": s.kept_curves.len(),
+                    "original_regions": s.original_regions,
+                    "original_curves": s.original_curves,
+                    "background_regions": s.map.background_count(),
+                    "tau": (f64::from(s.tau) * 1e6).round() / 1e6,
+                });
+                // Only when the silhouette rule changed something, as the prefilter's counts
+                // appear only on a prefiltered map.
+                if s.restored_outlines > 0 {
+                    m["restored_outlines"] = json!(s.restored_outlines);
+                    m["restored_outline_curves"] = json!(s.restored_outline_curves);
+                }
+                m
+            }
             Self::Styled(s) => json!({
                 "width": s.width,
                 "height": s.height,
