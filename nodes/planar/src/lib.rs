@@ -10,6 +10,8 @@
 //!   removed until nothing changes; the initial z.
 //! - [`threshold`]: the map rebuilt from the curves kept (below tau deleted, or any keep-set),
 //!   regions merged by union-find, the SPEC 6 invariant checked on every run.
+//! - [`silhouettes`] (extension): silhouettes before details, the post-pass on thresholding's
+//!   keep-set that keeps an object's outline while lines inside it are kept.
 //! - [`debug`]: figure 6a / 6b pictures; [`stage`]: the map stages; [`simplified`]: `threshold`
 //!   and `simplified_image` (figure 6c); [`synthetic`]: the benchmarks' busy drawing.
 //!
@@ -23,6 +25,7 @@ pub mod build;
 pub mod debug;
 pub mod labels;
 pub mod prefilter;
+pub mod silhouettes;
 pub mod simplified;
 pub mod stage;
 pub mod synthetic;
@@ -30,9 +33,10 @@ pub mod threshold;
 
 pub use build::{Tolerances, Topology, build_topology, segments_of};
 pub use prefilter::{PrefilterParams, initial_z, prefilter};
+pub use silhouettes::{Restored, keep_silhouettes};
 pub use simplified::{SimplifiedImageStage, ThresholdStage};
 pub use stage::{PlanarImageStage, PlanarMapParams, PlanarMapStage, PrefilterStage, WritePlanarSvgStage, planar_map};
-pub use threshold::{rebuild, threshold, unsimplified};
+pub use threshold::{rebuild, threshold, threshold_with, unsimplified};
 
 /// Registers `planar_map`, `prefilter`, `planar_image`, `write_planar_svg`, `threshold` and
 /// `simplified_image`.

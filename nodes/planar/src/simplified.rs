@@ -13,7 +13,7 @@ use tiny_skia::Pixmap;
 
 use crate::debug::stroke_curves;
 use crate::stage::{buffers_in, map_in};
-use crate::threshold::{TAU, threshold};
+use crate::threshold::{TAU, threshold_with};
 
 /// The input `priorities`.
 pub fn priorities_in(inputs: &Inputs) -> Result<&Arc<Priorities>, StageError> {
@@ -32,11 +32,14 @@ pub struct ThresholdParams {
     pub tau: f32,
     /// seed of the original regions' colours, as planar_image's seed
     pub colour_seed: u64,
+    /// silhouettes before details: keep the outline of a part of an object that would merge into
+    /// what encloses it while lines inside it are kept (false: every variable below tau goes)
+    pub silhouettes: bool,
 }
 
 impl Default for ThresholdParams {
     fn default() -> Self {
-        Self { tau: TAU, colour_seed: 0 }
+        Self { tau: TAU, colour_seed: 0, silhouettes: true }
     }
 }
 
@@ -49,13 +52,15 @@ impl Stage for ThresholdStage {
         "threshold"
     }
     fn version(&self) -> u32 {
-        1
+        2
     }
     fn doc(&self) -> &'static str {
         "Thresholds optimized priorities (SPEC 6): deletes every variable below tau, merges the regions a deleted \
          curve separated (transitively), rebuilds the planar map from the kept curves alone and checks that its \
          regions are exactly the merged ones; per region: its original parts, area, depth range, mean normal and \
-         the colour of its largest part."
+         the colour of its largest part. Silhouettes before details (on by default): the outline of a part of an \
+         object that would merge into what encloses it is kept while lines inside it are kept; the summary's \
+         restored_outlines counts them."
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![
@@ -69,7 +74,7 @@ impl Stage for ThresholdStage {
     }
     fn run(&self, _ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
         let (map, priorities, buffers) = (map_in(inputs)?, priorities_in(inputs)?, buffers_in(inputs)?);
-        let s = threshold(map, priorities, buffers, p.tau, p.colour_seed)?;
+        let s = threshold_with(map, priorities, buffers, p.tau, p.colour_seed, p.silhouettes)?;
         Ok(outputs([("simplified", Value::Simplified(Arc::new(s)))]))
     }
 }

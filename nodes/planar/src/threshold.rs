@@ -3,8 +3,15 @@
 //! and carry each original region's attributes to the merged region that contains it.
 //!
 //! Owns [`rebuild`] (a planar map and a keep flag per curve to a [`Simplified`] drawing, whoever
-//! decided what to keep), [`threshold`] (the keep flags from optimized priorities and tau) and
-//! [`unsimplified`] (every curve kept, every region its own).
+//! decided what to keep), [`threshold`] (the keep flags from optimized priorities and tau, then
+//! silhouettes before details) and [`unsimplified`] (every curve kept, every region its own).
+//!
+//! **Silhouettes before details (issue 17, extension of SPEC 6, on by default):** between the
+//! keep flags and the rebuild, [`keep_silhouettes`] keeps again the outline of every part of an
+//! object that merged into what encloses it (the background, or a region it was nested in) while
+//! a curve inside it stayed: an object's outline is never removed while its interior lines stay.
+//! The rule, and why the outline is kept rather than the inner curves dropped, are in
+//! [`crate::silhouettes`]; [`threshold_with`] switches it off.
 //!
 //! **Invariant (checked on every run, and an error if it fails):** the rebuilt map has exactly
 //! the merged regions the union-find tracked — every original region lies in one rebuilt
@@ -14,6 +21,7 @@
 
 use crate::build::{Tolerances, build_topology};
 use crate::debug::colour;
+use crate::silhouettes::{Restored, keep_silhouettes};
 use glam::DVec2;
 use regionink_core::planar::Triangle;
 use regionink_core::union_find::UnionFind;
@@ -123,8 +131,9 @@ impl<'a> Locator<'a> {
     }
 }
 
-/// Thresholds `map` with priorities `p` at `tau`; `buffers` give the rebuilt map's labels, depths
-/// and normals; the original regions' colours are those `planar_image` draws with `colour_seed`.
+/// Thresholds `map` with priorities `p` at `tau`, silhouettes before details; `buffers` give the
+/// rebuilt map's labels, depths and normals; the original regions' colours are those
+/// `planar_image` draws with `colour_seed`.
 pub fn threshold(
     map: &PlanarMap,
     p: &Priorities,
@@ -132,7 +141,25 @@ pub fn threshold(
     tau: f32,
     colour_seed: u64,
 ) -> Result<Simplified, StageError> {
-    rebuild(map, &kept_curves(map, p, tau)?, tau, buffers, colour_seed)
+    threshold_with(map, p, buffers, tau, colour_seed, true)
+}
+
+/// [`threshold`] with the silhouette rule ([`crate::silhouettes`]) on or off
+/// (`silhouettes: false` is SPEC 6 as written: every variable below tau deleted).
+pub fn threshold_with(
+    map: &PlanarMap,
+    p: &Priorities,
+    buffers: &Buffers,
+    tau: f32,
+    colour_seed: u64,
+    silhouettes: bool,
+) -> Result<Simplified, StageError> {
+    let mut keep = kept_curves(map, p, tau)?;
+    let restored = if silhouettes { keep_silhouettes(map, &mut keep) } else { Restored::default() };
+    let mut s = rebuild(map, &keep, tau, buffers, colour_seed)?;
+    s.restored_outlines = restored.outlines;
+    s.restored_outline_curves = restored.curves;
+    Ok(s)
 }
 
 /// A map taken as it is: every curve kept, every region its own (for stylizing an unsimplified
@@ -239,6 +266,8 @@ pub fn rebuild(
         original_curves: map.curves.len(),
         original_regions: n,
         colour_seed,
+        restored_outlines: 0,
+        restored_outline_curves: 0,
     })
 }
 

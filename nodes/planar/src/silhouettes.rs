@@ -1,0 +1,443 @@
+//! Silhouettes before details (issue 17, an extension of SPEC 6): a post-pass on a keep-set so
+//! that an object's outline is never removed while lines inside it stay. Without it, an object
+//! whose outline the optimizer lets go merges into the background while its windows, creases or
+//! stickers stay, floating on the paper.
+//!
+//! **Nesting, from the original map.** Curves sharing a vertex form *line components*. The
+//! components that touch the image frame are together the *frame component*; every other
+//! component lies in one region, its *outer region* (the region just left of its leftmost
+//! vertex). The other regions along a component are its *faces*, and a region is *inside* a
+//! component when it is one of its faces or nested, at any depth, in one of them. Each component
+//! gives a *scope*: its outer set O (its outer region) and its inside set I. The frame component's
+//! scope has the background faces of the frame component as O and its other faces with
+//! everything nested in them as I (an object cut by the frame, a ground plane). A region's
+//! neighbours are in I or O when it is in I, so a region of I reaches the rest of the map only
+//! through O.
+//!
+//! **Rule (SPEC style).** Given a keep-set and the regions it merges, for each scope (O, I):
+//! - M: the regions of I merged with a region of O (the parts of the object that merged into
+//!   what encloses it);
+//! - N: the other regions of I that every path to O in the region-adjacency graph crosses M to
+//!   reach (enclosed by M: a window of a body panel in M);
+//! - a kept curve with both sides in M ∪ N is *stranded*: it lay inside an object whose outline
+//!   around it is gone (a window outline, a seam between two merged panels, a crease of a merged
+//!   panel).
+//!
+//! For every *part* of M (its regions connected through deleted curves) that is a side of a
+//! stranded curve, every deleted curve between that part and O is kept again: one *restored
+//! outline*. The part becomes its own region again, with its outline. Scopes are visited from the
+//! outermost in, the merged regions recomputed after each restoration, until no scope has a
+//! stranded curve. Parts of an object that merge into the background with nothing kept inside
+//! them, and whole objects merged with everything inside them, are left as the optimizer decided.
+//!
+//! **Why the outline is restored rather than the inner curves dropped.** The optimizer kept the
+//! inner curves (z >= tau): they are what it found worth drawing, and a window only reads as a
+//! window inside its body. The silhouette is what keeps a drawing recognisable (SPEC 5's
+//! calibration keeps silhouettes), so it comes before the details. Restoring never deletes a
+//! curve the optimizer kept, and it only adds back curves along the object's own outline.
+//!
+//! Cost: building the nesting is linear in the map; a visit of all scopes is linear in the sum of
+//! their inside sets (the map's size times its nesting depth), one union-find over the curves
+//! after each restoration. Deterministic: everything in index order.
+
+use glam::DVec2;
+use regionink_core::PlanarMap;
+use regionink_core::union_find::UnionFind;
+
+/// What the post-pass did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Restored {
+    /// Outlines restored (parts of an object separated again from what encloses it).
+    pub outlines: usize,
+    /// Curves kept again along those outlines.
+    pub curves: usize,
+}
+
+/// One scope: an object (a line component and what is inside it) and what encloses it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+struct Scope {
+    /// O: the enclosing regions.
+    outer: Vec<u32>,
+    /// I: the regions inside, ascending.
+    inside: Vec<u32>,
+}
+
+/// The scopes of a map, outermost first, and each region's curves.
+#[derive(Clone, Debug)]
+struct Nesting {
+    scopes: Vec<Scope>,
+    region_curves: Vec<Vec<u32>>,
+}
+
+/// No component, no region.
+const NONE: u32 = u32::MAX;
+
+/// Line components: per curve its component, per component whether it touches the frame and its
+/// leftmost vertex (least x, then least y, then least index).
+struct Components {
+    of_curve: Vec<u32>,
+    on_frame: Vec<bool>,
+    leftmost: Vec<u32>,
+}
+
+fn components(map: &PlanarMap) -> Components {
+    let mut sets = UnionFind::new(map.vertices.len());
+    for c in &map.curves {
+        for pair in c.vertices.windows(2) {
+            sets.union(pair[0], pair[1]);
+        }
+    }
+    let (w, h) = (f64::from(map.width), f64::from(map.height));
+    let on_frame = |p: DVec2| p.x == 0.0 || p.y == 0.0 || p.x == w || p.y == h;
+    let left_of = |a: u32, b: u32| {
+        let (pa, pb) = (map.vertices[a as usize], map.vertices[b as usize]);
+        (pa.x, pa.y, a) < (pb.x, pb.y, b)
+    };
+    let mut index_of_set = vec![NONE; map.vertices.len()];
+    let mut out =
+        Components { of_curve: Vec::with_capacity(map.curves.len()), on_frame: Vec::new(), leftmost: Vec::new() };
+    for c in &map.curves {
+        let Some(&first) = c.vertices.first() else {
+            out.of_curve.push(NONE);
+            continue;
+        };
+        let set = sets.find(first) as usize;
+        if index_of_set[set] == NONE {
+            index_of_set[set] = out.leftmost.len() as u32;
+            out.on_frame.push(false);
+            out.leftmost.push(first);
+        }
+        let k = index_of_set[set] as usize;
+        out.of_curve.push(k as u32);
+        for &v in &c.vertices {
+            out.on_frame[k] |= on_frame(map.vertices[v as usize]);
+            if left_of(v, out.leftmost[k]) {
+                out.leftmost[k] = v;
+            }
+        }
+    }
+    out
+}
+
+/// Per component off the frame, its outer region: the region of the triangle at its leftmost
+/// vertex whose corner holds the direction -x (nothing of the component lies there, and no
+/// other constraint meets that vertex). `NONE` for the frame component's parts.
+fn outer_regions(map: &PlanarMap, comps: &Components) -> Vec<u32> {
+    let mut outer = vec![NONE; comps.leftmost.len()];
+    let mut wanted = vec![NONE; map.vertices.len()];
+    for (k, &v) in comps.leftmost.iter().enumerate() {
+        if !comps.on_frame[k] {
+            wanted[v as usize] = k as u32;
+        }
+    }
+    for t in &map.triangles {
+        for corner in 0..3 {
+            let v = t.v[corner];
+            let k = wanted[v as usize];
+            if k == NONE || outer[k as usize] != NONE {
+                continue;
+            }
+            let p = map.vertices[v as usize];
+            let a = map.vertices[t.v[(corner + 1) % 3] as usize] - p;
+            let b = map.vertices[t.v[(corner + 2) % 3] as usize] - p;
+            let s = a.perp_dot(b).signum();
+            let d = DVec2::new(-1.0, 0.0);
+            if a.perp_dot(b) != 0.0 && s * a.perp_dot(d) >= 0.0 && s * d.perp_dot(b) >= 0.0 {
+                outer[k as usize] = t.region;
+            }
+        }
+    }
+    outer
+}
+
+impl Nesting {
+    fn new(map: &PlanarMap) -> Self {
+        let n = map.regions.len();
+        let comps = components(map);
+        let outer = outer_regions(map, &comps);
+        // Each region's component when it is a face of one off the frame (first curve wins on a
+        // map that is not planar, which only a bug gives).
+        let mut face_of = vec![NONE; n];
+        let mut region_curves = vec![Vec::new(); n];
+        for (i, c) in map.curves.iter().enumerate() {
+            region_curves[c.left as usize].push(i as u32);
+            if c.right != c.left {
+                region_curves[c.right as usize].push(i as u32);
+            }
+            let k = comps.of_curve[i];
+            if k == NONE || outer[k as usize] == NONE {
+                continue;
+            }
+            for side in [c.left, c.right] {
+                if side != outer[k as usize] && face_of[side as usize] == NONE {
+                    face_of[side as usize] = k;
+                }
+            }
+        }
+        let k_count = comps.leftmost.len();
+        let frame = k_count; // the frame component's scope
+        let mut inside = vec![Vec::new(); k_count + 1];
+        let mut depth = vec![0usize; k_count + 1];
+        for r in 0..n {
+            // Walk up: face of k, k's outer region, its component, ... to the top level (a
+            // bounded walk, so a cycle a bug could make ends).
+            let (mut region, mut k, mut steps) = (r, face_of[r], 0usize);
+            let mut chain = Vec::new();
+            while k != NONE && steps <= k_count {
+                chain.push(k as usize);
+                region = outer[k as usize] as usize;
+                k = face_of[region];
+                steps += 1;
+            }
+            if !map.regions[region].background {
+                chain.push(frame);
+            }
+            for (up, &k) in chain.iter().enumerate() {
+                inside[k].push(r as u32);
+                if up == 0 {
+                    depth[k] = chain.len() - 1;
+                }
+            }
+        }
+        let top_background: Vec<u32> =
+            (0..n).filter(|&r| face_of[r] == NONE && map.regions[r].background).map(|r| r as u32).collect();
+        let mut order: Vec<usize> = (0..=k_count).filter(|&k| !inside[k].is_empty()).collect();
+        order.sort_by_key(|&k| (if k == frame { 0 } else { depth[k] + 1 }, k));
+        let scopes = order
+            .into_iter()
+            .filter_map(|k| {
+                let o = if k == frame { top_background.clone() } else { vec![outer[k]] };
+                (!o.is_empty()).then(|| Scope { outer: o, inside: std::mem::take(&mut inside[k]) })
+            })
+            .collect();
+        Self { scopes, region_curves }
+    }
+}
+
+/// Per-region scratch of a scope visit, stamped so that nothing is cleared between scopes.
+struct Scratch {
+    stamp: u32,
+    member: Vec<u32>,
+    outer: Vec<u32>,
+    outer_group: Vec<u32>,
+    class: Vec<Class>,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Class {
+    /// In M.
+    Merged,
+    /// In I, neither in M nor yet reached from O.
+    Unreached,
+    /// In I, reached from O without crossing M.
+    Reached,
+    /// In M, in a part already restored or found to border nothing stranded.
+    Done,
+}
+
+/// Keeps, in `keep` (one flag per curve of `map`), every outline the rule of the module
+/// documentation needs, and says how many it restored.
+pub fn keep_silhouettes(map: &PlanarMap, keep: &mut [bool]) -> Restored {
+    let mut restored = Restored::default();
+    if keep.len() != map.curves.len() || map.curves.is_empty() {
+        return restored;
+    }
+    let nesting = Nesting::new(map);
+    let n = map.regions.len();
+    let mut scratch = Scratch {
+        stamp: 0,
+        member: vec![0; n],
+        outer: vec![0; n],
+        outer_group: vec![0; n],
+        class: vec![Class::Done; n],
+    };
+    let mut group = groups(map, keep);
+    loop {
+        let before = restored;
+        for scope in &nesting.scopes {
+            let r = restore_scope(map, &nesting, scope, keep, &group, &mut scratch);
+            if r.outlines > 0 {
+                restored.outlines += r.outlines;
+                restored.curves += r.curves;
+                group = groups(map, keep);
+            }
+        }
+        if restored == before {
+            return restored;
+        }
+    }
+}
+
+/// Each region's merged group (its representative) under `keep`.
+fn groups(map: &PlanarMap, keep: &[bool]) -> Vec<u32> {
+    let mut sets = UnionFind::new(map.regions.len());
+    for (c, &kept) in map.curves.iter().zip(keep) {
+        if !kept {
+            sets.union(c.left, c.right);
+        }
+    }
+    (0..map.regions.len() as u32).map(|r| sets.find(r)).collect()
+}
+
+/// One scope's check and restorations (see the module documentation).
+fn restore_scope(
+    map: &PlanarMap,
+    nesting: &Nesting,
+    scope: &Scope,
+    keep: &mut [bool],
+    group: &[u32],
+    s: &mut Scratch,
+) -> Restored {
+    s.stamp += 1;
+    let stamp = s.stamp;
+    for &o in &scope.outer {
+        s.outer[o as usize] = stamp;
+        s.outer_group[group[o as usize] as usize] = stamp;
+    }
+    let mut any_merged = false;
+    for &r in &scope.inside {
+        let merged = s.outer_group[group[r as usize] as usize] == stamp;
+        s.member[r as usize] = stamp;
+        s.class[r as usize] = if merged { Class::Merged } else { Class::Unreached };
+        any_merged |= merged;
+    }
+    if !any_merged {
+        return Restored::default();
+    }
+    // Reach I from O without crossing M; what stays unreached is N.
+    let is = |s: &Scratch, r: u32, c: Class| s.member[r as usize] == stamp && s.class[r as usize] == c;
+    let mut queue: Vec<u32> = Vec::new();
+    for &r in &scope.inside {
+        let touches_outer = || map.regions[r as usize].neighbours.iter().any(|&q| s.outer[q as usize] == stamp);
+        if is(s, r, Class::Unreached) && touches_outer() {
+            s.class[r as usize] = Class::Reached;
+            queue.push(r);
+        }
+    }
+    while let Some(r) = queue.pop() {
+        for &q in &map.regions[r as usize].neighbours {
+            if is(s, q, Class::Unreached) {
+                s.class[q as usize] = Class::Reached;
+                queue.push(q);
+            }
+        }
+    }
+    // Parts of M beside a stranded curve (a kept curve with both sides in M or N).
+    let stranded_side = |s: &Scratch, r: u32| is(s, r, Class::Merged) || is(s, r, Class::Unreached);
+    let mut seeds = Vec::new();
+    for &r in &scope.inside {
+        if !is(s, r, Class::Merged) {
+            continue;
+        }
+        let beside_stranded = nesting.region_curves[r as usize].iter().any(|&c| {
+            let curve = &map.curves[c as usize];
+            keep[c as usize] && stranded_side(s, curve.left) && stranded_side(s, curve.right)
+        });
+        if beside_stranded {
+            seeds.push(r);
+        }
+    }
+    let mut restored = Restored::default();
+    for seed in seeds {
+        if !is(s, seed, Class::Merged) {
+            continue;
+        }
+        let curves = restore_part(map, nesting, seed, keep, s);
+        if curves > 0 {
+            restored.outlines += 1;
+            restored.curves += curves;
+        }
+    }
+    restored
+}
+
+/// Keeps every deleted curve between the part of M holding `seed` (its regions connected
+/// through deleted curves) and the regions outside I; returns how many.
+fn restore_part(map: &PlanarMap, nesting: &Nesting, seed: u32, keep: &mut [bool], s: &mut Scratch) -> usize {
+    let stamp = s.stamp;
+    let mut part = vec![seed];
+    s.class[seed as usize] = Class::Done;
+    let mut outline = Vec::new();
+    let mut next = 0;
+    while next < part.len() {
+        let r = part[next];
+        next += 1;
+        for &c in &nesting.region_curves[r as usize] {
+            if keep[c as usize] {
+                continue;
+            }
+            let curve = &map.curves[c as usize];
+            let other = if curve.left == r { curve.right } else { curve.left };
+            if s.member[other as usize] != stamp {
+                outline.push(c);
+            } else if s.class[other as usize] == Class::Merged {
+                s.class[other as usize] = Class::Done;
+                part.push(other);
+            }
+        }
+    }
+    outline.sort_unstable();
+    outline.dedup();
+    for &c in &outline {
+        keep[c as usize] = true;
+    }
+    outline.len()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synthetic::random_map;
+    use regionink_core::rng::SplitMix64;
+
+    fn random_keep(map: &PlanarMap, seed: u64, p: f64) -> Vec<bool> {
+        let mut rng = SplitMix64(seed);
+        map.curves.iter().map(|_| rng.next_f64() >= p).collect()
+    }
+
+    #[test]
+    fn the_pass_reaches_a_fixpoint_and_only_adds_curves() {
+        let mut restored_any = 0;
+        for seed in 0..12 {
+            let map = random_map(seed, 160, 96, 14);
+            for p in [0.2, 0.5, 0.8] {
+                let before = random_keep(&map, seed + 100, p);
+                let mut keep = before.clone();
+                let r = keep_silhouettes(&map, &mut keep);
+                assert!(before.iter().zip(&keep).all(|(b, k)| !b || *k), "a kept curve was deleted");
+                assert_eq!(keep.iter().zip(&before).filter(|(k, b)| **k && !**b).count(), r.curves);
+                assert!(r.outlines <= r.curves);
+                let mut again = keep.clone();
+                assert_eq!(keep_silhouettes(&map, &mut again), Restored::default(), "seed {seed}, p {p}");
+                restored_any += r.outlines;
+            }
+        }
+        assert!(restored_any > 0, "random maps exercise the rule");
+    }
+
+    #[test]
+    fn every_curve_kept_or_none_restores_nothing() {
+        let map = random_map(4, 160, 96, 14);
+        for flag in [true, false] {
+            let mut keep = vec![flag; map.curves.len()];
+            assert_eq!(keep_silhouettes(&map, &mut keep), Restored::default());
+        }
+    }
+
+    #[test]
+    fn every_region_off_the_top_level_is_inside_the_scope_of_its_outer_component() {
+        let map = random_map(2, 160, 96, 14);
+        let nesting = Nesting::new(&map);
+        for scope in &nesting.scopes {
+            assert!(!scope.outer.is_empty() && !scope.inside.is_empty());
+            assert!(scope.inside.windows(2).all(|w| w[0] < w[1]));
+            let inside: std::collections::HashSet<u32> = scope.inside.iter().copied().collect();
+            for &r in &scope.inside {
+                assert!(!scope.outer.contains(&r));
+                for q in &map.regions[r as usize].neighbours {
+                    assert!(inside.contains(q) || scope.outer.contains(q), "region {r}'s neighbour {q} escapes");
+                }
+            }
+        }
+    }
+}
