@@ -36,6 +36,12 @@
 //! calibration keeps silhouettes), so it comes before the details. Restoring never deletes a
 //! curve the optimizer kept, and it only adds back curves along the object's own outline.
 //!
+//! **Consequences, by design.** The rule is topological: a thin ring between a doubled outline
+//! and the object merging into the background while the inner line stays counts as a body losing
+//! its outline around a kept curve, and its outer line is kept; a ground plane cut by the frame
+//! keeps its horizon while a car on it is kept. Interior curves of a region that merged with
+//! nothing are not its business (they are the optimizer's).
+//!
 //! Cost: building the nesting is linear in the map; a visit of all scopes is linear in the sum of
 //! their inside sets (the map's size times its nesting depth), one union-find over the curves
 //! after each restoration. Deterministic: everything in index order.
