@@ -1,8 +1,9 @@
 //! [`extract`]: the whole of `extract_lines`, from a scene, a camera and its buffers to
 //! [`Lines`].
 //!
-//! Per object (in scene order): weld ([`crate::weld`]), per-triangle facing from the eye and
-//! normals, edge adjacency and classification ([`crate::topology`]). Then every feature edge of
+//! Per object, objects in parallel and their results kept in scene order: weld
+//! ([`crate::weld`]), per-triangle facing from the eye and normals, edge adjacency and
+//! classification ([`crate::topology`]). Then every feature edge of
 //! every object, in parallel chunks whose results are concatenated in order: clip, sample,
 //! depth-test, split ([`crate::segments`], [`crate::visibility`]). Then chaining
 //! ([`crate::chain`]). Every step is either sequential or a rayon map collected in input order,
@@ -70,24 +71,29 @@ pub fn extract_with_stats(
         cos_crease: p.crease_angle.to_radians().cos(),
     };
 
-    // 1. Topology per object.
+    // 1. Topology per object, objects in parallel (each collected in scene order).
     ctx.progress_length(scene.objects.len() as u64);
-    let mut edges: Vec<(u32, FeatureEdge)> = Vec::new();
-    let mut reps: Vec<Vec<u32>> = Vec::with_capacity(scene.objects.len());
+    let per_object: Vec<(Vec<FeatureEdge>, Vec<DVec3>)> = scene
+        .objects
+        .par_iter()
+        .map(|object| {
+            ctx.check_cancelled()?;
+            let rep = weld(&object.positions, weld_tol);
+            ctx.check_cancelled()?;
+            let tris = triangles(&object.positions, &object.triangles, &rep, view.eye);
+            drop(rep);
+            ctx.check_cancelled()?;
+            let found = feature_edges(object.positions.len(), &tris, rules);
+            ctx.progress_inc(1);
+            Ok::<_, StageError>((found, tris.iter().map(|t| t.normal).collect()))
+        })
+        .collect::<Result<_, _>>()?;
+    let mut edges: Vec<(u32, FeatureEdge)> = Vec::with_capacity(per_object.iter().map(|o| o.0.len()).sum());
     let mut tri_normals: Vec<Vec<DVec3>> = Vec::with_capacity(scene.objects.len());
-    for (oi, object) in scene.objects.iter().enumerate() {
-        ctx.check_cancelled()?;
-        let rep = weld(&object.positions, weld_tol);
-        ctx.check_cancelled()?;
-        let tris = triangles(&object.positions, &object.triangles, &rep, view.eye);
-        ctx.check_cancelled()?;
-        let found = feature_edges(object.positions.len(), &tris, rules);
+    for (oi, (found, normals)) in per_object.into_iter().enumerate() {
         edges.extend(found.into_iter().map(|e| (oi as u32, e)));
-        tri_normals.push(tris.iter().map(|t| t.normal).collect());
-        reps.push(rep);
-        ctx.progress_inc(1);
+        tri_normals.push(normals);
     }
-    drop(reps);
     for (_, e) in &edges {
         stats.candidates[kind_index(e.kind)] += 1;
     }

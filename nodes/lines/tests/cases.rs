@@ -227,16 +227,32 @@ fn garbage_and_empty_input_never_panic() {
     assert!(l.polylines.is_empty());
 }
 
+/// The bytes of `v` as JSON (f64s printed exactly, so equal bytes mean bitwise-equal numbers,
+/// signed zeros included).
+fn json_bytes<T: serde::Serialize>(v: &T) -> Vec<u8> {
+    serde_json::to_vec(v).expect("serializable")
+}
+
+/// Several objects (topology runs per object in parallel) and more feature edges than one
+/// chunk of the visibility step: 1 and 3 threads give the same bytes.
 #[test]
 fn output_does_not_depend_on_the_thread_count() {
-    let s = regionink_scene::procedural::build(&Default::default());
+    let p = regionink_scene::ProceduralParams { detail: 4, ..Default::default() };
+    let s = regionink_scene::procedural::build(&p);
+    assert!(s.objects.len() >= 3, "{} objects", s.objects.len());
     let cam = orbit_camera(&s, 30.0, 20.0, 960, 540);
     let b = buffers(&s, &cam);
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-        pool.install(|| regionink_lines::extract(&ctx(), &s, &cam, &b, &ExtractLinesParams::default()).unwrap())
+        pool.install(|| {
+            regionink_lines::extract_with_stats(&ctx(), &s, &cam, &b, &ExtractLinesParams::default()).unwrap()
+        })
     };
-    let one = run(1);
+    let (one, stats) = run(1);
     assert!(!one.polylines.is_empty());
-    assert_eq!(one, run(3));
+    assert!(stats.candidates.iter().sum::<usize>() > 2 * 2048, "{stats:?}");
+    let (three, stats3) = run(3);
+    assert_eq!(stats, stats3);
+    assert_eq!(one, three);
+    assert!(json_bytes(&one) == json_bytes(&three), "the same values, but not bit for bit");
 }
