@@ -22,13 +22,18 @@
 //! spade 2.15 panics, leaves overlapping triangles, or loops forever (all found by
 //! `tests/fuzz_segments.rs`). A panic or a triangulation that does not cover the frame is still
 //! caught and becomes a stage error.
+//!
+//! Parallel (rayon, fixed chunks, results in input order, so the same for any thread count):
+//! the pieces of step 5, and the triangle list and vertex degrees read from the triangulation.
+//! Merging, snapping, the triangulation, the flood fill and the curve walk are sequential.
 
 use std::collections::{HashMap, HashSet};
 
 use glam::DVec2;
+use rayon::prelude::*;
 use regionink_core::planar::{BuildStats, Curve, Triangle, Variable};
 use regionink_core::{Lines, StageError};
-use spade::handles::FixedVertexHandle;
+use spade::handles::{FixedFaceHandle, FixedVertexHandle, InnerTag};
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation};
 
 /// Clean-up tolerances, in image pixels.
@@ -226,10 +231,15 @@ fn clean(width: u32, height: u32, raw: &[[DVec2; 2]], tol: Tolerances) -> Cleane
     Cleaned { points, segments, stats }
 }
 
+/// Segments per unit of parallel work in [`split_at_points_on`]: fixed, so the pieces (and
+/// their order) do not depend on the thread count.
+const SPLIT_CHUNK: usize = 2048;
+
 /// Splits every segment at the points within `eps` of it (its ends excluded), so that
 /// overlapping collinear lines share their pieces exactly: spade's `add_constraint_and_split`
 /// can panic on a vertex that is on a constraint edge only up to rounding, or on ends a hair
-/// apart (found by `tests/fuzz_segments.rs`).
+/// apart (found by `tests/fuzz_segments.rs`). The pieces of each segment are found in parallel
+/// chunks (the point grid is only read), then deduplicated in segment order.
 fn split_at_points_on(
     points: &[DVec2],
     segments: Vec<[u32; 2]>,
@@ -238,24 +248,65 @@ fn split_at_points_on(
     eps: f64,
     stats: &mut BuildStats,
 ) -> Vec<[u32; 2]> {
-    let cell = 8f64.max(w.max(h) / 4096.0);
-    let key = |p: DVec2| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
-    let mut grid: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
-    for (i, p) in points.iter().enumerate() {
-        grid.entry(key(*p)).or_default().push(i as u32);
-    }
+    let grid = PointGrid::new(points, 8f64.max(w.max(h) / 4096.0));
+    let pieces: Vec<Vec<[u32; 2]>> = segments
+        .par_chunks(SPLIT_CHUNK)
+        .map(|chunk| {
+            let (mut out, mut cells, mut mids) = (Vec::new(), Vec::new(), Vec::new());
+            for &s in chunk {
+                grid.pieces(s, eps, &mut cells, &mut mids, &mut out);
+            }
+            out
+        })
+        .collect();
     let mut out = Vec::with_capacity(segments.len());
     let mut seen = HashSet::new();
     let mut local = BuildStats::default();
-    let mut cells = Vec::new();
-    for s in segments {
-        let (a, b) = (points[s[0] as usize], points[s[1] as usize]);
-        let pieces = ((a.distance(b) / cell).ceil() as usize).max(1);
+    for s in pieces.into_iter().flatten() {
+        push_segment(&mut out, &mut seen, s, &mut local);
+    }
+    stats.dropped_segments += local.dropped_segments;
+    out
+}
+
+/// The points bucketed in square cells, for [`split_at_points_on`].
+struct PointGrid<'a> {
+    points: &'a [DVec2],
+    cell: f64,
+    buckets: HashMap<(i64, i64), Vec<u32>>,
+}
+
+impl<'a> PointGrid<'a> {
+    fn new(points: &'a [DVec2], cell: f64) -> Self {
+        let mut grid = Self { points, cell, buckets: HashMap::new() };
+        for (i, p) in points.iter().enumerate() {
+            let k = grid.key(*p);
+            grid.buckets.entry(k).or_default().push(i as u32);
+        }
+        grid
+    }
+
+    fn key(&self, p: DVec2) -> (i64, i64) {
+        ((p.x / self.cell).floor() as i64, (p.y / self.cell).floor() as i64)
+    }
+
+    /// Appends to `out` the pieces of `s` split at every point within `eps` of it, in order
+    /// from `s[0]` (`cells` and `mids` are scratch).
+    fn pieces(
+        &self,
+        s: [u32; 2],
+        eps: f64,
+        cells: &mut Vec<(i64, i64)>,
+        mids: &mut Vec<(f64, u32)>,
+        out: &mut Vec<[u32; 2]>,
+    ) {
+        let (a, b) = (self.points[s[0] as usize], self.points[s[1] as usize]);
+        let pieces = ((a.distance(b) / self.cell).ceil() as usize).max(1);
         cells.clear();
         for k in 0..pieces {
             let p = a.lerp(b, k as f64 / pieces as f64);
             let q = a.lerp(b, (k + 1) as f64 / pieces as f64);
-            let (lo, hi) = (key(p.min(q) - DVec2::splat(eps)), key(p.max(q) + DVec2::splat(eps)));
+            let (lo, hi) = (self.key(p.min(q) - DVec2::splat(eps)), self.key(p.max(q) + DVec2::splat(eps)));
             for y in lo.1..=hi.1 {
                 for x in lo.0..=hi.0 {
                     cells.push((x, y));
@@ -264,31 +315,31 @@ fn split_at_points_on(
         }
         cells.sort_unstable();
         cells.dedup();
-        let mut mids: Vec<(f64, u32)> = Vec::new();
-        for c in &cells {
-            for &v in grid.get(c).into_iter().flatten() {
+        mids.clear();
+        for c in cells.iter() {
+            for &v in self.buckets.get(c).into_iter().flatten() {
                 if v == s[0] || v == s[1] {
                     continue;
                 }
-                let (t, q) = closest(a, b, points[v as usize]);
-                if t > 0.0 && t < 1.0 && q.distance(points[v as usize]) <= eps {
+                let (t, q) = closest(a, b, self.points[v as usize]);
+                if t > 0.0 && t < 1.0 && q.distance(self.points[v as usize]) <= eps {
                     mids.push((t, v));
                 }
             }
         }
         if mids.is_empty() {
-            push_segment(&mut out, &mut seen, s, &mut local);
-            continue;
+            out.push(s);
+            return;
         }
         mids.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
         mids.dedup_by_key(|m| m.1);
-        let chain: Vec<u32> = std::iter::once(s[0]).chain(mids.iter().map(|m| m.1)).chain([s[1]]).collect();
-        for pair in chain.windows(2) {
-            push_segment(&mut out, &mut seen, [pair[0], pair[1]], &mut local);
+        let mut from = s[0];
+        for &(_, v) in mids.iter() {
+            out.push([from, v]);
+            from = v;
         }
+        out.push([from, s[1]]);
     }
-    stats.dropped_segments += local.dropped_segments;
-    out
 }
 
 fn push_segment(segments: &mut Vec<[u32; 2]>, seen: &mut HashSet<(u32, u32)>, s: [u32; 2], stats: &mut BuildStats) {
@@ -608,11 +659,12 @@ fn variables_of(curves: &mut [Curve], regions: usize) -> (Vec<Vec<u32>>, Vec<Var
 fn extract(cdt: &Cdt, width: u32, height: u32) -> Topology {
     let vertices: Vec<DVec2> = cdt.vertices().map(|v| DVec2::new(v.position().x, v.position().y)).collect();
     let (face_region, areas) = flood_regions(cdt);
-    let triangles: Vec<Triangle> = cdt
-        .inner_faces()
-        .map(|f| {
-            let v = f.vertices().map(|v| v.fix().index() as u32);
-            Triangle { v, region: face_region[f.fix().index()] }
+    let inner: Vec<FixedFaceHandle<InnerTag>> = cdt.fixed_inner_faces().collect();
+    let triangles: Vec<Triangle> = inner
+        .par_iter()
+        .map(|&f| {
+            let v = cdt.face(f).vertices().map(|v| v.fix().index() as u32);
+            Triangle { v, region: face_region[f.index()] }
         })
         .collect();
     let region_of = |e: spade::handles::DirectedEdgeHandle<'_, Point2<f64>, (), spade::CdtEdge<()>, ()>| {
@@ -629,9 +681,12 @@ fn extract(cdt: &Cdt, width: u32, height: u32) -> Topology {
         }
     }
     // Constraint degree per vertex, frame included.
-    let degree: Vec<u32> = cdt
-        .vertices()
-        .map(|v| v.out_edges().filter(|e| cdt.is_constraint_edge(e.fix().as_undirected())).count() as u32)
+    let degree: Vec<u32> = (0..cdt.num_vertices())
+        .into_par_iter()
+        .map(|v| {
+            let v = cdt.vertex(FixedVertexHandle::from_index(v));
+            v.out_edges().filter(|e| cdt.is_constraint_edge(e.fix().as_undirected())).count() as u32
+        })
         .collect();
     let is_line = |e: spade::handles::DirectedEdgeHandle<'_, Point2<f64>, (), spade::CdtEdge<()>, ()>| {
         cdt.is_constraint_edge(e.fix().as_undirected()) && !is_frame(e)

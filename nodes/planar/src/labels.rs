@@ -2,6 +2,7 @@
 //! counts, the background flag and the 25th/75th depth percentiles (SPEC 3, paper 3.5).
 
 use glam::DVec2;
+use rayon::prelude::*;
 use regionink_core::planar::{LabelImage, PlanarMap, Region, Triangle};
 use regionink_core::{Buffers, StageError};
 
@@ -9,10 +10,71 @@ use crate::build::Topology;
 
 const UNSET: u32 = u32::MAX;
 
+/// Pixel rows per unit of parallel work in [`rasterize_region_labels`].
+const BAND_ROWS: usize = 64;
+
+/// A triangle ready to scan: counter-clockwise corners in pixels, its region, and the pixel
+/// rows whose centre it may contain (`rows.0 > rows.1` when none).
+struct Scan {
+    p: [DVec2; 3],
+    region: u32,
+    rows: (usize, usize),
+}
+
+fn scan_of(vertices: &[DVec2], t: &Triangle, h: usize, scale: f64) -> Scan {
+    let mut p = t.v.map(|i| vertices[i as usize] * scale);
+    if (p[1] - p[0]).perp_dot(p[2] - p[0]) < 0.0 {
+        p.swap(1, 2);
+    }
+    let ymin = p.iter().map(|q| q.y).fold(f64::INFINITY, f64::min);
+    let ymax = p.iter().map(|q| q.y).fold(f64::NEG_INFINITY, f64::max);
+    // Pixel rows whose centre y + 0.5 lies in [ymin, ymax].
+    let y0 = ((ymin - 0.5).ceil().max(0.0)) as usize;
+    let y1 = (ymax - 0.5).floor();
+    let rows = if y1 < 0.0 { (1, 0) } else { (y0, (y1 as usize).min(h.saturating_sub(1))) };
+    Scan { p, region: t.region, rows }
+}
+
+/// The pixels `x0..=x1` of row `y` whose centre is inside the triangle, if any.
+fn row_span(p: &[DVec2; 3], y: usize, w: usize) -> Option<(usize, usize)> {
+    let yc = y as f64 + 0.5;
+    // The x interval of the triangle on this row: intersect the three half-planes.
+    let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+    for k in 0..3 {
+        let (a, b) = (p[k], p[(k + 1) % 3]);
+        // Counter-clockwise: inside is cross(b - a, q - a) >= 0.
+        // (b.x - a.x) (yc - a.y) - (b.y - a.y) (x - a.x) >= 0
+        let dy = b.y - a.y;
+        let c = (b.x - a.x) * (yc - a.y);
+        if dy == 0.0 {
+            if c < -1e-9 * (1.0 + c.abs()) {
+                return None;
+            }
+        } else if dy > 0.0 {
+            // x <= a.x + c / dy
+            hi = hi.min(a.x + c / dy);
+        } else {
+            lo = lo.max(a.x + c / dy);
+        }
+    }
+    if !(lo <= hi + 1e-9) {
+        return None;
+    }
+    let x0 = ((lo - 1e-9 - 0.5).ceil().max(0.0)) as usize;
+    let x1 = (hi + 1e-9 - 0.5).floor();
+    if x1 < 0.0 {
+        return None;
+    }
+    let x1 = (x1 as usize).min(w.saturating_sub(1));
+    (x0 <= x1).then_some((x0, x1))
+}
+
 /// Scan-converts the triangles: pixel `(x, y)` gets the region of a triangle containing its
 /// centre `((x + 0.5) / scale, (y + 0.5) / scale)` (boundaries inclusive, later triangles win,
 /// so the result is deterministic). Returns the labels and the number of pixels no triangle
-/// claimed (filled from the previous pixel in scan order, or the next).
+/// claimed (filled from the previous pixel in scan order, or the next). Bands of rows are
+/// filled in parallel, each by every triangle in order, so the result is the same for any
+/// thread count.
 pub fn rasterize_region_labels(
     vertices: &[DVec2],
     triangles: &[Triangle],
@@ -24,58 +86,19 @@ pub fn rasterize_region_labels(
     if w == 0 || h == 0 {
         return (Vec::new(), 0);
     }
+    let scans: Vec<Scan> = triangles.par_iter().map(|t| scan_of(vertices, t, h, scale)).collect();
     let mut labels = vec![UNSET; w * h];
-    for t in triangles {
-        let mut p = t.v.map(|i| vertices[i as usize] * scale);
-        if (p[1] - p[0]).perp_dot(p[2] - p[0]) < 0.0 {
-            p.swap(1, 2);
-        }
-        let ymin = p.iter().map(|q| q.y).fold(f64::INFINITY, f64::min);
-        let ymax = p.iter().map(|q| q.y).fold(f64::NEG_INFINITY, f64::max);
-        // Pixel rows whose centre y + 0.5 lies in [ymin, ymax].
-        let y0 = ((ymin - 0.5).ceil().max(0.0)) as usize;
-        let y1 = (ymax - 0.5).floor();
-        if y1 < 0.0 {
-            continue;
-        }
-        let y1 = (y1 as usize).min(h.saturating_sub(1));
-        for y in y0..=y1 {
-            let yc = y as f64 + 0.5;
-            // The x interval of the triangle on this row: intersect the three half-planes.
-            let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
-            let mut empty = false;
-            for k in 0..3 {
-                let (a, b) = (p[k], p[(k + 1) % 3]);
-                // Counter-clockwise: inside is cross(b - a, q - a) >= 0.
-                // (b.x - a.x) (yc - a.y) - (b.y - a.y) (x - a.x) >= 0
-                let dy = b.y - a.y;
-                let c = (b.x - a.x) * (yc - a.y);
-                if dy == 0.0 {
-                    if c < -1e-9 * (1.0 + c.abs()) {
-                        empty = true;
-                    }
-                } else if dy > 0.0 {
-                    // x <= a.x + c / dy
-                    hi = hi.min(a.x + c / dy);
-                } else {
-                    lo = lo.max(a.x + c / dy);
+    labels.par_chunks_mut(w * BAND_ROWS).enumerate().for_each(|(band, rows)| {
+        let (first, last) = (band * BAND_ROWS, band * BAND_ROWS + rows.len() / w - 1);
+        for s in &scans {
+            for y in s.rows.0.max(first)..=s.rows.1.min(last) {
+                if let Some((x0, x1)) = row_span(&s.p, y, w) {
+                    let row = (y - first) * w;
+                    rows[row + x0..=row + x1].fill(s.region);
                 }
             }
-            if empty || !(lo <= hi + 1e-9) {
-                continue;
-            }
-            let x0 = ((lo - 1e-9 - 0.5).ceil().max(0.0)) as usize;
-            let x1 = (hi + 1e-9 - 0.5).floor();
-            if x1 < 0.0 {
-                continue;
-            }
-            let x1 = (x1 as usize).min(w.saturating_sub(1));
-            if x0 > x1 {
-                continue;
-            }
-            labels[y * w + x0..=y * w + x1].fill(t.region);
         }
-    }
+    });
     let mut unclaimed = 0;
     let mut last = UNSET;
     for l in labels.iter_mut() {

@@ -14,7 +14,8 @@
 //!   and `simplified_image` (figure 6c); [`synthetic`]: the benchmarks' busy drawing.
 //!
 //! **Invariant:** no panic on any input; no file I/O except the SVG sink's, through its
-//! `Context`; single-threaded and deterministic.
+//! `Context`; deterministic whatever the thread count (the parallel steps are rayon maps over
+//! fixed chunks, collected in input order).
 
 // `!(x > y)` is how this crate says "not greater, or NaN".
 #![allow(clippy::neg_cmp_op_on_partial_ord)]

@@ -336,3 +336,32 @@ fn regions_agree_with_raster_connected_components() {
         assert!(m.regions.len() > 50, "seed {seed}: a busy arrangement ({} regions)", m.regions.len());
     }
 }
+
+/// The bytes of `v` as JSON (f64s printed exactly, so equal bytes mean bitwise-equal numbers,
+/// signed zeros included).
+fn json_bytes<T: serde::Serialize>(v: &T) -> Vec<u8> {
+    serde_json::to_vec(v).expect("serializable")
+}
+
+/// The busy drawing has several chunks of segments to split and many bands of label rows:
+/// planar_map and prefilter give the same bytes on 1 and 3 threads.
+#[test]
+fn planar_map_and_prefilter_do_not_depend_on_the_thread_count() {
+    let (lines, buffers) = regionink_planar::synthetic::busy_drawing();
+    assert!(regionink_planar::segments_of(&lines).len() > 4 * 2048);
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let map = planar_map(&lines, &buffers, &PlanarMapParams::default()).unwrap();
+            let pre = prefilter(&map, &buffers, &PrefilterParams::default(), &|| Ok(())).unwrap();
+            (map, pre)
+        })
+    };
+    let (map1, pre1) = run(1);
+    assert!(map1.curves.len() > 1000 && pre1.prefilter.is_some(), "{} curves", map1.curves.len());
+    let (map3, pre3) = run(3);
+    assert_eq!(map1, map3);
+    assert!(json_bytes(&map1) == json_bytes(&map3), "planar_map: the same values, but not bit for bit");
+    assert_eq!(pre1, pre3);
+    assert!(json_bytes(&pre1) == json_bytes(&pre3), "prefilter: the same values, but not bit for bit");
+}
