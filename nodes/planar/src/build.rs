@@ -27,7 +27,10 @@
 //! the pieces of step 5, and the triangle list and vertex degrees read from the triangulation.
 //! Merging, snapping, the triangulation, the flood fill and the curve walk are sequential.
 
-use std::collections::{HashMap, HashSet};
+// Fx hashing, for speed: the keys are small integer tuples (grid cells, point bits, vertex
+// indices), and no map is ever iterated, so the order of a hash never reaches the output (keys
+// crafted to collide could make a build slow, never wrong).
+use rustc_hash::{FxHashMap as HashMap, FxHashSet as HashSet};
 
 use glam::DVec2;
 use rayon::prelude::*;
@@ -103,7 +106,7 @@ struct Merger {
 
 impl Merger {
     fn new(eps: f64) -> Self {
-        Self { cell: eps.max(1e-12), eps, grid: HashMap::new(), exact: HashMap::new(), points: Vec::new() }
+        Self { cell: eps.max(1e-12), eps, grid: HashMap::default(), exact: HashMap::default(), points: Vec::new() }
     }
 
     fn key(&self, p: DVec2) -> (i64, i64) {
@@ -203,7 +206,7 @@ fn clean(width: u32, height: u32, raw: &[[DVec2; 2]], tol: Tolerances) -> Cleane
     for c in frame_corners(w, h) {
         merger.insert(c);
     }
-    let mut seen = HashSet::new();
+    let mut seen = HashSet::default();
     let mut segments = Vec::with_capacity(raw.len());
     for s in raw {
         if !(s[0].is_finite() && s[1].is_finite()) {
@@ -260,7 +263,7 @@ fn split_at_points_on(
         })
         .collect();
     let mut out = Vec::with_capacity(segments.len());
-    let mut seen = HashSet::new();
+    let mut seen = HashSet::default();
     let mut local = BuildStats::default();
     for s in pieces.into_iter().flatten() {
         push_segment(&mut out, &mut seen, s, &mut local);
@@ -278,7 +281,7 @@ struct PointGrid<'a> {
 
 impl<'a> PointGrid<'a> {
     fn new(points: &'a [DVec2], cell: f64) -> Self {
-        let mut grid = Self { points, cell, buckets: HashMap::new() };
+        let mut grid = Self { points, cell, buckets: HashMap::default() };
         for (i, p) in points.iter().enumerate() {
             let k = grid.key(*p);
             grid.buckets.entry(k).or_default().push(i as u32);
@@ -409,7 +412,7 @@ fn snap_dangling(
     // the same nearest segment; 8 px up to a 32768 px frame).
     let cell = (tol * 8.0).max(8.0).max(w.max(h) / 4096.0);
     let key = |p: DVec2| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
-    let mut grid: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
+    let mut grid: HashMap<(i64, i64), Vec<u32>> = HashMap::default();
     for (si, s) in all.iter().enumerate() {
         let (a, b) = (points[s[0] as usize], points[s[1] as usize]);
         let pieces = ((a.distance(b) / cell).ceil() as usize).max(1);
@@ -431,9 +434,9 @@ fn snap_dangling(
         }
     }
     // Split points per segment of `all`: (vertex).
-    let mut splits: HashMap<u32, Vec<u32>> = HashMap::new();
+    let mut splits: HashMap<u32, Vec<u32>> = HashMap::default();
     // Redirections of dangling vertices onto an existing vertex.
-    let mut redirect: HashMap<u32, u32> = HashMap::new();
+    let mut redirect: HashMap<u32, u32> = HashMap::default();
     // Segments incident to each vertex (indices into `all`), to walk an end's own polyline.
     let mut incident: Vec<Vec<u32>> = vec![Vec::new(); points.len()];
     for (si, s) in all.iter().enumerate().skip(4) {
@@ -493,7 +496,7 @@ fn snap_dangling(
         v
     };
     let mut out = Vec::with_capacity(all.len() + splits.len());
-    let mut seen = HashSet::new();
+    let mut seen = HashSet::default();
     let mut local = BuildStats::default();
     for (si, s) in all.iter().enumerate() {
         let mut chain = vec![s[0]];
@@ -625,7 +628,7 @@ fn flood_regions(cdt: &Cdt) -> (Vec<u32>, Vec<f64>) {
 fn variables_of(curves: &mut [Curve], regions: usize) -> (Vec<Vec<u32>>, Vec<Variable>) {
     let mut neighbours: Vec<Vec<u32>> = vec![Vec::new(); regions];
     let mut variables: Vec<Variable> = Vec::new();
-    let mut pair_var: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut pair_var: HashMap<(u32, u32), u32> = HashMap::default();
     for (ci, c) in curves.iter_mut().enumerate() {
         let (a, b) = (c.left.min(c.right), c.left.max(c.right));
         if a == NONE || b == NONE {
