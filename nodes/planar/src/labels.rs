@@ -13,26 +13,26 @@ const UNSET: u32 = u32::MAX;
 /// Pixel rows per unit of parallel work in [`rasterize_region_labels`].
 const BAND_ROWS: usize = 64;
 
-/// A triangle ready to scan: counter-clockwise corners in pixels, its region, and the pixel
-/// rows whose centre it may contain (`rows.0 > rows.1` when none).
-struct Scan {
-    p: [DVec2; 3],
-    region: u32,
-    rows: (usize, usize),
-}
-
-fn scan_of(vertices: &[DVec2], t: &Triangle, h: usize, scale: f64) -> Scan {
+/// A triangle's corners in pixels, counter-clockwise.
+fn corners(vertices: &[DVec2], t: &Triangle, scale: f64) -> [DVec2; 3] {
     let mut p = t.v.map(|i| vertices[i as usize] * scale);
     if (p[1] - p[0]).perp_dot(p[2] - p[0]) < 0.0 {
         p.swap(1, 2);
     }
+    p
+}
+
+/// The pixel rows (first, last) whose centre `y + 0.5` lies in the triangle's y range, the
+/// last clipped to the `h` rows of the image; `first > last` when there is none.
+fn rows_of(p: &[DVec2; 3], h: usize) -> (usize, usize) {
     let ymin = p.iter().map(|q| q.y).fold(f64::INFINITY, f64::min);
     let ymax = p.iter().map(|q| q.y).fold(f64::NEG_INFINITY, f64::max);
-    // Pixel rows whose centre y + 0.5 lies in [ymin, ymax].
     let y0 = ((ymin - 0.5).ceil().max(0.0)) as usize;
     let y1 = (ymax - 0.5).floor();
-    let rows = if y1 < 0.0 { (1, 0) } else { (y0, (y1 as usize).min(h.saturating_sub(1))) };
-    Scan { p, region: t.region, rows }
+    if y1 < 0.0 {
+        return (1, 0);
+    }
+    (y0, (y1 as usize).min(h.saturating_sub(1)))
 }
 
 /// The pixels `x0..=x1` of row `y` whose centre is inside the triangle, if any.
@@ -86,15 +86,20 @@ pub fn rasterize_region_labels(
     if w == 0 || h == 0 {
         return (Vec::new(), 0);
     }
-    let scans: Vec<Scan> = triangles.par_iter().map(|t| scan_of(vertices, t, h, scale)).collect();
+    let spans: Vec<(usize, usize)> = triangles.par_iter().map(|t| rows_of(&corners(vertices, t, scale), h)).collect();
     let mut labels = vec![UNSET; w * h];
     labels.par_chunks_mut(w * BAND_ROWS).enumerate().for_each(|(band, rows)| {
         let (first, last) = (band * BAND_ROWS, band * BAND_ROWS + rows.len() / w - 1);
-        for s in &scans {
-            for y in s.rows.0.max(first)..=s.rows.1.min(last) {
-                if let Some((x0, x1)) = row_span(&s.p, y, w) {
+        for (t, &(y0, y1)) in triangles.iter().zip(&spans) {
+            let (y0, y1) = (y0.max(first), y1.min(last));
+            if y0 > y1 {
+                continue;
+            }
+            let p = corners(vertices, t, scale);
+            for y in y0..=y1 {
+                if let Some((x0, x1)) = row_span(&p, y, w) {
                     let row = (y - first) * w;
-                    rows[row + x0..=row + x1].fill(s.region);
+                    rows[row + x0..=row + x1].fill(t.region);
                 }
             }
         }
