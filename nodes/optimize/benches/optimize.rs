@@ -1,8 +1,12 @@
 //! The optimization on a car-scale drawing and on the procedural scene: setup, milliseconds per
-//! step for R, P and D (value and gradient), the whole 80 x 5 run, thresholding, peak memory;
-//! and the per-step terms alone on a 10,000-curve drawing (its 400 steps would take minutes).
+//! step for R, P and D (value and gradient), the whole 80 x 5 run with and without
+//! `stop_when_done`, thresholding, peak memory; the per-step terms and a whole step on a
+//! 10,000-curve drawing, R's bounded closure beside the exact one (the old implementation); and,
+//! when ../shared is present, every model there run to the end both ways, with the kept sets
+//! compared.
 //!
 //!   cargo bench -p regionink-optimize --bench optimize
+//!   OPTIMIZE_BENCH=models cargo bench -p regionink-optimize --bench optimize   # only the models
 //!
 //! The car-scale drawing is `regionink_planar::synthetic::busy_drawing`, the planar bench's
 //! (1920 x 1080, 2x buffers; ~1,000 curves and ~300 regions after prefilter), so the figures
@@ -14,6 +18,7 @@ use std::time::Instant;
 use regionink_core::{Buffers, Context, Lines, PlanarMap};
 use regionink_optimize::objective::{Objective, Term};
 use regionink_optimize::optimizer::{OptimizeParams, run};
+use regionink_optimize::region::{RegionGradient, exact};
 use regionink_planar::threshold::threshold;
 use regionink_planar::{PrefilterParams, planar_map, prefilter};
 
@@ -98,20 +103,35 @@ fn bench(label: &str, lines: &Lines, buffers: &Buffers) {
         per_step(&objective, Term::Perceptual, &z),
         per_step(&objective, Term::Density, &z),
     );
-    // The whole run, median of 3 (the machine's timings wander by 10%).
-    let mut runs = Vec::new();
-    let mut priorities = None;
+    // The whole run, median of 3 (the machine's timings wander by 10%), the full schedule and
+    // stopping when done taken in turn.
+    let full_schedule = OptimizeParams { stop_when_done: false, ..p.clone() };
+    let (mut runs, mut full_runs) = (Vec::new(), Vec::new());
+    let (mut priorities, mut full) = (None, None);
     for _ in 0..3 {
+        let t = Instant::now();
+        full = Some(run(&pre, &objective, &full_schedule, &mut |_| Ok(())).expect("optimize"));
+        full_runs.push(t.elapsed().as_secs_f64());
         let t = Instant::now();
         priorities = Some(run(&pre, &objective, &p, &mut |_| Ok(())).expect("optimize"));
         runs.push(t.elapsed().as_secs_f64());
     }
-    let priorities = priorities.expect("three runs");
+    let (priorities, full) = (priorities.expect("three runs"), full.expect("three runs"));
+    let rounds_run = priorities.history.last().map_or(0, |r| r.round);
+    println!(
+        "  full schedule {:.2} s; stop when done {:.2} s after {rounds_run} of {} rounds; kept sets differ in {} of {} \
+         variables",
+        median(full_runs),
+        median(runs.clone()),
+        p.rounds,
+        kept_difference(&priorities.z, &full.z),
+        priorities.z.len()
+    );
     let (t_fastest, t_run) = (runs.iter().copied().fold(f64::INFINITY, f64::min), median(runs));
     let t = Instant::now();
     let s = threshold(&pre, &priorities, buffers, 0.1, 0).expect("threshold");
     let t_threshold = t.elapsed().as_secs_f64();
-    let steps = p.rounds * p.steps;
+    let steps = rounds_run * p.steps;
     let ones = vec![1.0f32; z.len()];
     println!(
         "  rms gradient per variable: at the initial z {}; at z = 1 {}; at the result {}",
@@ -142,34 +162,131 @@ fn bench(label: &str, lines: &Lines, buffers: &Buffers) {
     );
 }
 
-/// R, P and D per step at the initial z, without the whole run.
-fn terms_only(label: &str, lines: &Lines, buffers: &Buffers) {
+/// Variables kept (z >= tau) by one run and not the other.
+fn kept_difference(a: &[f32], b: &[f32]) -> usize {
+    let tau = regionink_planar::threshold::TAU;
+    a.iter().zip(b).filter(|(a, b)| (**a >= tau) != (**b >= tau)).count()
+}
+
+/// Milliseconds of `f`, median of `runs`.
+fn time_ms(runs: usize, mut f: impl FnMut()) -> f64 {
+    median(
+        (0..runs)
+            .map(|_| {
+                let t = Instant::now();
+                f();
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect(),
+    )
+}
+
+/// R, P and D per step, a whole step, and R's exact closure (the old implementation) beside the
+/// bounded one, at the initial z and at the z after `later` rounds, without the whole run.
+fn terms_only(label: &str, lines: &Lines, buffers: &Buffers, later: u32) {
     let map = planar_map(lines, buffers, &Default::default()).expect("planar map");
     let pre: PlanarMap = prefilter(&map, buffers, &PrefilterParams::default(), &|| Ok(())).expect("prefilter");
-    let objective = Objective::new(&pre, OptimizeParams::default().settings_for(&pre).expect("settings"));
-    let z = pre.z.clone();
+    let p = OptimizeParams { rounds: later, stop_when_done: false, ..Default::default() };
+    let objective = Objective::new(&pre, p.settings_for(&pre).expect("settings"));
     let adjacencies = pre.variables.iter().filter(|v| !v.is_interior()).count();
     println!(
-        "{label}: {} curves / {} regions / {adjacencies} region-pair variables; per step (value + gradient, initial \
-         z): R {:.1} ms, P {:.1} ms, D {:.1} ms",
+        "{label}: {} curves / {} regions / {adjacencies} region-pair variables",
         pre.curves.len(),
-        pre.regions.len(),
-        per_step(&objective, Term::Region, &z),
-        per_step(&objective, Term::Perceptual, &z),
-        per_step(&objective, Term::Density, &z),
+        pre.regions.len()
     );
+    let after = run(&pre, &objective, &p, &mut |_| Ok(())).expect("optimize").z;
+    let region = objective.region_cost().expect("R is on");
+    for (at, z) in [("initial z".to_string(), pre.z.clone()), (format!("z after {later} rounds"), after)] {
+        let mut grad = vec![0.0; z.len()];
+        let step = time_ms(5, || {
+            grad.iter_mut().for_each(|g| *g = 0.0);
+            objective.evaluate(&z, Some(&mut grad));
+        });
+        let exact_r = time_ms(3, || {
+            grad.iter_mut().for_each(|g| *g = 0.0);
+            exact::evaluate(region, &z, RegionGradient::Path, Some(&mut grad));
+        });
+        let bounded = region.evaluate(&z, RegionGradient::Path, None);
+        let reference = exact::evaluate(region, &z, RegionGradient::Path, None);
+        println!(
+            "  {at}: whole step (value + gradient) {step:.1} ms; R {:.1} ms (exact closure {exact_r:.1} ms, R within \
+             {:.1e} of it), P {:.1} ms, D {:.1} ms",
+            per_step(&objective, Term::Region, &z),
+            (bounded - reference).abs() / reference.max(f64::MIN_POSITIVE),
+            per_step(&objective, Term::Perceptual, &z),
+            per_step(&objective, Term::Density, &z),
+        );
+    }
+}
+
+/// Every model in ../shared/models to the end, the full schedule against stopping when done.
+fn models() {
+    let Some(dir) = regionink_scene::reference::models_dir() else { return };
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .expect("models folder")
+        .filter_map(|e| {
+            let folder = e.ok()?.path();
+            std::fs::read_dir(&folder)
+                .ok()?
+                .filter_map(|f| f.ok().map(|f| f.path()))
+                .find(|f| matches!(f.extension().and_then(|x| x.to_str()), Some("glb" | "gltf" | "obj")))
+        })
+        .collect();
+    files.sort();
+    println!("stop when done against the full 80 x 5 schedule, every model in {}:", dir.display());
+    for file in files {
+        let name = file.strip_prefix(&dir).unwrap_or(&file).display().to_string();
+        let Some((lines, buffers)) = model(&name) else {
+            println!("  {name}: does not load or draw with the bench's camera");
+            continue;
+        };
+        let map = planar_map(&lines, &buffers, &Default::default()).expect("planar map");
+        let pre = prefilter(&map, &buffers, &PrefilterParams::default(), &|| Ok(())).expect("prefilter");
+        let p = OptimizeParams::default();
+        let objective = Objective::new(&pre, p.settings_for(&pre).expect("settings"));
+        let t = Instant::now();
+        let full = run(&pre, &objective, &OptimizeParams { stop_when_done: false, ..p.clone() }, &mut |_| Ok(()))
+            .expect("optimize");
+        let t_full = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let early = run(&pre, &objective, &p, &mut |_| Ok(())).expect("optimize");
+        let t_early = t.elapsed().as_secs_f64();
+        let (a, b) = (
+            threshold(&pre, &full, &buffers, 0.1, 0).expect("threshold"),
+            threshold(&pre, &early, &buffers, 0.1, 0).expect("threshold"),
+        );
+        println!(
+            "  {name}: {} variables; full {t_full:.2} s, stop when done {t_early:.2} s after {} rounds; kept sets \
+             differ in {} variables; thresholded {} / {} curves / regions (full) vs {} / {}",
+            pre.variables.len(),
+            early.history.last().map_or(0, |r| r.round),
+            kept_difference(&early.z, &full.z),
+            a.map.curves.len(),
+            a.map.regions.len(),
+            b.map.curves.len(),
+            b.map.regions.len(),
+        );
+    }
 }
 
 fn main() {
+    if std::env::var("OPTIMIZE_BENCH").as_deref() == Ok("models") {
+        models();
+        return;
+    }
     let (lines, buffers) = regionink_planar::synthetic::busy_drawing();
     bench("car-scale synthetic drawing", &lines, &buffers);
     // The scale suite's 10,000-curve drawing.
     let (lines, buffers) = regionink_planar::synthetic::busy_drawing_with(46, 63, 2500);
-    terms_only("10,000-curve synthetic drawing", &lines, &buffers);
+    terms_only("10,000-curve synthetic drawing", &lines, &buffers, 2);
     let (lines, buffers) = procedural();
     bench("procedural scene", &lines, &buffers);
     if let Some((lines, buffers)) = model("GlassVaseFlowers/GlassVaseFlowers.glb") {
         bench("GlassVaseFlowers (../shared/models)", &lines, &buffers);
     }
+    if let Some((lines, buffers)) = model("Box/Box.glb") {
+        bench("Box (../shared/models): nothing to decide", &lines, &buffers);
+    }
+    models();
     println!("peak RSS (VmHWM): {}", peak_rss());
 }
