@@ -1,6 +1,7 @@
 //! The optimization loop (SPEC 5, paper 3.4): Adam or plain gradient descent on z, clamped to
 //! [0, 1] after every step, `rounds` rounds of `steps` steps, and intermittent thresholding after
-//! every round.
+//! every round; with `stop_when_done` (default), fewer rounds once nothing is left to decide
+//! ([`next_round`] says when).
 
 use glam::DVec2;
 use regionink_core::Params;
