@@ -54,7 +54,7 @@ fn grid_pairs(w: u32, h: u32, seed: u64) -> Vec<(u32, u32)> {
             if y + 1 < h {
                 pairs.push((id(x, y), id(x, y + 1)));
             }
-            if x + 1 < w && y + 1 < h && rng.next_u64() % 3 == 0 {
+            if x + 1 < w && y + 1 < h && rng.next_u64().is_multiple_of(3) {
                 pairs.push((id(x, y), id(x + 1, y + 1)));
             }
             if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
