@@ -441,8 +441,8 @@ fn relative_paths_resolve_against_the_graph_folder() {
     let f = Fixture::new();
     let mut engine = f.engine(false);
     let cwd_before = std::env::current_dir().unwrap();
-    f.run(&mut engine, &[]);
-    assert!(f.path("out/total.json").exists());
+    let report = f.run(&mut engine, &[]);
+    assert!(f.path("out/total.json").exists(), "no out/total.json after {report:#?}");
     assert!(!Path::new("out/total.json").exists() || cwd_before == f.dir.path());
 }
 
