@@ -7,6 +7,7 @@
 //!
 //!   cargo bench -p regionink-optimize --bench optimize
 //!   OPTIMIZE_BENCH=models cargo bench -p regionink-optimize --bench optimize   # only the models
+//!   OPTIMIZE_BENCH=growth cargo bench -p regionink-optimize --bench optimize   # only R's growth
 //!
 //! The car-scale drawing is `regionink_planar::synthetic::busy_drawing`, the planar bench's
 //! (1920 x 1080, 2x buffers; ~1,000 curves and ~300 regions after prefilter), so the figures
@@ -219,6 +220,41 @@ fn terms_only(label: &str, lines: &Lines, buffers: &Buffers, later: u32) {
     }
 }
 
+/// How R's cost grows with the drawing: the bounded closure against the exact one at the z
+/// after two rounds, on synthetic drawings from ~1,000 to ~10,000 curves, with the exponent b
+/// of a power-law fit t ~ regions^b.
+fn growth() {
+    println!("R's growth with the drawing (value + gradient at the z after 2 rounds):");
+    let mut points = Vec::new();
+    for (rows, cols, strokes) in [(14, 19, 450), (24, 33, 900), (34, 46, 1600), (46, 63, 2500)] {
+        let (lines, buffers) = regionink_planar::synthetic::busy_drawing_with(rows, cols, strokes);
+        let map = planar_map(&lines, &buffers, &Default::default()).expect("planar map");
+        let pre = prefilter(&map, &buffers, &PrefilterParams::default(), &|| Ok(())).expect("prefilter");
+        let p = OptimizeParams { rounds: 2, stop_when_done: false, ..Default::default() };
+        let objective = Objective::new(&pre, p.settings_for(&pre).expect("settings"));
+        let z = run(&pre, &objective, &p, &mut |_| Ok(())).expect("optimize").z;
+        let region = objective.region_cost().expect("R is on");
+        let mut grad = vec![0.0; z.len()];
+        let bounded = time_ms(5, || {
+            region.evaluate(&z, RegionGradient::Path, Some(&mut grad));
+        });
+        let exact_ms = time_ms(3, || {
+            exact::evaluate(region, &z, RegionGradient::Path, Some(&mut grad));
+        });
+        println!(
+            "  {} curves / {} regions: bounded {bounded:.1} ms, exact {exact_ms:.1} ms",
+            pre.curves.len(),
+            pre.regions.len()
+        );
+        points.push((pre.regions.len() as f64, bounded, exact_ms));
+    }
+    let fit = |t: &dyn Fn(&(f64, f64, f64)) -> f64| {
+        let (first, last) = (points[0], points[points.len() - 1]);
+        (t(&last) / t(&first)).ln() / (last.0 / first.0).ln()
+    };
+    println!("  growth exponent (first to last): bounded {:.2}, exact {:.2}", fit(&|p| p.1), fit(&|p| p.2));
+}
+
 /// Every model in ../shared/models to the end, the full schedule against stopping when done.
 fn models() {
     let Some(dir) = regionink_scene::reference::models_dir() else { return };
@@ -270,9 +306,10 @@ fn models() {
 }
 
 fn main() {
-    if std::env::var("OPTIMIZE_BENCH").as_deref() == Ok("models") {
-        models();
-        return;
+    match std::env::var("OPTIMIZE_BENCH").as_deref() {
+        Ok("models") => return models(),
+        Ok("growth") => return growth(),
+        _ => {}
     }
     let (lines, buffers) = regionink_planar::synthetic::busy_drawing();
     bench("car-scale synthetic drawing", &lines, &buffers);
@@ -287,6 +324,7 @@ fn main() {
     if let Some((lines, buffers)) = model("Box/Box.glb") {
         bench("Box (../shared/models): nothing to decide", &lines, &buffers);
     }
+    growth();
     models();
     println!("peak RSS (VmHWM): {}", peak_rss());
 }
