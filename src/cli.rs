@@ -18,7 +18,7 @@ use crate::console::{
 };
 use crate::diagnostics::Diagnostics;
 use crate::engine::{Engine, RunOptions};
-use crate::graph::{self, Override};
+use crate::graph::{self, FrameRange, Override, Sequence};
 use crate::progress::Progress;
 use crate::trust::Permissions;
 use crate::watch::WatchOptions;
@@ -149,6 +149,15 @@ struct GraphArgs {
     /// Override a parameter: NODE.PARAM=VALUE (repeatable). VALUE is RON; a bare word is a string.
     #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
     set: Vec<String>,
+    /// Frames to draw: A..B (half-open: A up to B, B excluded) or N (one frame) [default: the
+    /// graph's `frames`, else 0]. Parameters may be `Expr("...")` of frame, time and fps; paths
+    /// take {frame} and {frame:04}.
+    #[arg(long, value_name = "A..B", value_parser = parse_frames)]
+    frames: Option<FrameRange>,
+}
+
+fn parse_frames(text: &str) -> Result<FrameRange, String> {
+    FrameRange::parse(text)
 }
 
 #[derive(Args, Clone)]
@@ -273,12 +282,16 @@ fn parse_overrides(set: &[String]) -> Result<Vec<Override>, Diagnostics> {
 }
 
 fn load(registry: &Registry, args: &GraphArgs, permissions: &Permissions) -> Result<graph::Graph, u8> {
+    load_frames(registry, args, permissions).map(|mut s| s.graphs.swap_remove(0))
+}
+
+fn load_frames(registry: &Registry, args: &GraphArgs, permissions: &Permissions) -> Result<Sequence, u8> {
     // A malformed `--set` does not hide the graph's own problems: all are reported together.
     let (overrides, mut problems): (Vec<_>, Vec<_>) =
         args.set.iter().map(|s| Override::parse(s)).partition(Result::is_ok);
     let overrides: Vec<Override> = overrides.into_iter().filter_map(Result::ok).collect();
     let mut problems: Vec<_> = problems.drain(..).filter_map(Result::err).collect();
-    match graph::load(&args.graph, registry, &overrides, permissions) {
+    match graph::load_sequence(&args.graph, registry, &overrides, permissions, args.frames) {
         Ok(g) if problems.is_empty() => Ok(g),
         Ok(_) => {
             print_diagnostics(&Diagnostics(problems));
@@ -293,9 +306,12 @@ fn load(registry: &Registry, args: &GraphArgs, permissions: &Permissions) -> Res
 }
 
 fn check(registry: &Registry, args: &CheckArgs) -> u8 {
-    match load(registry, &args.graph, &args.trust.permissions()) {
-        Ok(g) => {
-            outln!("{}: ok, {} nodes, {} sinks", args.graph.graph.display(), g.nodes.len(), g.sinks().len());
+    match load_frames(registry, &args.graph, &args.trust.permissions()) {
+        Ok(sequence) => {
+            let frames =
+                if sequence.range.is_single() { String::new() } else { format!(", frames {}", sequence.range) };
+            let g = &sequence.graphs[0];
+            outln!("{}: ok, {} nodes, {} sinks{frames}", args.graph.graph.display(), g.nodes.len(), g.sinks().len());
             let programs = g.programs();
             if programs.is_empty() {
                 outln!("it runs no programs");
@@ -379,6 +395,7 @@ fn watch_options(args: &RunArgs) -> WatchOptions {
         bad_overrides: parse_overrides(&args.graph.set).err(),
         serve: None,
         permissions: args.trust.permissions(),
+        frames: args.graph.frames,
     }
 }
 
@@ -395,8 +412,8 @@ fn cache_max(args: &RunArgs) -> u64 {
 }
 
 fn run(registry: Registry, args: &RunArgs) -> u8 {
-    let graph = match load(&registry, &args.graph, &args.trust.permissions()) {
-        Ok(g) => g,
+    let sequence = match load_frames(&registry, &args.graph, &args.trust.permissions()) {
+        Ok(s) => s,
         Err(code) => return code,
     };
     let key = match CacheKey::from_env() {
@@ -414,7 +431,7 @@ fn run(registry: Registry, args: &RunArgs) -> u8 {
     limit_threads(args.jobs);
     options.progress = Progress::for_terminal(args.quiet);
     options.cancel = interrupt_flag();
-    match engine.run(&graph, &options) {
+    match engine.run_frames(&sequence, &options, |_| true) {
         Ok(report) => finish_run(&report, args.report.as_deref(), args.quiet),
         Err(e) => {
             eprintln!("error: {e}");

@@ -56,6 +56,52 @@ impl Progress {
     }
 }
 
+impl Progress {
+    /// A bar over the frames of a range (none for one frame): `frames [====>   ] 5/12`.
+    pub fn frames(&self, total: usize) -> FramesBar {
+        match self {
+            Self::Bars(multi) if total > 1 => {
+                let bar = multi.add(ProgressBar::new(total as u64));
+                bar.set_style(
+                    ProgressStyle::with_template("{prefix:.bold} {elapsed:>4} [{bar:30}] {pos}/{len} {msg}")
+                        .unwrap_or_else(|_| ProgressStyle::default_bar())
+                        .progress_chars("=> "),
+                );
+                bar.set_prefix("frames");
+                FramesBar(Some(bar))
+            }
+            _ => FramesBar(None),
+        }
+    }
+}
+
+/// The bar of [`Progress::frames`]; cleared when dropped.
+pub struct FramesBar(Option<ProgressBar>);
+
+impl FramesBar {
+    /// Frame `frame` starts.
+    pub fn start(&self, frame: i64) {
+        if let Some(bar) = &self.0 {
+            bar.set_message(format!("frame {frame}"));
+        }
+    }
+
+    /// A frame is done.
+    pub fn done(&self) {
+        if let Some(bar) = &self.0 {
+            bar.inc(1);
+        }
+    }
+}
+
+impl Drop for FramesBar {
+    fn drop(&mut self) {
+        if let Some(bar) = &self.0 {
+            bar.finish_and_clear();
+        }
+    }
+}
+
 /// How long a stage runs before its bar is drawn.
 pub const SHOW_AFTER: Duration = Duration::from_millis(300);
 

@@ -22,7 +22,7 @@ use regionink_core::Registry;
 use crate::console::{EXIT_INVALID, finish_run, interrupt_flag, open_cache, print_diagnostics};
 use crate::diagnostics::Diagnostics;
 use crate::engine::{Engine, RunOptions};
-use crate::graph::{self, Override};
+use crate::graph::{self, FrameRange, Override, Sequence};
 use crate::preview::Preview;
 use crate::preview::server::PreviewServer;
 use crate::progress::Progress;
@@ -57,6 +57,8 @@ pub struct WatchOptions {
     pub serve: Option<u16>,
     /// What the user allowed the graph (read once, when watch mode starts).
     pub permissions: Permissions,
+    /// `--frames`: the frames drawn after each change (else the graph's `frames`, else 0).
+    pub frames: Option<FrameRange>,
 }
 
 /// A path with its folder resolved (symlinks, `..`), so event paths and dependency paths compare.
@@ -139,11 +141,26 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
     }
     loop {
         run += 1;
-        if let Some(report) = run_once(
-            &mut engine,
-            &Step { graph_path, overrides, options, run_options: &run_options, preview: &preview },
-            run,
-        ) {
+        let step = Step { graph_path, overrides, options, run_options: &run_options, preview: &preview };
+        let mut pending: Option<BTreeSet<PathBuf>> = None;
+        // Between the frames of a range, a change to what the frames read stops the rest.
+        let mut changed_meanwhile = |report: &crate::engine::RunReport| {
+            let watched: BTreeSet<PathBuf> =
+                report.watched.iter().map(|p| normalize(p)).chain(deps.iter().cloned()).collect();
+            while let Ok(Ok(events)) = rx.try_recv() {
+                let hits: BTreeSet<PathBuf> = events
+                    .iter()
+                    .flat_map(|e| e.paths.iter())
+                    .map(|p| normalize(p))
+                    .filter(|p| watched.contains(p))
+                    .collect();
+                if !hits.is_empty() {
+                    pending.get_or_insert_with(BTreeSet::new).extend(hits);
+                }
+            }
+            pending.is_none()
+        };
+        if let Some(report) = run_once(&mut engine, &step, run, &mut changed_meanwhile) {
             deps = report.watched.iter().map(|p| normalize(p)).collect();
             deps.insert(graph_file.clone());
             last_report = Some(report);
@@ -167,7 +184,13 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
             .as_ref()
             .map_or_else(BTreeSet::new, |report| Engine::changed_reads(report).iter().map(|p| normalize(p)).collect());
         // Wait for a change to one of the files.
-        let changed = if !stale.is_empty() { Some(stale) } else { wait_for_change(&rx, &deps, &interrupted) };
+        let changed = if let Some(p) = pending {
+            Some(p)
+        } else if !stale.is_empty() {
+            Some(stale)
+        } else {
+            wait_for_change(&rx, &deps, &interrupted)
+        };
         let Some(changed) = changed else { break };
         // Let a burst of saves settle, then take everything that arrived.
         std::thread::sleep(Duration::from_millis(50));
@@ -189,10 +212,21 @@ struct Step<'a> {
 }
 
 /// Loads the graph and runs it once, printing (and showing in the preview) how it went; the
-/// report when it ran.
-fn run_once(engine: &mut Engine, step: &Step, run: u64) -> Option<crate::engine::RunReport> {
+/// report when it ran. Over a range of frames the first frame is run and reported first, then
+/// the others in order while `go_on` says so (it is asked after each frame).
+fn run_once(
+    engine: &mut Engine,
+    step: &Step,
+    run: u64,
+    go_on: &mut dyn FnMut(&crate::engine::RunReport) -> bool,
+) -> Option<crate::engine::RunReport> {
     let options = step.options;
-    match graph::load(step.graph_path, engine.registry(), step.overrides, &options.permissions) {
+    match graph::load_sequence(step.graph_path, engine.registry(), step.overrides, &options.permissions, options.frames)
+        .map(|mut s| {
+            let first = s.graphs.remove(0);
+            s.range.start += 1;
+            (first, s)
+        }) {
         Err(diagnostics) => {
             print_diagnostics(&diagnostics);
             step.preview.graph_invalid(run, diagnostics.to_string());
@@ -201,7 +235,7 @@ fn run_once(engine: &mut Engine, step: &Step, run: u64) -> Option<crate::engine:
                 "[watch] run {run}: the graph is invalid; the last good outputs stay; waiting for a fix"
             );
         }
-        Ok(g) => {
+        Ok((g, rest)) => {
             step.preview.run_started(run, &g);
             match engine.run(&g, step.run_options) {
                 Err(e) => {
@@ -216,19 +250,63 @@ fn run_once(engine: &mut Engine, step: &Step, run: u64) -> Option<crate::engine:
                     let recomputed = report.recomputed();
                     let cached = report.nodes.len() - recomputed.len();
                     let outcome = if code == 0 { "ok" } else { "FAILED" };
+                    let frame =
+                        if rest.graphs.is_empty() { String::new() } else { format!(" frame {}", g.frame.frame) };
                     status!(
                         options.quiet,
-                        "[watch] run {run}: {outcome}; recomputed {} node(s): [{}]; {cached} unchanged; {:.3} s",
+                        "[watch] run {run}:{frame} {outcome}; recomputed {} node(s): [{}]; {cached} unchanged; {:.3} s",
                         recomputed.len(),
                         recomputed.join(", "),
                         report.seconds
                     );
-                    return Some(report);
+                    if rest.graphs.is_empty() || code != 0 || !go_on(&report) {
+                        return Some(report);
+                    }
+                    return Some(run_rest(engine, step, run, report, &rest, go_on));
                 }
             }
         }
     }
     None
+}
+
+/// The frames of a range after the first, once the first is on disk.
+fn run_rest(
+    engine: &mut Engine,
+    step: &Step,
+    run: u64,
+    first: crate::engine::RunReport,
+    rest: &Sequence,
+    go_on: &mut dyn FnMut(&crate::engine::RunReport) -> bool,
+) -> crate::engine::RunReport {
+    let quiet = step.options.quiet;
+    let total = rest.graphs.len() + 1;
+    match engine.run_frames(rest, step.run_options, |r| go_on(r)) {
+        Err(e) => {
+            eprintln!("error: {e}");
+            first
+        }
+        Ok(others) => {
+            let report = crate::engine::RunReport::merge(vec![first, others]);
+            let drawn = report.frames().len();
+            let code = finish_run(&report, step.options.report.as_deref(), true);
+            let outcome = if code != 0 {
+                "FAILED"
+            } else if drawn < total {
+                "stopped by a change"
+            } else {
+                "ok"
+            };
+            status!(
+                quiet,
+                "[watch] run {run}: frames {}..{}: {outcome}; {drawn} of {total} frame(s) drawn; {:.3} s",
+                rest.range.start - 1,
+                rest.range.end,
+                report.seconds
+            );
+            report
+        }
+    }
 }
 
 /// Waits until a file among `deps` changes (its paths), or Ctrl-C (`None`).

@@ -30,7 +30,7 @@ use regionink_core::{FileRecord, Hash, Outputs, Registry, hash_bytes};
 pub use report::{NodeReport, RunReport, Status};
 
 use crate::cache::DiskCache;
-use crate::graph::Graph;
+use crate::graph::{Graph, Sequence};
 use crate::progress::Progress;
 
 /// Problems that stop a run before it starts.
@@ -104,6 +104,32 @@ impl Engine {
     pub fn changed_reads(report: &RunReport) -> Vec<PathBuf> {
         let current = |r: &FileRecord| regionink_core::context::read_regular_file(&r.path).ok().map(|b| hash_bytes(&b));
         report.reads.iter().filter(|r| current(r) != Some(r.hash)).map(|r| r.path.clone()).collect()
+    }
+
+    /// Evaluates the targets at every frame of `sequence`, in order, one [`Engine::run`] per
+    /// frame on the same caches: a node whose key is the same at every frame (nothing it reads
+    /// depends on the frame) runs at the first and is cached at the others. Stops after a frame
+    /// in which a node failed, when the run is cancelled, or when `go_on` (asked after each frame
+    /// with its report) says no. Returns the frames' reports merged.
+    pub fn run_frames(
+        &mut self,
+        sequence: &Sequence,
+        options: &RunOptions,
+        mut go_on: impl FnMut(&RunReport) -> bool,
+    ) -> Result<RunReport, EvalError> {
+        let bar = options.progress.frames(sequence.graphs.len());
+        let mut runs = Vec::with_capacity(sequence.graphs.len());
+        for graph in &sequence.graphs {
+            bar.start(graph.frame.frame);
+            let report = self.run(graph, options)?;
+            bar.done();
+            let stop = report.failed() || report.cancelled() || !go_on(&report);
+            runs.push(report);
+            if stop || options.cancel.load(std::sync::atomic::Ordering::SeqCst) {
+                break;
+            }
+        }
+        Ok(RunReport::merge(runs))
     }
 
     /// Evaluates `graph`'s targets.

@@ -40,6 +40,8 @@ impl Status {
 pub struct NodeReport {
     /// Node name.
     pub name: String,
+    /// The frame it was evaluated for.
+    pub frame: i64,
     /// Stage name.
     pub stage: String,
     /// The node's cache key, when known.
@@ -91,7 +93,33 @@ impl RunReport {
         self.nodes.iter().filter(|n| n.status == Status::Ran).map(|n| n.name.as_str()).collect()
     }
 
-    /// The `--report` JSON: `{"nodes": [{name, stage, key, cached, seconds, summary, ...}]}`.
+    /// The frames its nodes were evaluated for, in order, each once.
+    pub fn frames(&self) -> Vec<i64> {
+        let mut frames: Vec<i64> = self.nodes.iter().map(|n| n.frame).collect();
+        frames.sort_unstable();
+        frames.dedup();
+        frames
+    }
+
+    /// The runs of a frame range as one report: their nodes in frame order, the seconds of
+    /// them all, the files any of them read.
+    pub fn merge(runs: Vec<RunReport>) -> RunReport {
+        let mut all = RunReport::default();
+        for run in runs {
+            all.nodes.extend(run.nodes);
+            all.seconds += run.seconds;
+            all.watched.extend(run.watched);
+            all.reads.extend(run.reads);
+            all.cache_warnings.extend(run.cache_warnings);
+        }
+        all.watched.sort();
+        all.watched.dedup();
+        all.reads.sort_by(|a, b| a.path.cmp(&b.path));
+        all.reads.dedup();
+        all
+    }
+
+    /// The `--report` JSON: `{"nodes": [{name, frame, stage, key, cached, seconds, summary, ...}]}`.
     pub fn to_json(&self) -> Json {
         let nodes: Vec<Json> = self
             .nodes
@@ -104,6 +132,7 @@ impl RunReport {
                 };
                 let mut o = json!({
                     "name": n.name,
+                    "frame": n.frame,
                     "stage": n.stage,
                     "key": n.key.as_ref().map(hex),
                     "cached": n.cached,
@@ -118,11 +147,16 @@ impl RunReport {
                 o
             })
             .collect();
-        json!({ "nodes": nodes, "seconds": (self.seconds * 1e6).round() / 1e6 })
+        json!({ "frames": self.frames(), "nodes": nodes, "seconds": (self.seconds * 1e6).round() / 1e6 })
     }
 
-    /// A compact table for the terminal.
+    /// A compact table for the terminal: one line per node, or for a frame range one line per
+    /// node with how many frames it ran in and its seconds over them all.
     pub fn table(&self) -> String {
+        let frames = self.frames();
+        if frames.len() > 1 {
+            return self.frames_table(frames.len());
+        }
         let w_name = self.nodes.iter().map(|n| n.name.len()).max().unwrap_or(4).max(4);
         let w_stage = self.nodes.iter().map(|n| n.stage.len()).max().unwrap_or(5).max(5);
         let mut out = format!("{:w_name$}  {:w_stage$}  {:>9}  {:>8}  summary\n", "node", "stage", "status", "seconds");
@@ -139,6 +173,37 @@ impl RunReport {
         }
         let ran = self.recomputed().len();
         out.push_str(&format!("{} nodes, {ran} ran, {:.3} s", self.nodes.len(), self.seconds));
+        out
+    }
+}
+
+impl RunReport {
+    fn frames_table(&self, frames: usize) -> String {
+        let mut order: Vec<(&str, &str)> = Vec::new();
+        for n in &self.nodes {
+            if !order.contains(&(n.name.as_str(), n.stage.as_str())) {
+                order.push((n.name.as_str(), n.stage.as_str()));
+            }
+        }
+        let w_name = order.iter().map(|(n, _)| n.len()).max().unwrap_or(4).max(4);
+        let w_stage = order.iter().map(|(_, s)| s.len()).max().unwrap_or(5).max(5);
+        let mut out = format!(
+            "{:w_name$}  {:w_stage$}  {:>6}  {:>6}  {:>6}  {:>8}\n",
+            "node", "stage", "ran", "cached", "failed", "seconds"
+        );
+        for (name, stage) in &order {
+            let of: Vec<&NodeReport> = self.nodes.iter().filter(|n| n.name == *name).collect();
+            let count = |f: &dyn Fn(&Status) -> bool| of.iter().filter(|n| f(&n.status)).count();
+            let ran = count(&|s| *s == Status::Ran);
+            let cached = count(&|s| *s == Status::Cached);
+            let failed = count(&|s| matches!(s, Status::Failed(_) | Status::Skipped(_) | Status::Cancelled));
+            let seconds: f64 = of.iter().map(|n| n.seconds).sum();
+            out.push_str(&format!(
+                "{name:w_name$}  {stage:w_stage$}  {ran:>6}  {cached:>6}  {failed:>6}  {seconds:>8.3}\n"
+            ));
+        }
+        let ran = self.recomputed().len();
+        out.push_str(&format!("{frames} frames, {} node runs, {ran} ran, {:.3} s", self.nodes.len(), self.seconds));
         out
     }
 }

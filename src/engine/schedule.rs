@@ -413,6 +413,7 @@ impl<'a> RunState<'a> {
             };
             nodes.push(NodeReport {
                 name: node.name.clone(),
+                frame: self.graph.frame.frame,
                 stage: node.stage.name().to_string(),
                 key: state.key,
                 cached: status == Status::Cached,

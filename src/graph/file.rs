@@ -1,10 +1,12 @@
 //! Reading a graph file: RON text to [`RawGraph`], nodes and parameters still as located text.
 //!
-//! The file format (version 1):
+//! The file format (version 1; `fps` and `frames` optional, see [`super::frames`]):
 //!
 //! ```ron
 //! (
 //!     version: 1,
+//!     fps: 24,
+//!     frames: "0..12",
 //!     nodes: {
 //!         "scene":  (stage: "procedural", params: (seed: 1)),
 //!         "camera": (stage: "camera", inputs: (scene: "scene"), params: (azimuth: 30.0)),
@@ -91,6 +93,10 @@ pub struct RawGraph {
     pub source: SourceFile,
     /// Nodes in file order (duplicates kept, so they can be reported).
     pub nodes: Vec<RawNode>,
+    /// `fps: 24`: frames per second of the graph's sequence, as written.
+    pub fps: Option<Located<f64>>,
+    /// `frames: "0..12"`: the frames `run` draws when the command line does not say.
+    pub frames: Option<Located<String>>,
 }
 
 impl RawGraph {
@@ -107,6 +113,10 @@ struct TopLevel<'a> {
     version: Option<u32>,
     #[serde(borrow, default)]
     nodes: Option<Entries<'a>>,
+    #[serde(borrow, default)]
+    fps: Option<&'a RawValue>,
+    #[serde(borrow, default)]
+    frames: Option<&'a RawValue>,
 }
 
 #[derive(Deserialize)]
@@ -235,6 +245,34 @@ pub fn parse(mut source: SourceFile) -> Result<(RawGraph, Vec<Diagnostic>), Vec<
         return Err(problems);
     };
 
+    let mut fps = None;
+    if let Some(raw) = top.fps {
+        let (t, off) = located_text(text, raw);
+        match raw.into_rust::<f64>() {
+            Ok(v) if v.is_finite() && v > 0.0 => fps = Some(Located { value: v, offset: off, len: t.len() }),
+            _ => problems.push(
+                Diagnostic::new(format!("`fps` must be a positive number of frames per second, not `{t}`"))
+                    .at(Some(source.locate(off, t.len().max(1))))
+                    .help("e.g. `fps: 24,` (the default) or `fps: 30,`"),
+            ),
+        }
+    }
+    let mut frames = None;
+    if let Some(raw) = top.frames {
+        let (t, off) = located_text(text, raw);
+        match raw.into_rust::<String>().map_err(|e| e.to_string()).and_then(|r| {
+            crate::graph::frames::FrameRange::parse(&r)?;
+            Ok(r)
+        }) {
+            Ok(r) => frames = Some(Located { value: r, offset: off, len: t.len() }),
+            Err(why) => problems.push(
+                Diagnostic::new(format!("`frames` must be a frame range as a string, \"A..B\" or \"N\": {why}"))
+                    .at(Some(source.locate(off, t.len().max(1))))
+                    .help("e.g. `frames: \"0..12\",` draws frames 0 to 11"),
+            ),
+        }
+    }
+
     let mut nodes = Vec::new();
     for (name, raw) in entries.0 {
         let (decl_text, decl_offset) = located_text(text, raw);
@@ -325,7 +363,7 @@ pub fn parse(mut source: SourceFile) -> Result<(RawGraph, Vec<Diagnostic>), Vec<
         }
         nodes.push(node);
     }
-    Ok((RawGraph { source, nodes }, problems))
+    Ok((RawGraph { source, nodes, fps, frames }, problems))
 }
 
 /// Parses `(k: v, ...)` or `{ "k": v }` into `(key, value text)` pairs, in order.

@@ -5,10 +5,14 @@
 //! every check passed; the evaluator never re-checks ports, kinds or cycles.
 
 pub mod file;
+pub mod frames;
 pub mod model;
 mod node_check;
+pub mod sequence;
 pub mod validate;
 
+pub use frames::{FrameRange, FrameTime};
 pub use model::{Graph, Node, NodeInput, Override};
 pub use node_check::{default_params, params_listing};
+pub use sequence::{Sequence, load_sequence};
 pub use validate::{load, load_text};

@@ -8,6 +8,7 @@ use std::sync::Arc;
 use regionink_core::stage::ParsedParams;
 use regionink_core::{DynStage, Effects, PortSpec, WriteScope};
 
+use super::frames::{FrameRange, FrameTime};
 use crate::diagnostics::{Diagnostic, Location};
 use crate::trust::ExecAllowed;
 
@@ -77,6 +78,9 @@ pub struct Node {
     /// Where it may write: the graph's folder and the paths the user gave on the command line
     /// (anywhere with `--allow-outside`).
     pub write_scope: WriteScope,
+    /// Whether one of its own parameters reads the frame (an `Expr` of `frame` or `time`, a
+    /// `{frame}` in a string); [`Graph::varies_with_frame`] adds its inputs.
+    pub depends_on_frame: bool,
 }
 
 impl Node {
@@ -97,6 +101,10 @@ pub struct Graph {
     pub nodes: Vec<Node>,
     /// Why its programs may run, when it has any.
     pub exec_allowed: Option<ExecAllowed>,
+    /// The frame its parameters were filled in for.
+    pub frame: FrameTime,
+    /// The frames the file asks for (`frames: "0..12"`), when it does.
+    pub frames: Option<FrameRange>,
 }
 
 impl Graph {
@@ -127,6 +135,16 @@ impl Graph {
             }
         }
         (0..self.nodes.len()).filter(|&i| needed[i]).collect()
+    }
+
+    /// For each node, whether its parameters or those of a node it reads from read the frame:
+    /// what it computes may differ from frame to frame.
+    pub fn varies_with_frame(&self) -> Vec<bool> {
+        let mut varies = vec![false; self.nodes.len()];
+        for (i, n) in self.nodes.iter().enumerate() {
+            varies[i] = n.depends_on_frame || n.inputs.iter().any(|inp| varies[inp.source]);
+        }
+        varies
     }
 
     /// The programs the graph would run: (node, command line).

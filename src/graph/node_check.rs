@@ -9,6 +9,7 @@ use regionink_core::{DynStage, Effects, WriteScope};
 
 use super::Override;
 use super::file::{self, ParamOrigin, RawGraph, RawNode, RawParam};
+use super::frames;
 use super::validate::{Checked, Checks};
 use crate::diagnostics::{Diagnostic, Location, SourceFile, nearest};
 
@@ -77,13 +78,26 @@ pub(super) fn check_node(
     let before = problems.len();
 
     let mut params = node_params(raw, node, overrides, problems);
+    let (written, depends_on_frame) = fill_in_frame(raw, name, &mut params, checks, problems);
+    if problems.len() > before {
+        return None;
+    }
+    // A value filled in for the frame is blamed as a whole, with what it read at that frame.
+    let at_frame = |p: &RawParam, d: Diagnostic| match written.get(&p.name) {
+        Some(text) => {
+            let as_written = RawParam { text: text.clone(), ..p.clone() };
+            d.at(Some(param_location(raw, &as_written)))
+                .note(format!("at frame {} it reads `{}`", checks.frame.frame, p.text))
+        }
+        None => d,
+    };
 
     let listing = params_listing(stage.as_ref());
     let mut accepted: Vec<(String, String)> = Vec::new();
     for p in &mut params {
         match parse_param(raw, name, stage.as_ref(), p, &defaults, &listing) {
             Ok(()) => accepted.push((p.name.clone(), p.text.clone())),
-            Err(d) => problems.push(d),
+            Err(d) => problems.push(at_frame(p, d)),
         }
     }
     for d in docs.iter().filter(|d| d.required) {
@@ -116,14 +130,13 @@ pub(super) fn check_node(
         .chain(missing)
         .collect();
     for issue in stage.validate(&parsed).into_iter().filter(|i| !rejected.contains(&i.param.as_str())) {
-        let loc = params
-            .iter()
-            .find(|p| p.name == issue.param)
-            .map(|p| param_location(raw, p))
-            .unwrap_or_else(|| raw.locate(node.name.offset, node.name.len));
-        problems.push(
-            Diagnostic::new(format!("node `{name}`: parameter `{}` {}", issue.param, issue.message)).at(Some(loc)),
-        );
+        let given = params.iter().find(|p| p.name == issue.param);
+        let loc = given.map_or_else(|| raw.locate(node.name.offset, node.name.len), |p| param_location(raw, p));
+        let d = Diagnostic::new(format!("node `{name}`: parameter `{}` {}", issue.param, issue.message)).at(Some(loc));
+        problems.push(match given {
+            Some(p) => at_frame(p, d),
+            None => d,
+        });
     }
     if problems.len() > before {
         return None;
@@ -135,6 +148,8 @@ pub(super) fn check_node(
     for (k, v) in accepted {
         param_text.insert(k, v);
     }
+    // Shown as written: `Expr("...")`, `{frame}`.
+    param_text.extend(written);
     let param_locations = params.iter().map(|p| (p.name.clone(), param_location(raw, p))).collect();
     Some(Checked {
         name: name.clone(),
@@ -146,7 +161,44 @@ pub(super) fn check_node(
         param_text,
         effects,
         write_scope,
+        depends_on_frame,
     })
+}
+
+/// Fills each parameter's `Expr(...)` and `{frame}` in for the frame being checked (see
+/// [`super::frames`]). Returns the texts as written of the parameters it changed, and whether
+/// any of them reads the frame.
+fn fill_in_frame(
+    raw: &RawGraph,
+    name: &str,
+    params: &mut [RawParam],
+    checks: &Checks,
+    problems: &mut Vec<Diagnostic>,
+) -> (BTreeMap<String, String>, bool) {
+    let mut written = BTreeMap::new();
+    let mut depends_on_frame = false;
+    for p in params.iter_mut().filter(|p| frames::mentions_frames(&p.text)) {
+        match frames::substitute(&p.text, &checks.frame) {
+            Ok(s) => {
+                depends_on_frame |= s.depends_on_frame;
+                if s.changed {
+                    written.insert(p.name.clone(), std::mem::replace(&mut p.text, s.text));
+                }
+            }
+            Err(e) => {
+                let location = match &p.origin {
+                    ParamOrigin::File(off) => raw.locate(off + e.offset, e.len.max(1)),
+                    ParamOrigin::CommandLine(arg) => Location::CommandLine(arg.clone()),
+                };
+                problems.push(
+                    Diagnostic::new(format!("node `{name}`: parameter `{}`: {}", p.name, e.message))
+                        .at(Some(location))
+                        .help("an expression is `Expr(\"30 + 0.5 * frame\")` over frame, time, fps and pi; a path takes `{frame}` or `{frame:04}`"),
+                );
+            }
+        }
+    }
+    (written, depends_on_frame)
 }
 
 /// A node's parameters as written, then overridden by `--set` (a parameter set twice in the

@@ -16,6 +16,7 @@ use regionink_core::stage::ParsedParams;
 use regionink_core::{DynStage, Effects, PortSpec, Registry, WriteScope};
 
 use super::file::{self, RawGraph, RawNode};
+use super::frames::{DEFAULT_FPS, FrameRange, FrameTime};
 use super::model::{Graph, Node, NodeInput, Override};
 use super::node_check::check_node;
 use crate::diagnostics::{Diagnostic, Diagnostics, Location, SourceFile, nearest};
@@ -39,7 +40,8 @@ pub fn load(
     load_text(source, &base_dir, registry, overrides, permissions)
 }
 
-/// Parses and validates graph text whose relative paths resolve against `base_dir`.
+/// Parses and validates graph text whose relative paths resolve against `base_dir`, at the
+/// first frame of its range (frame 0 when it gives none).
 pub fn load_text(
     source: SourceFile,
     base_dir: &Path,
@@ -47,13 +49,35 @@ pub fn load_text(
     overrides: &[Override],
     permissions: &Permissions,
 ) -> Result<Graph, Diagnostics> {
-    let path = source.path.clone();
-    let (raw, mut problems) = file::parse(source).map_err(Diagnostics)?;
-    match validate(raw, base_dir, registry, overrides, permissions) {
+    let (raw, problems) = file::parse(source).map_err(Diagnostics)?;
+    let frame = raw.frames.as_ref().and_then(|f| FrameRange::parse(&f.value).ok()).map_or(0, |r| r.start);
+    graph_at(&raw, problems, base_dir, registry, overrides, permissions, frame)
+}
+
+/// The graph of a parsed file at `frame`: `problems` are what parsing found (no graph when there
+/// are any).
+pub(super) fn graph_at(
+    raw: &RawGraph,
+    mut problems: Vec<Diagnostic>,
+    base_dir: &Path,
+    registry: &Registry,
+    overrides: &[Override],
+    permissions: &Permissions,
+    frame: i64,
+) -> Result<Graph, Diagnostics> {
+    let at = FrameTime::new(frame, raw.fps.as_ref().map_or(DEFAULT_FPS, |f| f.value));
+    match validate(raw, base_dir, registry, overrides, permissions, at) {
         Ok(nodes) if problems.is_empty() => {
             let exec_allowed =
                 if nodes.iter().any(|n| n.effects.runs.is_some()) { permissions.exec_allowed(base_dir) } else { None };
-            Ok(Graph { path, base_dir: base_dir.to_path_buf(), nodes, exec_allowed })
+            Ok(Graph {
+                path: raw.source.path.clone(),
+                base_dir: base_dir.to_path_buf(),
+                nodes,
+                exec_allowed,
+                frame: at,
+                frames: raw.frames.as_ref().and_then(|f| FrameRange::parse(&f.value).ok()),
+            })
         }
         Ok(_) => Err(Diagnostics(problems)),
         Err(Diagnostics(more)) => {
@@ -80,6 +104,7 @@ pub(super) struct Checked {
     pub(super) output_ports: Vec<PortSpec>,
     pub(super) effects: Effects,
     pub(super) write_scope: WriteScope,
+    pub(super) depends_on_frame: bool,
 }
 
 /// What a node is checked against besides its stage.
@@ -88,35 +113,38 @@ pub(super) struct Checks<'a> {
     pub(super) overrides: &'a [Override],
     pub(super) base_dir: &'a Path,
     pub(super) permissions: &'a Permissions,
+    pub(super) frame: FrameTime,
 }
 
-/// Checks a parsed graph; returns its nodes in topological order.
+/// Checks a parsed graph at frame `frame` (its parameters' expressions and `{frame}` patterns
+/// filled in for it); returns its nodes in topological order.
 pub fn validate(
-    raw: RawGraph,
+    raw: &RawGraph,
     base_dir: &Path,
     registry: &Registry,
     overrides: &[Override],
     permissions: &Permissions,
+    frame: FrameTime,
 ) -> Result<Vec<Node>, Diagnostics> {
-    let checks = Checks { registry, overrides, base_dir, permissions };
+    let checks = Checks { registry, overrides, base_dir, permissions, frame };
     let mut problems = Vec::new();
-    let index = check_names(&raw, &mut problems);
-    check_overrides(&raw, overrides, &mut problems);
+    let index = check_names(raw, &mut problems);
+    check_overrides(raw, overrides, &mut problems);
     let checked: Vec<Option<Checked>> =
-        raw.nodes.iter().map(|node| check_node(&raw, node, &checks, &mut problems)).collect();
+        raw.nodes.iter().map(|node| check_node(raw, node, &checks, &mut problems)).collect();
     // Connections, checked for every node whose stage is known: a node whose parameters are
     // wrong is checked with the ports of its default parameters, so its wiring problems show
     // now rather than after the parameters are fixed.
-    let views = port_views(&raw, &checked, registry);
+    let views = port_views(raw, &checked, registry);
     let inputs: Vec<Vec<NodeInput>> = raw
         .nodes
         .iter()
         .zip(&views)
         .map(|(node, view)| {
-            view.as_ref().map_or_else(Vec::new, |v| connect(&raw, node, v, &views, &index, &mut problems))
+            view.as_ref().map_or_else(Vec::new, |v| connect(raw, node, v, &views, &index, &mut problems))
         })
         .collect();
-    check_cycles(&raw, &inputs, &mut problems);
+    check_cycles(raw, &inputs, &mut problems);
     // A node without a stage (its declaration could not be read: `file::parse` reported why)
     // was not checked, so there is no graph even when nothing else is wrong.
     if problems.is_empty() {
@@ -389,6 +417,7 @@ fn in_topological_order(mut checked: Vec<Option<Checked>>, inputs: &[Vec<NodeInp
                 output_ports: c.output_ports,
                 effects: c.effects,
                 write_scope: c.write_scope,
+                depends_on_frame: c.depends_on_frame,
             }
         })
         .collect()

@@ -1,0 +1,109 @@
+//! A graph over a frame range: one validated [`Graph`] per frame, from one reading of the file.
+//!
+//! Every frame is checked before anything runs, so a value that goes bad at frame 200 stops the
+//! shot before frame 0 is drawn. A node whose output changes with the frame and writes a file
+//! must name a different file at each frame (`{frame}` in its path): otherwise each frame would
+//! overwrite the last and the shot would end as one picture.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use regionink_core::Registry;
+
+use super::file::{self, RawGraph};
+use super::frames::{self, FrameRange};
+use super::model::{Graph, Override};
+use super::validate::graph_at;
+use crate::diagnostics::{Diagnostic, Diagnostics, SourceFile};
+use crate::trust::Permissions;
+
+/// A graph at each frame of a range, in order.
+pub struct Sequence {
+    /// The frames.
+    pub range: FrameRange,
+    /// One graph per frame, `graphs[k]` at frame `range.start + k`.
+    pub graphs: Vec<Graph>,
+}
+
+/// Reads the graph file once and validates it at every frame of `range` (else the file's own
+/// `frames`, else frame 0).
+pub fn load_sequence(
+    path: &Path,
+    registry: &Registry,
+    overrides: &[Override],
+    permissions: &Permissions,
+    range: Option<FrameRange>,
+) -> Result<Sequence, Diagnostics> {
+    let source = SourceFile::read(path).map_err(|e| {
+        let what = if path.is_dir() { "is a directory, expected a graph file".to_string() } else { e.to_string() };
+        Diagnostics(vec![Diagnostic::new(format!("cannot read graph {}: {what}", path.display()))])
+    })?;
+    let base_dir =
+        path.parent().map(|p| if p.as_os_str().is_empty() { Path::new(".") } else { p }).unwrap_or(Path::new("."));
+    let base_dir = std::path::absolute(base_dir).unwrap_or_else(|_| base_dir.to_path_buf());
+    let (raw, problems) = file::parse(source).map_err(Diagnostics)?;
+    let range = range
+        .or_else(|| raw.frames.as_ref().and_then(|f| FrameRange::parse(&f.value).ok()))
+        .unwrap_or(FrameRange::single(0));
+    let first = graph_at(&raw, problems, &base_dir, registry, overrides, permissions, range.start)?;
+    let mut graphs = Vec::with_capacity(range.len());
+    if !mentions_frames(&raw, overrides) {
+        // Every frame is the same graph: only the frame it is drawn for differs.
+        for frame in range.frames() {
+            let mut g = first.clone();
+            g.frame.frame = frame;
+            graphs.push(g);
+        }
+    } else {
+        graphs.push(first);
+        for frame in range.frames().skip(1) {
+            graphs.push(graph_at(&raw, Vec::new(), &base_dir, registry, overrides, permissions, frame)?);
+        }
+    }
+    check_files_per_frame(&graphs)?;
+    Ok(Sequence { range, graphs })
+}
+
+fn mentions_frames(raw: &RawGraph, overrides: &[Override]) -> bool {
+    raw.nodes.iter().flat_map(|n| &n.params).any(|p| frames::mentions_frames(&p.text))
+        || overrides.iter().any(|o| frames::mentions_frames(&o.value))
+}
+
+/// A node whose output varies with the frame writes a different file at each frame.
+fn check_files_per_frame(graphs: &[Graph]) -> Result<(), Diagnostics> {
+    let Some(first) = graphs.first() else { return Ok(()) };
+    if graphs.len() < 2 {
+        return Ok(());
+    }
+    let varies: Vec<Vec<bool>> = graphs.iter().map(Graph::varies_with_frame).collect();
+    let mut problems = Vec::new();
+    for (i, node) in first.nodes.iter().enumerate() {
+        if !varies.iter().any(|v| v[i]) {
+            continue;
+        }
+        for (w, written) in node.effects.writes.iter().enumerate() {
+            let mut seen: BTreeMap<PathBuf, i64> = BTreeMap::new();
+            for g in graphs {
+                let Some(file) = g.nodes[i].effects.writes.get(w) else { continue };
+                let path = g.base_dir.join(&file.path);
+                if let Some(&earlier) = seen.get(&path) {
+                    problems.push(
+                        Diagnostic::new(format!(
+                            "node `{}` writes `{}` at frame {earlier} and again at frame {}, and what it writes \
+                             changes with the frame: each frame would overwrite the last",
+                            node.name, file.path, g.frame.frame
+                        ))
+                        .at(node.param_locations.get(written.param).cloned())
+                        .help(format!(
+                            "put the frame in its `{}`: `{{frame}}` or `{{frame:04}}` (e.g. \"out/frame_{{frame:04}}.png\")",
+                            written.param
+                        )),
+                    );
+                    break;
+                }
+                seen.insert(path, g.frame.frame);
+            }
+        }
+    }
+    if problems.is_empty() { Ok(()) } else { Err(Diagnostics(problems)) }
+}

@@ -1,0 +1,147 @@
+//! Graphs over frame ranges, as a user runs them: `--frames A..B`, parameters that are
+//! expressions of the frame, `{frame}` paths, the report's `frame` on every node, nodes that do
+//! not depend on the frame running once, a shot refused whole before anything is drawn, and a
+//! frame's bytes the same however the range was split.
+
+use std::path::{Path, PathBuf};
+use std::process::Output;
+
+mod common;
+
+const TURN: &str = r#"(
+    version: 1,
+    fps: 12,
+    frames: "0..3",
+    nodes: {
+        "scene": (stage: "procedural", params: (seed: 1)),
+        "scene_json": (stage: "write_json", inputs: (value: "scene"), params: (path: "out/scene.json")),
+        "camera": (
+            stage: "camera",
+            inputs: (scene: "scene"),
+            params: (mode: Orbit, azimuth: Expr("30 + 4 * frame"), elevation: Expr("20 + 12 * time"), width: 320, height: 180),
+        ),
+        "buffers": (stage: "render_buffers", inputs: (scene: "scene", camera: "camera")),
+        "lines": (stage: "extract_lines", inputs: (scene: "scene", camera: "camera", buffers: "buffers")),
+        "lines_png": (stage: "write_png", inputs: (image: "lines"), params: (path: "out/lines_{frame:04}.png")),
+        "camera_json": (stage: "write_json", inputs: (value: "camera"), params: (path: "out/camera_{frame}.json")),
+    },
+)"#;
+
+fn shot() -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let graph = dir.path().join("turn.ron");
+    std::fs::write(&graph, TURN).unwrap();
+    (dir, graph)
+}
+
+fn run(graph: &Path, extra: &[&str]) -> (Output, serde_json::Value) {
+    let report = graph.with_file_name(format!("report{}.json", extra.join("_").replace(['.', '/'], "")));
+    let out = common::regionink()
+        .arg("run")
+        .arg(graph)
+        .args(["--quiet", "--no-cache", "--report"])
+        .arg(&report)
+        .args(extra)
+        .output()
+        .unwrap();
+    let json = std::fs::read(&report).map(|b| serde_json::from_slice(&b).unwrap()).unwrap_or_default();
+    (out, json)
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// (frame, status) of every report entry of node `name`.
+fn statuses(report: &serde_json::Value, name: &str) -> Vec<(i64, String)> {
+    report["nodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|n| n["name"] == name)
+        .map(|n| (n["frame"].as_i64().unwrap(), n["status"].as_str().unwrap().to_string()))
+        .collect()
+}
+
+#[test]
+fn a_range_draws_every_frame_and_runs_what_does_not_change_once() {
+    let (dir, graph) = shot();
+    let (out, report) = run(&graph, &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(report["frames"], serde_json::json!([0, 1, 2]));
+    // Every node entry says its frame.
+    assert!(report["nodes"].as_array().unwrap().iter().all(|n| n["frame"].is_i64()));
+    let once = vec![(0, "ran".to_string()), (1, "cached".into()), (2, "cached".into())];
+    assert_eq!(statuses(&report, "scene"), once);
+    assert_eq!(statuses(&report, "scene_json"), once);
+    let every = vec![(0, "ran".to_string()), (1, "ran".into()), (2, "ran".into())];
+    assert_eq!(statuses(&report, "camera"), every);
+    assert_eq!(statuses(&report, "lines_png"), every);
+    for f in 0..3 {
+        assert!(dir.path().join(format!("out/lines_{f:04}.png")).is_file());
+    }
+    // The expressions took each frame's values: azimuth 30 + 4 f, elevation 20 + 12 f / fps.
+    for f in 0..3 {
+        let text = std::fs::read_to_string(dir.path().join(format!("out/camera_{f}.json"))).unwrap();
+        let camera: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let d: Vec<f64> = (0..3).map(|k| -camera["forward"][k].as_f64().unwrap()).collect();
+        let elevation = d[1].atan2(d[0].hypot(d[2])).to_degrees();
+        assert!((elevation - (20.0 + f as f64)).abs() < 1e-3, "frame {f}: elevation {elevation}");
+    }
+    // The pictures differ from frame to frame (the camera turns).
+    let a = std::fs::read(dir.path().join("out/lines_0000.png")).unwrap();
+    let b = std::fs::read(dir.path().join("out/lines_0002.png")).unwrap();
+    assert_ne!(a, b);
+}
+
+#[test]
+fn a_frame_is_the_same_bytes_alone_or_in_its_range() {
+    let (dir, graph) = shot();
+    let (out, _) = run(&graph, &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let in_range = std::fs::read(dir.path().join("out/lines_0002.png")).unwrap();
+    std::fs::remove_dir_all(dir.path().join("out")).unwrap();
+    let (out, report) = run(&graph, &["--frames", "2"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(report["frames"], serde_json::json!([2]));
+    assert_eq!(std::fs::read(dir.path().join("out/lines_0002.png")).unwrap(), in_range);
+    assert!(!dir.path().join("out/lines_0000.png").exists(), "only frame 2 is drawn");
+    // Split another way: 1..3 then 0..1.
+    let (out, _) = run(&graph, &["--frames", "1..3"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(std::fs::read(dir.path().join("out/lines_0002.png")).unwrap(), in_range);
+}
+
+#[test]
+fn a_shot_that_goes_wrong_at_a_later_frame_is_refused_before_anything_is_drawn() {
+    let (dir, graph) = shot();
+    let (out, _) = run(&graph, &["--frames", "0..40", "--set", "camera.height=Expr(\"180 - 5 * frame\")"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    let e = stderr(&out);
+    assert!(e.contains("parameter `height`") && e.contains("at frame 36 it reads `0`"), "{e}");
+    assert!(common::files_under(&dir.path().join("out")).is_empty(), "nothing is written");
+    // A file written at every frame while its input changes.
+    let (out, _) = run(&graph, &["--set", "lines_png.path=out/lines.png"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    let e = stderr(&out);
+    assert!(e.contains("node `lines_png` writes `out/lines.png` at frame 0 and again at frame 1"), "{e}");
+    assert!(e.contains("{frame:04}"), "{e}");
+    // Over one frame it is fine.
+    let (out, _) = run(&graph, &["--frames", "1", "--set", "lines_png.path=out/lines.png"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(dir.path().join("out/lines.png").is_file());
+    // Ranges that hold no frame are command-line mistakes.
+    for bad in ["3..3", "2..1", "a..b", "1.5"] {
+        let (out, _) = run(&graph, &["--frames", bad]);
+        assert_eq!(out.status.code(), Some(2), "--frames {bad}: {}", stderr(&out));
+    }
+}
+
+#[test]
+fn frame_ranges_are_checked_and_listed_by_check() {
+    let (_dir, graph) = shot();
+    let out = common::regionink().arg("check").arg(&graph).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("frames 0..3"), "{text}");
+}
