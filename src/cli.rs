@@ -1,4 +1,4 @@
-//! The command line: `run`, `watch`, `check`, `nodes`, `graph --dot`, `trust`.
+//! The command line: `run`, `watch`, `check`, `nodes`, `graph --dot`, `flicker`, `trust`.
 //!
 //! Exit codes: 0 success; 1 a stage failed; 2 the graph or the command line is invalid;
 //! 130 interrupted (Ctrl-C during `run`). A plugin crate calls [`main_with`] with a registry
@@ -79,12 +79,34 @@ enum Command {
     },
     /// Print the man page (roff) to stdout: `regionink manpage > regionink.1`.
     Manpage,
+    /// Flicker of a drawn sequence: how much its kept lines change from frame to frame,
+    /// against how much its extracted lines do (1 = no flicker of its own).
+    Flicker(FlickerArgs),
     /// Trust folders: graphs in them (or below) may run programs (`exec` nodes) without
     /// --allow-exec. Adds them to the trust file; with no folder, lists the trusted ones.
     Trust {
         /// Folders to trust.
         folders: Vec<PathBuf>,
     },
+}
+
+#[derive(Args, Clone)]
+struct FlickerArgs {
+    /// The extracted lines per frame, a path with {frame} or {frame:04}.
+    #[arg(long, value_name = "PATTERN")]
+    lines: String,
+    /// The kept (simplified) lines per frame, a path with {frame} or {frame:04}.
+    #[arg(long, value_name = "PATTERN")]
+    kept: String,
+    /// The frames, A..B (at least two).
+    #[arg(long, value_name = "A..B", value_parser = parse_frames)]
+    frames: FrameRange,
+    /// How far a line pixel may move and still count as the same (px).
+    #[arg(long, default_value_t = 2.0)]
+    tolerance: f64,
+    /// Print JSON: the per-pair changes, their means and the ratio.
+    #[arg(long)]
+    json: bool,
 }
 
 /// How `graph` prints a graph.
@@ -232,6 +254,7 @@ pub fn main_with(registry: Registry) -> ExitCode {
         Command::Check(args) => check(&registry, &args),
         Command::Nodes { stage, json } => nodes(&registry, stage.as_deref(), json),
         Command::Trust { folders } => trust(&folders),
+        Command::Flicker(args) => flicker(&args),
         // Printing the DAG runs nothing and writes nothing.
         Command::Graph { graph, format, dot } => match load(&registry, &graph, &Permissions::everything()) {
             Ok(g) if format == GraphFormat::Json && !dot => {
@@ -343,6 +366,53 @@ fn check(registry: &Registry, args: &CheckArgs) -> u8 {
         }
         Err(code) => code,
     }
+}
+
+fn flicker(args: &FlickerArgs) -> u8 {
+    if args.frames.is_single() {
+        eprintln!("error: --frames {}: flicker compares consecutive frames, give at least two", args.frames);
+        return EXIT_INVALID;
+    }
+    if !(args.tolerance.is_finite() && args.tolerance >= 0.0) {
+        eprintln!("error: --tolerance {}: give a distance in pixels, 0 or more", args.tolerance);
+        return EXIT_INVALID;
+    }
+    let paths = |pattern: &str| -> Result<Vec<PathBuf>, String> {
+        if !pattern.contains("{frame") {
+            return Err(format!("`{pattern}` names one file: put {{frame}} or {{frame:04}} in it"));
+        }
+        args.frames.frames().map(|f| graph::frames::fill_frame(pattern, f).map(PathBuf::from)).collect()
+    };
+    let measured = paths(&args.lines)
+        .and_then(|p| crate::flicker::changes(&p, args.tolerance))
+        .and_then(|lines| Ok((lines, crate::flicker::changes(&paths(&args.kept)?, args.tolerance)?)));
+    let (lines, kept) = match measured {
+        Ok(m) => m,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return EXIT_INVALID;
+        }
+    };
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let ratio = crate::flicker::ratio(&kept, &lines);
+    if args.json {
+        let o = serde_json::json!({
+            "frames": [args.frames.start, args.frames.end],
+            "tolerance": args.tolerance,
+            "lines_change": lines,
+            "kept_change": kept,
+            "lines_mean": mean(&lines),
+            "kept_mean": mean(&kept),
+            "ratio": ratio,
+        });
+        outln!("{}", serde_json::to_string_pretty(&o).unwrap_or_default());
+    } else {
+        outln!("frames {}: {} pairs, within {} px", args.frames, lines.len(), args.tolerance);
+        outln!("extracted lines: mean change {:.4}", mean(&lines));
+        outln!("kept lines:      mean change {:.4}", mean(&kept));
+        outln!("flicker ratio:   {ratio:.3}");
+    }
+    0
 }
 
 fn trust(folders: &[PathBuf]) -> u8 {

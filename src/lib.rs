@@ -10,6 +10,7 @@ pub mod cli;
 pub mod console;
 pub mod diagnostics;
 pub mod engine;
+pub mod flicker;
 pub mod graph;
 pub mod preview;
 pub mod progress;

@@ -145,3 +145,11 @@ fn frame_ranges_are_checked_and_listed_by_check() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("frames 0..3"), "{text}");
 }
+
+#[test]
+fn a_frame_pattern_given_with_set_as_a_bare_word_is_filled_in() {
+    let (dir, graph) = shot();
+    let (out, _) = run(&graph, &["--frames", "1..3", "--set", "lines_png.path=out/set_{frame:03}.png"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(dir.path().join("out/set_001.png").is_file() && dir.path().join("out/set_002.png").is_file());
+}

@@ -95,6 +95,7 @@ pub struct Job<'a> {
     pub store: &'a Store,
     pub generation: u64,
     pub base_dir: &'a std::path::Path,
+    pub frame: regionink_core::FrameTime,
     pub options: &'a RunOptions,
     pub node: &'a Node,
     pub prekey: Hash,
@@ -108,7 +109,8 @@ pub fn run(job: Job) -> Ran {
     let progress = job.options.progress.start(&node.name, node.stage.name());
     let ctx = Context::new(&node.name, job.base_dir, progress, job.options.cancel.clone())
         .with_run_inputs(job.run_inputs)
-        .with_write_scope(node.write_scope.clone());
+        .with_write_scope(node.write_scope.clone())
+        .with_frame(job.frame);
     let started = Instant::now();
     let result = std::panic::catch_unwind(AssertUnwindSafe(|| node.stage.run(&ctx, &job.inputs, &node.params)));
     let seconds = started.elapsed().as_secs_f64();

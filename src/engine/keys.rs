@@ -1,7 +1,7 @@
 //! Cache keys.
 //!
 //! A node's **pre-key** hashes what it is before it runs: its stage name and version, its
-//! canonical parameters, the graph's folder (relative paths name other files elsewhere) and, for
+//! canonical parameters (and the frame and fps when its stage reads the time), the graph's folder (relative paths name other files elsewhere) and, for
 //! each input, the **content hash** of the output it reads. The manifest stored under the
 //! pre-key lists the files the node read last time; the pre-key and those files' current
 //! hashes give its full **key**, under which its outputs are cached.
@@ -28,6 +28,12 @@ pub fn prekey(graph: &Graph, node: &Node, input_hash: impl Fn(usize, &str) -> Op
     h.update(&node.stage.version().to_le_bytes());
     h.update(node.params.canonical().as_bytes());
     h.update(&[0]);
+    // A stage that samples an animation gives other outputs at another time.
+    if node.stage.reads_time(&node.params) {
+        h.update(b"time\0");
+        h.update(&graph.frame.frame.to_le_bytes());
+        h.update(&graph.frame.fps.to_le_bytes());
+    }
     for inp in &node.inputs {
         let content = input_hash(inp.source, &inp.source_port)?;
         h.update(inp.port.as_bytes());

@@ -119,9 +119,20 @@ impl Engine {
     ) -> Result<RunReport, EvalError> {
         let bar = options.progress.frames(sequence.graphs.len());
         let mut runs = Vec::with_capacity(sequence.graphs.len());
+        // What one frame made and the next does not use is left to the disk cache: memory holds
+        // the shot's common nodes and the last frame, not every frame.
+        if sequence.graphs.len() > 1 {
+            self.store.set_keep_generations(1);
+        }
         for graph in &sequence.graphs {
             bar.start(graph.frame.frame);
-            let report = self.run(graph, options)?;
+            let report = match self.run(graph, options) {
+                Ok(r) => r,
+                Err(e) => {
+                    self.store.set_keep_generations(store::Store::default_keep_generations());
+                    return Err(e);
+                }
+            };
             bar.done();
             let stop = report.failed() || report.cancelled() || !go_on(&report);
             runs.push(report);
@@ -129,6 +140,7 @@ impl Engine {
                 break;
             }
         }
+        self.store.set_keep_generations(store::Store::default_keep_generations());
         Ok(RunReport::merge(runs))
     }
 

@@ -276,6 +276,7 @@ impl<'a> RunState<'a> {
             store: store(engine),
             generation: engine.generation,
             base_dir: &graph.base_dir,
+            frame: graph.frame,
             options,
             node,
             prekey,

@@ -33,6 +33,8 @@ const KEEP_GENERATIONS: u64 = 10;
 pub struct Store {
     memory: Mutex<Memory>,
     disk: Option<DiskCache>,
+    /// Runs an unused memory entry survives.
+    keep_generations: u64,
 }
 
 /// A record lookup: the record or none, and a warning when a damaged one was discarded.
@@ -40,7 +42,7 @@ pub type Lookup<T> = (Option<T>, Option<String>);
 
 impl Store {
     pub fn new(disk: Option<DiskCache>) -> Self {
-        Self { memory: Mutex::default(), disk }
+        Self { memory: Mutex::default(), disk, keep_generations: KEEP_GENERATIONS }
     }
 
     fn memory(&self) -> MutexGuard<'_, Memory> {
@@ -139,9 +141,21 @@ impl Store {
         disk.unwrap_or(Ok(()))
     }
 
+    /// How many runs an unused memory entry survives (a frame range keeps fewer: each frame is a
+    /// run, and the frames' own results are not used again).
+    pub fn set_keep_generations(&mut self, runs: u64) {
+        self.keep_generations = runs;
+    }
+
+    /// The default of [`Store::set_keep_generations`].
+    pub fn default_keep_generations() -> u64 {
+        KEEP_GENERATIONS
+    }
+
     /// After run `generation`: drops memory entries unused for a while, and bounds the disk.
     pub fn finish_run(&self, generation: u64) {
-        self.memory().entries.retain(|_, e| e.last_used + KEEP_GENERATIONS >= generation);
+        let keep = self.keep_generations;
+        self.memory().entries.retain(|_, e| e.last_used + keep >= generation);
         if let Some(disk) = &self.disk {
             disk.enforce_limit();
         }

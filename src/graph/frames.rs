@@ -23,35 +23,7 @@ use evalexpr::{
     HashMapContext, Value,
 };
 
-/// Frames per second when the graph does not say.
-pub const DEFAULT_FPS: f64 = 24.0;
-
-/// One frame of a sequence and the rate its time is counted at.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct FrameTime {
-    /// The frame number.
-    pub frame: i64,
-    /// Frames per second.
-    pub fps: f64,
-}
-
-impl FrameTime {
-    /// Frame `frame` at `fps`.
-    pub fn new(frame: i64, fps: f64) -> Self {
-        Self { frame, fps }
-    }
-
-    /// Seconds from frame 0.
-    pub fn time(&self) -> f64 {
-        self.frame as f64 / self.fps
-    }
-}
-
-impl Default for FrameTime {
-    fn default() -> Self {
-        Self { frame: 0, fps: DEFAULT_FPS }
-    }
-}
+pub use regionink_core::time::{DEFAULT_FPS, FrameTime};
 
 /// A half-open range of frames, `start..end`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -213,6 +185,12 @@ fn string_literal(text: &str, i: usize) -> Option<usize> {
         }
     }
     None
+}
+
+/// `pattern` with `{frame}` and `{frame:0N}` filled in for `frame` (a path pattern given on
+/// the command line).
+pub fn fill_frame(pattern: &str, frame: i64) -> Result<String, String> {
+    frame_patterns(pattern, frame).map(|(text, _)| text).map_err(|(_, _, message)| message)
 }
 
 /// Replaces `{frame}` and `{frame:0N}` in a string literal's text. Returns the new text and

@@ -137,12 +137,13 @@ impl Graph {
         (0..self.nodes.len()).filter(|&i| needed[i]).collect()
     }
 
-    /// For each node, whether its parameters or those of a node it reads from read the frame:
+    /// For each node, whether its parameters or stage (or those of a node it reads from) read the frame:
     /// what it computes may differ from frame to frame.
     pub fn varies_with_frame(&self) -> Vec<bool> {
         let mut varies = vec![false; self.nodes.len()];
         for (i, n) in self.nodes.iter().enumerate() {
-            varies[i] = n.depends_on_frame || n.inputs.iter().any(|inp| varies[inp.source]);
+            varies[i] =
+                n.depends_on_frame || n.stage.reads_time(&n.params) || n.inputs.iter().any(|inp| varies[inp.source]);
         }
         varies
     }

@@ -165,6 +165,24 @@ pub(super) fn check_node(
     })
 }
 
+/// A bare word from `--set` (`--set png.path=out/f_{frame:04}.png`, taken as a string later)
+/// has its `{frame}` outside any string literal: it is filled in as a whole.
+fn bare_word_patterns(
+    p: &RawParam,
+    s: frames::Substituted,
+    checks: &Checks,
+) -> Result<frames::Substituted, frames::SubstituteError> {
+    if !matches!(p.origin, ParamOrigin::CommandLine(_)) || !s.text.contains("{frame") {
+        return Ok(s);
+    }
+    let text = frames::fill_frame(&s.text, checks.frame.frame).map_err(|message| frames::SubstituteError {
+        offset: 0,
+        len: s.text.len(),
+        message,
+    })?;
+    Ok(frames::Substituted { text, depends_on_frame: true, changed: true })
+}
+
 /// Fills each parameter's `Expr(...)` and `{frame}` in for the frame being checked (see
 /// [`super::frames`]). Returns the texts as written of the parameters it changed, and whether
 /// any of them reads the frame.
@@ -178,7 +196,7 @@ fn fill_in_frame(
     let mut written = BTreeMap::new();
     let mut depends_on_frame = false;
     for p in params.iter_mut().filter(|p| frames::mentions_frames(&p.text)) {
-        match frames::substitute(&p.text, &checks.frame) {
+        match frames::substitute(&p.text, &checks.frame).and_then(|s| bare_word_patterns(p, s, checks)) {
             Ok(s) => {
                 depends_on_frame |= s.depends_on_frame;
                 if s.changed {

@@ -4,6 +4,7 @@
 //! keys the node's cache entry on it and watches it), every write is atomic (temp file in the
 //! same folder, then rename) and recorded (so a cached sink can check its output is still there).
 
+use crate::time::FrameTime;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -155,6 +156,7 @@ pub struct Context {
     writes: Mutex<Vec<FileRecord>>,
     warnings: Mutex<Vec<String>>,
     attempted: Mutex<Vec<PathBuf>>,
+    frame: FrameTime,
 }
 
 /// What a finished stage read, wrote and warned about.
@@ -185,7 +187,21 @@ impl Context {
             writes: Mutex::default(),
             warnings: Mutex::default(),
             attempted: Mutex::default(),
+            frame: FrameTime::default(),
         }
+    }
+
+    /// The same context, running at `frame` of a sequence.
+    pub fn with_frame(mut self, frame: FrameTime) -> Self {
+        self.frame = frame;
+        self
+    }
+
+    /// The frame the stage runs at (frame 0 at 24 fps outside a sequence). A stage that reads it
+    /// must say so with [`crate::Stage::reads_time`], or its cached outputs would serve every
+    /// frame.
+    pub fn frame(&self) -> FrameTime {
+        self.frame
     }
 
     /// The same context, sharing `inputs` with the other nodes of its run: what it reads joins

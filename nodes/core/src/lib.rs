@@ -31,6 +31,7 @@ pub mod scene;
 pub mod simplify;
 pub mod stage;
 pub mod styled;
+pub mod time;
 pub mod union_find;
 pub mod value;
 
@@ -49,6 +50,7 @@ pub use scene::{MeshObject, Scene, SceneCamera};
 pub use simplify::{Priorities, PriorityIndex, RoundRecord, Simplified, SimplifiedRegion};
 pub use stage::{DynStage, Effects, Inputs, Outputs, ParamDoc, ParamIssue, ParamTable, PortSpec, Stage, WrittenFile};
 pub use styled::{Fill, Stroke, Styled};
+pub use time::FrameTime;
 pub use value::{Value, ValueKind};
 
 /// The version of the value types' serialized layout. It is part of every cache key, so a

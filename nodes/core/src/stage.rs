@@ -271,6 +271,11 @@ pub trait Stage: Send + Sync + 'static {
     fn effects(&self, params: &Self::Params) -> Effects {
         params.written_files()
     }
+    /// Whether, with these parameters, the stage reads the frame's time from its context (it
+    /// samples an animation): the time then enters its cache key.
+    fn reads_time(&self, _params: &Self::Params) -> bool {
+        false
+    }
     /// Does the work. Every input port that is required is present and of an accepted kind.
     fn run(&self, ctx: &Context, inputs: &Inputs, params: &Self::Params) -> Result<Outputs, StageError>;
 }
@@ -317,6 +322,8 @@ pub trait DynStage: Send + Sync {
     fn outputs(&self, params: &ParsedParams) -> Vec<PortSpec>;
     /// See [`Stage::effects`].
     fn effects(&self, params: &ParsedParams) -> Effects;
+    /// See [`Stage::reads_time`].
+    fn reads_time(&self, params: &ParsedParams) -> bool;
     /// See [`Stage::run`].
     fn run(&self, ctx: &Context, inputs: &Inputs, params: &ParsedParams) -> Result<Outputs, StageError>;
 }
@@ -358,6 +365,9 @@ impl<S: Stage> DynStage for S {
     }
     fn effects(&self, params: &ParsedParams) -> Effects {
         Stage::effects(self, typed::<S::Params>(params))
+    }
+    fn reads_time(&self, params: &ParsedParams) -> bool {
+        Stage::reads_time(self, typed::<S::Params>(params))
     }
     fn run(&self, ctx: &Context, inputs: &Inputs, params: &ParsedParams) -> Result<Outputs, StageError> {
         Stage::run(self, ctx, inputs, typed::<S::Params>(params))
