@@ -222,11 +222,8 @@ fn run_once(
 ) -> Option<crate::engine::RunReport> {
     let options = step.options;
     match graph::load_sequence(step.graph_path, engine.registry(), step.overrides, &options.permissions, options.frames)
-        .map(|mut s| {
-            let first = s.graphs.remove(0);
-            s.range.start += 1;
-            (first, s)
-        }) {
+        .map(|s| (s.graphs[0].clone(), s))
+    {
         Err(diagnostics) => {
             print_diagnostics(&diagnostics);
             step.preview.graph_invalid(run, diagnostics.to_string());
@@ -235,7 +232,7 @@ fn run_once(
                 "[watch] run {run}: the graph is invalid; the last good outputs stay; waiting for a fix"
             );
         }
-        Ok((g, rest)) => {
+        Ok((g, all)) => {
             step.preview.run_started(run, &g);
             match engine.run(&g, step.run_options) {
                 Err(e) => {
@@ -250,8 +247,7 @@ fn run_once(
                     let recomputed = report.recomputed();
                     let cached = report.nodes.len() - recomputed.len();
                     let outcome = if code == 0 { "ok" } else { "FAILED" };
-                    let frame =
-                        if rest.graphs.is_empty() { String::new() } else { format!(" frame {}", g.frame.frame) };
+                    let frame = if all.graphs.len() < 2 { String::new() } else { format!(" frame {}", g.frame.frame) };
                     status!(
                         options.quiet,
                         "[watch] run {run}:{frame} {outcome}; recomputed {} node(s): [{}]; {cached} unchanged; {:.3} s",
@@ -259,10 +255,10 @@ fn run_once(
                         recomputed.join(", "),
                         report.seconds
                     );
-                    if rest.graphs.is_empty() || code != 0 || !go_on(&report) {
+                    if all.graphs.len() < 2 || code != 0 || !go_on(&report) {
                         return Some(report);
                     }
-                    return Some(run_rest(engine, step, run, report, &rest, go_on));
+                    return Some(run_rest(engine, step, run, report, &all, go_on));
                 }
             }
         }
@@ -270,24 +266,30 @@ fn run_once(
     None
 }
 
-/// The frames of a range after the first, once the first is on disk.
+/// The whole range once its first frame is on disk (that frame is cached by then, so it costs
+/// nothing; a sink that gathers every frame, `write_animation`, needs it).
 fn run_rest(
     engine: &mut Engine,
     step: &Step,
     run: u64,
     first: crate::engine::RunReport,
-    rest: &Sequence,
+    all: &Sequence,
     go_on: &mut dyn FnMut(&crate::engine::RunReport) -> bool,
 ) -> crate::engine::RunReport {
     let quiet = step.options.quiet;
-    let total = rest.graphs.len() + 1;
-    match engine.run_frames(rest, step.run_options, |r| go_on(r)) {
+    let total = all.graphs.len();
+    let mut frames_seen = 0;
+    let ran = engine.run_frames(all, step.run_options, |r| {
+        frames_seen += 1;
+        // The first frame was asked about already.
+        frames_seen == 1 || go_on(r)
+    });
+    match ran {
         Err(e) => {
             eprintln!("error: {e}");
             first
         }
-        Ok(others) => {
-            let report = crate::engine::RunReport::merge(vec![first, others]);
+        Ok(report) => {
             let drawn = report.frames().len();
             let code = finish_run(&report, step.options.report.as_deref(), true);
             let outcome = if code != 0 {
@@ -299,9 +301,8 @@ fn run_rest(
             };
             status!(
                 quiet,
-                "[watch] run {run}: frames {}..{}: {outcome}; {drawn} of {total} frame(s) drawn; {:.3} s",
-                rest.range.start - 1,
-                rest.range.end,
+                "[watch] run {run}: frames {}: {outcome}; {drawn} of {total} frame(s) drawn; {:.3} s",
+                all.range,
                 report.seconds
             );
             report

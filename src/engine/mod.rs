@@ -8,7 +8,9 @@
 //! - [`store`]: the cache front, owning the in-memory level and the disk cache;
 //! - [`schedule`]: one run's plan and its worker pool;
 //! - [`invoke`]: one stage's run, from its context to its stored entry;
-//! - [`report`]: what the run tells the user.
+//! - [`report`]: what the run tells the user;
+//! - `frames`: a frame range, run frame by frame on the same caches, and the sinks that gather
+//!   every frame into one file.
 //!
 //! **Invariant:** the engine reads or writes no file itself except cache records and the
 //! hashing of files stages recorded; stages do their I/O through their `Context`.
@@ -16,6 +18,7 @@
 pub mod keys;
 pub mod report;
 
+mod frames;
 mod invoke;
 mod schedule;
 mod store;
@@ -30,7 +33,7 @@ use regionink_core::{FileRecord, Hash, Outputs, Registry, hash_bytes};
 pub use report::{NodeReport, RunReport, Status};
 
 use crate::cache::DiskCache;
-use crate::graph::{Graph, Sequence};
+use crate::graph::Graph;
 use crate::progress::Progress;
 
 /// Problems that stop a run before it starts.
@@ -106,48 +109,22 @@ impl Engine {
         report.reads.iter().filter(|r| current(r) != Some(r.hash)).map(|r| r.path.clone()).collect()
     }
 
-    /// Evaluates the targets at every frame of `sequence`, in order, one [`Engine::run`] per
-    /// frame on the same caches: a node whose key is the same at every frame (nothing it reads
-    /// depends on the frame) runs at the first and is cached at the others. Stops after a frame
-    /// in which a node failed, when the run is cancelled, or when `go_on` (asked after each frame
-    /// with its report) says no. Returns the frames' reports merged.
-    pub fn run_frames(
-        &mut self,
-        sequence: &Sequence,
-        options: &RunOptions,
-        mut go_on: impl FnMut(&RunReport) -> bool,
-    ) -> Result<RunReport, EvalError> {
-        let bar = options.progress.frames(sequence.graphs.len());
-        let mut runs = Vec::with_capacity(sequence.graphs.len());
-        // What one frame made and the next does not use is left to the disk cache: memory holds
-        // the shot's common nodes and the last frame, not every frame.
-        if sequence.graphs.len() > 1 {
-            self.store.set_keep_generations(1);
-        }
-        for graph in &sequence.graphs {
-            bar.start(graph.frame.frame);
-            let report = match self.run(graph, options) {
-                Ok(r) => r,
-                Err(e) => {
-                    self.store.set_keep_generations(store::Store::default_keep_generations());
-                    return Err(e);
-                }
-            };
-            bar.done();
-            let stop = report.failed() || report.cancelled() || !go_on(&report);
-            runs.push(report);
-            if stop || options.cancel.load(std::sync::atomic::Ordering::SeqCst) {
-                break;
-            }
-        }
-        self.store.set_keep_generations(store::Store::default_keep_generations());
-        Ok(RunReport::merge(runs))
-    }
-
     /// Evaluates `graph`'s targets.
     pub fn run(&mut self, graph: &Graph, options: &RunOptions) -> Result<RunReport, EvalError> {
         self.generation += 1;
         let started = Instant::now();
+        let targets = target_indices(graph, options)?;
+        let needed = graph.ancestors(&targets);
+        let mut report = schedule::RunState::new(self, graph, options).run(&targets, &needed);
+        report.seconds = started.elapsed().as_secs_f64();
+        self.store.finish_run(self.generation);
+        Ok(report)
+    }
+}
+
+/// The nodes a run evaluates: `--target` nodes, else the sinks.
+fn target_indices(graph: &Graph, options: &RunOptions) -> Result<Vec<usize>, EvalError> {
+    {
         let targets: Vec<usize> = if options.targets.is_empty() {
             graph.sinks()
         } else {
@@ -164,10 +141,6 @@ impl Engine {
                 })
                 .collect::<Result<_, _>>()?
         };
-        let needed = graph.ancestors(&targets);
-        let mut report = schedule::RunState::new(self, graph, options).run(&targets, &needed);
-        report.seconds = started.elapsed().as_secs_f64();
-        self.store.finish_run(self.generation);
-        Ok(report)
+        Ok(targets)
     }
 }

@@ -78,7 +78,8 @@ fn check_files_per_frame(graphs: &[Graph]) -> Result<(), Diagnostics> {
     let varies: Vec<Vec<bool>> = graphs.iter().map(Graph::varies_with_frame).collect();
     let mut problems = Vec::new();
     for (i, node) in first.nodes.iter().enumerate() {
-        if !varies.iter().any(|v| v[i]) {
+        // A gathering sink (`write_animation`) writes one file for the whole range by design.
+        if !varies.iter().any(|v| v[i]) || node.stage.gathers_frames(&node.params) {
             continue;
         }
         for (w, written) in node.effects.writes.iter().enumerate() {

@@ -276,6 +276,21 @@ pub trait Stage: Send + Sync + 'static {
     fn reads_time(&self, _params: &Self::Params) -> bool {
         false
     }
+    /// Whether the stage is a sink that writes one file for a whole frame range (an animation):
+    /// over a range the engine then calls [`Stage::gather_frame`] at each frame and
+    /// [`Stage::write_gathered`] once at the end, instead of [`Stage::run`] at each frame. Its
+    /// `run` is the one-frame case.
+    fn gathers_frames(&self, _params: &Self::Params) -> bool {
+        false
+    }
+    /// What a gathering stage keeps of one frame's inputs (compact: what it will write).
+    fn gather_frame(&self, _ctx: &Context, _inputs: &Inputs, _params: &Self::Params) -> Result<Vec<u8>, StageError> {
+        Err(StageError::new(format!("stage `{}` does not gather frames", self.name())))
+    }
+    /// Writes what [`Stage::gather_frame`] kept of each frame, in frame order.
+    fn write_gathered(&self, _ctx: &Context, _frames: &[Vec<u8>], _params: &Self::Params) -> Result<(), StageError> {
+        Err(StageError::new(format!("stage `{}` does not gather frames", self.name())))
+    }
     /// Does the work. Every input port that is required is present and of an accepted kind.
     fn run(&self, ctx: &Context, inputs: &Inputs, params: &Self::Params) -> Result<Outputs, StageError>;
 }
@@ -324,6 +339,12 @@ pub trait DynStage: Send + Sync {
     fn effects(&self, params: &ParsedParams) -> Effects;
     /// See [`Stage::reads_time`].
     fn reads_time(&self, params: &ParsedParams) -> bool;
+    /// See [`Stage::gathers_frames`].
+    fn gathers_frames(&self, params: &ParsedParams) -> bool;
+    /// See [`Stage::gather_frame`].
+    fn gather_frame(&self, ctx: &Context, inputs: &Inputs, params: &ParsedParams) -> Result<Vec<u8>, StageError>;
+    /// See [`Stage::write_gathered`].
+    fn write_gathered(&self, ctx: &Context, frames: &[Vec<u8>], params: &ParsedParams) -> Result<(), StageError>;
     /// See [`Stage::run`].
     fn run(&self, ctx: &Context, inputs: &Inputs, params: &ParsedParams) -> Result<Outputs, StageError>;
 }
@@ -368,6 +389,15 @@ impl<S: Stage> DynStage for S {
     }
     fn reads_time(&self, params: &ParsedParams) -> bool {
         Stage::reads_time(self, typed::<S::Params>(params))
+    }
+    fn gathers_frames(&self, params: &ParsedParams) -> bool {
+        Stage::gathers_frames(self, typed::<S::Params>(params))
+    }
+    fn gather_frame(&self, ctx: &Context, inputs: &Inputs, params: &ParsedParams) -> Result<Vec<u8>, StageError> {
+        Stage::gather_frame(self, ctx, inputs, typed::<S::Params>(params))
+    }
+    fn write_gathered(&self, ctx: &Context, frames: &[Vec<u8>], params: &ParsedParams) -> Result<(), StageError> {
+        Stage::write_gathered(self, ctx, frames, typed::<S::Params>(params))
     }
     fn run(&self, ctx: &Context, inputs: &Inputs, params: &ParsedParams) -> Result<Outputs, StageError> {
         Stage::run(self, ctx, inputs, typed::<S::Params>(params))

@@ -16,5 +16,5 @@ pub mod font;
 pub mod png;
 pub mod svg;
 
-pub use png::{PngColour, encode_png};
+pub use png::{PngColour, encode_apng, encode_png};
 pub use svg::Svg;

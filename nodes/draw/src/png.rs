@@ -1,4 +1,4 @@
-//! The one PNG encoder setting every stage uses: default compression, adaptive filtering, no
+//! The one PNG encoder setting every stage uses (and the animated PNG of a frame range): default compression, adaptive filtering, no
 //! metadata chunks. Deterministic: the same samples give the same bytes.
 
 use image::codecs::png::{CompressionType, FilterType, PngEncoder};
@@ -43,9 +43,53 @@ pub fn encode_png(width: u32, height: u32, samples: &[u8], colour: PngColour) ->
     Ok(out)
 }
 
+/// Encodes frames of `width` x `height` RGBA8 pixels as an animated PNG (APNG) that loops
+/// forever, each frame shown `delay.0 / delay.1` seconds. Deterministic like [`encode_png`].
+pub fn encode_apng(width: u32, height: u32, frames: &[Vec<u8>], delay: (u16, u16)) -> Result<Vec<u8>, String> {
+    let expected = width as usize * height as usize * 4;
+    if frames.is_empty() {
+        return Err("an animation needs at least one frame".into());
+    }
+    if let Some((k, f)) = frames.iter().enumerate().find(|(_, f)| f.len() != expected) {
+        return Err(format!("frame {k}: {} samples do not fill {width} x {height} RGBA pixels", f.len()));
+    }
+    let bad = |e: png::EncodingError| format!("cannot encode the animation: {e}");
+    let mut out = Vec::new();
+    let mut encoder = png::Encoder::new(&mut out, width, height);
+    encoder.set_color(png::ColorType::Rgba);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.set_animated(frames.len() as u32, 0).map_err(bad)?;
+    encoder.set_frame_delay(delay.0, delay.1.max(1)).map_err(bad)?;
+    let mut writer = encoder.write_header().map_err(bad)?;
+    for f in frames {
+        writer.write_image_data(f).map_err(bad)?;
+    }
+    writer.finish().map_err(bad)?;
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn animations_hold_every_frame_and_their_delay() {
+        let frames: Vec<Vec<u8>> = (0..3u8).map(|k| vec![k * 40; 4 * 2 * 2]).collect();
+        let bytes = encode_apng(2, 2, &frames, (1, 12)).unwrap();
+        assert_eq!(bytes, encode_apng(2, 2, &frames, (1, 12)).unwrap());
+        let mut reader = png::Decoder::new(std::io::Cursor::new(&bytes)).read_info().unwrap();
+        let control = reader.info().animation_control.unwrap();
+        assert_eq!((control.num_frames, control.num_plays), (3, 0));
+        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+        for k in 0..3u8 {
+            reader.next_frame(&mut buf).unwrap();
+            let fc = reader.info().frame_control.unwrap();
+            assert_eq!((fc.delay_num, fc.delay_den), (1, 12));
+            assert!(buf.iter().all(|&v| v == k * 40));
+        }
+        assert!(encode_apng(2, 2, &[vec![0; 3]], (1, 12)).unwrap_err().contains("frame 0"));
+        assert!(encode_apng(2, 2, &[], (1, 12)).is_err());
+    }
 
     #[test]
     fn round_trips_and_is_deterministic() {

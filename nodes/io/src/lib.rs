@@ -22,6 +22,7 @@ pub mod exec;
 pub mod lines_picture;
 pub mod plot_loss;
 pub mod visualize;
+pub mod write_animation;
 pub mod write_exr;
 pub mod write_json;
 pub mod write_png;
@@ -31,16 +32,18 @@ pub use codec::ExrCompression;
 pub use exec::{Exec, ExecParams, StructuredFormat};
 pub use plot_loss::{PlotLossParams, PlotLossStage};
 pub use visualize::{Visualize, VisualizeParams, visualize};
+pub use write_animation::{WriteAnimation, WriteAnimationParams};
 pub use write_exr::{WriteExr, WriteExrParams};
 pub use write_json::{WriteJson, WriteJsonParams};
 pub use write_png::{Channel, WritePng, WritePngParams};
 pub use write_svg::{WriteSvg, WriteSvgParams};
 
-/// Registers `visualize`, `write_png`, `write_exr`, `write_json`, `write_svg`, `plot_loss` and
+/// Registers `visualize`, `write_png`, `write_animation`, `write_exr`, `write_json`, `write_svg`, `plot_loss` and
 /// `exec`.
 pub fn register(registry: &mut regionink_core::Registry) {
     registry.register(Visualize);
     registry.register(WritePng);
+    registry.register(WriteAnimation);
     registry.register(WriteExr);
     registry.register(WriteJson);
     registry.register(WriteSvg);
@@ -58,7 +61,7 @@ mod tests {
         super::register(&mut registry);
         assert_eq!(
             registry.names(),
-            ["exec", "plot_loss", "visualize", "write_exr", "write_json", "write_png", "write_svg"]
+            ["exec", "plot_loss", "visualize", "write_animation", "write_exr", "write_json", "write_png", "write_svg"]
         );
         for stage in registry.iter() {
             // Every field of the defaults is documented, in order.

@@ -120,7 +120,7 @@ pub(crate) struct Raster {
 
 impl Raster {
     /// The same pixels as RGBA: grey and RGB get alpha 255.
-    fn into_rgba(self) -> Image {
+    pub(crate) fn into_rgba(self) -> Image {
         let samples = match self.channels {
             1 => self.samples.iter().flat_map(|&v| [v, v, v, 255]).collect(),
             3 => self.samples.chunks_exact(3).flat_map(|c| [c[0], c[1], c[2], 255]).collect(),

@@ -376,7 +376,7 @@ mod tests {
             .map(|i| [DVec2::new(60.0, 50.5 + 2.5 * i as f64), DVec2::new(260.0, 50.5 + 2.5 * i as f64)])
             .collect();
         let buffers = crate::testutil::fake_buffers(w, h);
-        let exact = regionink_planar::Tolerances { snap_tolerance: 0.0, merge_distance: 0.0 };
+        let exact = regionink_planar::Tolerances { snap_tolerance: 0.0, merge_distance: 0.0, extend_tolerance: 0.0 };
         let topo = regionink_planar::build_topology(w, h, &segs, exact).unwrap();
         let mut map = regionink_planar::labels::finish(topo, &buffers).unwrap();
         map.z = regionink_planar::initial_z(map.variables.len(), 3);
@@ -414,7 +414,7 @@ mod tests {
                 [DVec2::new(x, y), DVec2::new(x + side, y), DVec2::new(x + side, y + side), DVec2::new(x, y + side)];
             segs.extend((0..4).map(|k| [c[k], c[(k + 1) % 4]]));
         }
-        let exact = regionink_planar::Tolerances { snap_tolerance: 0.0, merge_distance: 0.0 };
+        let exact = regionink_planar::Tolerances { snap_tolerance: 0.0, merge_distance: 0.0, extend_tolerance: 0.0 };
         let topo = regionink_planar::build_topology(w, h, &segs, exact).unwrap();
         let mut map = regionink_planar::labels::finish(topo, &crate::testutil::fake_buffers(w, h)).unwrap();
         map.z = regionink_planar::initial_z(map.variables.len(), 5);

@@ -46,6 +46,9 @@ pub struct Tolerances {
     pub snap_tolerance: f64,
     /// Points within this distance merge (0: only identical points).
     pub merge_distance: f64,
+    /// A dangling end that stops short of a line straight ahead of it, within this distance
+    /// along its own direction, extends onto it (0: off).
+    pub extend_tolerance: f64,
 }
 
 /// The topology of a triangulated drawing, before rasterization.
@@ -227,8 +230,10 @@ fn clean(width: u32, height: u32, raw: &[[DVec2; 2]], tol: Tolerances) -> Cleane
         push_segment(&mut segments, &mut seen, idx, &mut stats);
     }
     let mut points = merger.points;
-    if tol.snap_tolerance > 0.0 && tol.snap_tolerance.is_finite() {
-        segments = snap_dangling(&mut points, segments, w, h, tol.snap_tolerance, &mut stats);
+    let snap = if tol.snap_tolerance.is_finite() { tol.snap_tolerance.max(0.0) } else { 0.0 };
+    let extend = if tol.extend_tolerance.is_finite() { tol.extend_tolerance.max(0.0) } else { 0.0 };
+    if snap > 0.0 || extend > 0.0 {
+        segments = snap_dangling(&mut points, segments, w, h, Reach { snap, extend }, &mut stats);
     }
     segments = split_at_points_on(&points, segments, w, h, on_eps, &mut stats);
     Cleaned { points, segments, stats }
@@ -390,16 +395,60 @@ fn own_polyline_near(v: u32, all: &[[u32; 2]], incident: &[Vec<u32>], points: &[
     own
 }
 
+/// How far a dangling end reaches for a line: `snap` in any direction, `extend` straight ahead.
+#[derive(Clone, Copy)]
+struct Reach {
+    snap: f64,
+    extend: f64,
+}
+
+/// The direction a dangling end `v` points in: from the point `back` px of arc length behind
+/// it on its own polyline (`own`, the segments walked from `v`) to `v`.
+fn end_direction(v: u32, own: &[u32], all: &[[u32; 2]], points: &[DVec2], back: f64) -> Option<DVec2> {
+    let p = points[v as usize];
+    let (mut cur, mut walked, mut behind) = (v, 0.0, p);
+    for &si in own {
+        let s = all[si as usize];
+        let other = if s[0] == cur { s[1] } else { s[0] };
+        walked += points[cur as usize].distance(points[other as usize]);
+        behind = points[other as usize];
+        cur = other;
+        if walked >= back {
+            break;
+        }
+    }
+    let d = p - behind;
+    (d.length() > 1e-9).then(|| d / d.length())
+}
+
+/// Where the ray `p + t d`, `0 < t <= reach`, first meets segment `[a, b]`: `(t, s)` with the
+/// hit at `a + s (b - a)`.
+fn ray_hit(p: DVec2, d: DVec2, reach: f64, a: DVec2, b: DVec2) -> Option<(f64, f64)> {
+    let e = b - a;
+    let denom = d.perp_dot(e);
+    if denom.abs() < 1e-12 {
+        return None;
+    }
+    let ap = a - p;
+    let t = ap.perp_dot(e) / denom;
+    let s = ap.perp_dot(d) / denom;
+    (t > 1e-9 && t <= reach && (0.0..=1.0).contains(&s)).then_some((t, s))
+}
+
 /// Snaps every dangling end (degree 1, off the frame) onto the nearest other segment or frame
-/// side within `tol`, splitting what it lands on.
+/// side within `reach.snap`, else onto the first one straight ahead within `reach.extend` (a
+/// T-junction that stops short of the line it meets: an occluded line ends where visibility
+/// flips, which the depth test places up to a pixel or two before the occluding contour),
+/// splitting what it lands on.
 fn snap_dangling(
     points: &mut [DVec2],
     segments: Vec<[u32; 2]>,
     w: f64,
     h: f64,
-    tol: f64,
+    reach: Reach,
     stats: &mut BuildStats,
 ) -> Vec<[u32; 2]> {
+    let tol = reach.snap.max(reach.extend);
     // The frame sides are candidates too: segments 0..4 of `all`.
     let mut all: Vec<[u32; 2]> = vec![[0, 1], [1, 2], [2, 3], [3, 0]];
     all.extend_from_slice(&segments);
@@ -450,20 +499,37 @@ fn snap_dangling(
         let own = own_polyline_near(v, &all, &incident, points, 2.0 * tol);
         let p = points[v as usize];
         let (lo, hi) = (key(p - DVec2::splat(tol)), key(p + DVec2::splat(tol)));
-        let mut best: Option<(f64, u32, f64, DVec2)> = None;
-        for y in lo.1..=hi.1 {
-            for x in lo.0..=hi.0 {
-                let Some(list) = grid.get(&(x, y)) else { continue };
-                for &si in list {
+        let candidates = || {
+            (lo.1..=hi.1)
+                .flat_map(move |y| (lo.0..=hi.0).map(move |x| (x, y)))
+                .filter_map(|c| grid.get(&c))
+                .flatten()
+                .copied()
+                .filter(|&si| {
                     let s = all[si as usize];
-                    if s[0] == v || s[1] == v || own.contains(&si) {
-                        continue;
-                    }
-                    let (t, q) = closest(points[s[0] as usize], points[s[1] as usize], p);
-                    let d = q.distance(p);
-                    if d <= tol && best.is_none_or(|(bd, bs, _, _)| d < bd || (d == bd && si < bs)) {
-                        best = Some((d, si, t, q));
-                    }
+                    s[0] != v && s[1] != v && !own.contains(&si)
+                })
+        };
+        let mut best: Option<(f64, u32, f64, DVec2)> = None;
+        for si in candidates() {
+            let s = all[si as usize];
+            let (t, q) = closest(points[s[0] as usize], points[s[1] as usize], p);
+            let d = q.distance(p);
+            if d <= reach.snap && best.is_none_or(|(bd, bs, _, _)| d < bd || (d == bd && si < bs)) {
+                best = Some((d, si, t, q));
+            }
+        }
+        if best.is_none()
+            && reach.extend > 0.0
+            && let Some(dir) = end_direction(v, &own, &all, points, 2.0)
+        {
+            for si in candidates() {
+                let s = all[si as usize];
+                let (a, b) = (points[s[0] as usize], points[s[1] as usize]);
+                if let Some((t, sp)) = ray_hit(p, dir, reach.extend, a, b)
+                    && best.is_none_or(|(bt, bs, _, _)| t < bt || (t == bt && si < bs))
+                {
+                    best = Some((t, si, sp, a.lerp(b, sp)));
                 }
             }
         }
@@ -760,12 +826,38 @@ fn extract(cdt: &Cdt, width: u32, height: u32) -> Topology {
 mod tests {
     use super::*;
 
+    /// A square whose top side stops 1.5 px short of its right side (an occluded line ending
+    /// where its visibility flipped): with the end extended straight ahead the square encloses
+    /// a region; a line ending 1.5 px *beside* a line (parallel to it) is left alone.
+    #[test]
+    fn ends_that_stop_short_of_a_line_ahead_extend_onto_it() {
+        let p = |x: f64, y: f64| DVec2::new(x, y);
+        let square = vec![
+            [p(20.0, 20.0), p(20.0, 60.0)],
+            [p(20.0, 60.0), p(60.0, 60.0)],
+            [p(60.0, 60.0), p(60.0, 20.0)],
+            [p(20.0, 20.0), p(58.5, 20.0)],
+        ];
+        let regions = |segments: &[[DVec2; 2]], extend: f64| {
+            let tol = Tolerances { snap_tolerance: 0.5, merge_distance: 0.05, extend_tolerance: extend };
+            build_topology(100, 80, segments, tol).unwrap().areas.len()
+        };
+        assert_eq!(regions(&square, 0.0), 1, "open: one region");
+        assert_eq!(regions(&square, 2.0), 2, "closed: the square and the rest");
+        assert_eq!(regions(&square, 1.0), 1, "1.5 px is beyond a 1 px reach");
+        // Beside, not ahead: a line ending next to a parallel line 1.5 px away stays open.
+        let beside = vec![[p(20.0, 20.0), p(60.0, 20.0)], [p(20.0, 21.5), p(50.0, 21.5)]];
+        let tol = Tolerances { snap_tolerance: 0.5, merge_distance: 0.05, extend_tolerance: 2.0 };
+        let t = build_topology(100, 80, &beside, tol).unwrap();
+        assert_eq!(t.areas.len(), 1);
+    }
+
     /// Found by `tests/fuzz_segments.rs`: the snapping grid had 8 px cells whatever the frame, so
     /// the frame sides of a 2^32 px frame filled ~10^9 cells and ran out of memory.
     #[test]
     fn huge_frame_snaps_without_a_huge_grid() {
         let segs = [[DVec2::new(1e3, 1e3), DVec2::new(2e3, 1.5e3)]];
-        let tol = Tolerances { snap_tolerance: 0.5, merge_distance: 0.05 };
+        let tol = Tolerances { snap_tolerance: 0.5, merge_distance: 0.05, extend_tolerance: 0.0 };
         let topo = build_topology(u32::MAX, u32::MAX, &segs, tol).unwrap();
         let side = f64::from(u32::MAX);
         let total: f64 = topo.areas.iter().sum();
@@ -777,7 +869,7 @@ mod tests {
     /// so small that a frame corner's cell key saturated and its neighbour overflowed.
     #[test]
     fn tiny_merge_distance_on_a_tall_frame() {
-        let tol = Tolerances { snap_tolerance: 0.0, merge_distance: f64::MIN_POSITIVE };
+        let tol = Tolerances { snap_tolerance: 0.0, merge_distance: f64::MIN_POSITIVE, extend_tolerance: 0.0 };
         let topo = build_topology(8, 1 << 24, &[], tol).unwrap();
         assert_eq!(topo.areas.len(), 1);
     }
@@ -798,7 +890,9 @@ mod tests {
             [39.375, 81.70282811701703, 47.666966046764216, 49.715200159374106],
             [45.87945480754184, 56.6108198674002, 54.359586563658674, 23.897311621389946],
         ]);
-        let topo = build_topology(63, 91, &s, Tolerances { snap_tolerance: 0.5, merge_distance: 0.05 }).unwrap();
+        let topo =
+            build_topology(63, 91, &s, Tolerances { snap_tolerance: 0.5, merge_distance: 0.05, extend_tolerance: 0.0 })
+                .unwrap();
         let total: f64 = topo.areas.iter().sum();
         assert!((total - 63.0 * 91.0).abs() < 1e-9 * 63.0 * 91.0, "{total}");
     }
@@ -818,7 +912,7 @@ mod tests {
             [22.66191452617416, 20.73519645263785, 52.32828084297055, 53.0796302927372],
             [22.595357110473607, 22.61153323696104, 20.56185823510783, 25.318280005020686],
         ]);
-        let tol = Tolerances { snap_tolerance: 3.560060502233202, merge_distance: 0.05 };
+        let tol = Tolerances { snap_tolerance: 3.560060502233202, merge_distance: 0.05, extend_tolerance: 0.0 };
         let cleaned = clean(33, 96, &s, tol);
         for seg in &cleaned.segments {
             let (a, b) = (cleaned.points[seg[0] as usize], cleaned.points[seg[1] as usize]);

@@ -146,7 +146,7 @@ pub fn prefilter(
     };
     // The map's curves are constraint chains of one triangulation: rebuilt without snapping or
     // merging they give the same vertices, with no new crossing.
-    let exact = Tolerances { snap_tolerance: 0.0, merge_distance: 0.0 };
+    let exact = Tolerances { snap_tolerance: 0.0, merge_distance: 0.0, extend_tolerance: 0.0 };
     let areas: Vec<f64> = map.regions.iter().map(|r| r.area).collect();
     let neighbours: Vec<Vec<u32>> = map.regions.iter().map(|r| r.neighbours.clone()).collect();
     let mut delete = pass(&map.curves, &areas, &neighbours, p, &mut stats);

@@ -26,18 +26,27 @@ pub struct PlanarMapParams {
     /// px; points closer than this merge (0 merges identical points only)
     #[param(min = 0.0, max = 10.0)]
     pub merge_distance: f64,
+    /// px; a dangling end that stops short of a line straight ahead of it, within this distance,
+    /// extends onto it: an occluded line ends where its visibility flips, up to a pixel or two
+    /// before the contour that hides it (0 is off)
+    #[param(min = 0.0, max = 100.0)]
+    pub extend_tolerance: f64,
 }
 
 impl Default for PlanarMapParams {
     fn default() -> Self {
-        Self { snap_tolerance: 0.5, merge_distance: 0.05 }
+        Self { snap_tolerance: 0.5, merge_distance: 0.05, extend_tolerance: 2.0 }
     }
 }
 
 impl PlanarMapParams {
     /// As clean-up tolerances.
     pub fn tolerances(&self) -> Tolerances {
-        Tolerances { snap_tolerance: self.snap_tolerance, merge_distance: self.merge_distance }
+        Tolerances {
+            snap_tolerance: self.snap_tolerance,
+            merge_distance: self.merge_distance,
+            extend_tolerance: self.extend_tolerance,
+        }
     }
 }
 
@@ -80,7 +89,7 @@ impl Stage for PlanarMapStage {
     }
     // 3: points within 1e-6 px of a segment always split it (the clean-up's step 5).
     fn version(&self) -> u32 {
-        3
+        4
     }
     fn doc(&self) -> &'static str {
         "Builds the planar map of a drawing (SPEC 3): the constrained Delaunay triangulation of every visible \
@@ -88,7 +97,8 @@ impl Stage for PlanarMapStage {
          junctions with their left and right regions, one variable per adjacent region pair and per interior \
          curve, and per region its area, neighbours, island flag, background flag and depth percentiles from a \
          label image at depth-buffer resolution. Extensions of the paper: near-duplicate points merge and \
-         dangling ends within snap_tolerance snap onto the line or frame they miss."
+         dangling ends within snap_tolerance snap onto the line or frame they miss, and ends that stop \
+         short of a line straight ahead (within extend_tolerance) extend onto it."
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![

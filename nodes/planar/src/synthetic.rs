@@ -129,8 +129,13 @@ pub fn random_segments(seed: u64, width: u32, height: u32, lines: usize) -> Vec<
 pub fn random_map(seed: u64, width: u32, height: u32, lines: usize) -> PlanarMap {
     let buffers = fake_buffers(width, height);
     let segs = random_segments(seed, width, height, lines);
-    let topo = build_topology(width, height, &segs, Tolerances { snap_tolerance: 0.5, merge_distance: 0.05 })
-        .expect("random drawing triangulates");
+    let topo = build_topology(
+        width,
+        height,
+        &segs,
+        Tolerances { snap_tolerance: 0.5, merge_distance: 0.05, extend_tolerance: 0.0 },
+    )
+    .expect("random drawing triangulates");
     let map = crate::labels::finish(topo, &buffers).expect("labels");
     let p = PrefilterParams { alpha: 4.0, seed, sliver_area: 1.0 };
     crate::prefilter(&map, &buffers, &p, &|| Ok(())).expect("prefilter")

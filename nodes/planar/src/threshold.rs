@@ -201,7 +201,7 @@ pub fn rebuild(
         .collect();
     // The kept curves are constraint chains of the original triangulation: rebuilt without
     // snapping or merging they give the same geometry, with no new crossing.
-    let exact = Tolerances { snap_tolerance: 0.0, merge_distance: 0.0 };
+    let exact = Tolerances { snap_tolerance: 0.0, merge_distance: 0.0, extend_tolerance: 0.0 };
     let topo = build_topology(map.width, map.height, &segments, exact)?;
     let mut rebuilt = crate::labels::finish(topo, buffers)?;
     rebuilt.stats = map.stats.clone();

@@ -91,12 +91,17 @@ fn a_t_junction_that_misses_by_under_half_a_pixel_closes() {
     assert_eq!(snapped.regions.len(), 3);
     assert_eq!(snapped.stats.snapped_ends, 1);
     assert_eq!(snapped.stats.dangling_ends, 0);
-    let open = map_with(&segs, &PlanarMapParams { snap_tolerance: 0.0, ..Default::default() });
+    let open = map_with(&segs, &PlanarMapParams { snap_tolerance: 0.0, extend_tolerance: 0.0, ..Default::default() });
     assert_eq!(open.regions.len(), 2);
     assert_eq!(open.stats.dangling_ends, 1);
-    // Missing by more than the tolerance stays open.
-    let far = map_of(&[[(0.0, 50.0), (200.0, 50.0)], [(80.0, 0.0), (80.0, 49.0)]]);
+    // Missing by more than the tolerance stays open, unless the end points at the line (it is
+    // then extended onto it, within `extend_tolerance`).
+    let short = [[(0.0, 50.0), (200.0, 50.0)], [(80.0, 0.0), (80.0, 49.0)]];
+    let far = map_with(&short, &PlanarMapParams { extend_tolerance: 0.0, ..Default::default() });
     assert_eq!(far.regions.len(), 2);
+    assert_eq!(map_of(&short).regions.len(), 3);
+    let beyond = map_of(&[[(0.0, 50.0), (200.0, 50.0)], [(80.0, 0.0), (80.0, 47.5)]]);
+    assert_eq!(beyond.regions.len(), 2, "2.5 px short is beyond the 2 px default");
     // Ends near another end, and near the frame, snap too.
     let m = map_of(&[[(0.0, 50.0), (99.8, 50.0)], [(100.1, 50.2), (200.0, 50.0)], [(30.0, 0.3), (30.0, 50.0)]]);
     assert_eq!(m.regions.len(), 3);
@@ -265,7 +270,7 @@ fn regions_agree_with_raster_connected_components() {
             let a = (rng.next() * 200.0, rng.next() * 100.0);
             segs.push([a, (a.0 + rng.next() * 40.0 - 20.0, a.1 + rng.next() * 40.0 - 20.0)]);
         }
-        let m = map_with(&segs, &PlanarMapParams { snap_tolerance: 0.0, merge_distance: 0.0 });
+        let m = map_with(&segs, &PlanarMapParams { snap_tolerance: 0.0, merge_distance: 0.0, extend_tolerance: 0.0 });
         let loc = Locator::new(&m);
         let k = 4.0;
         let (rw, rh) = ((W as f64 * k) as usize, (H as f64 * k) as usize);

@@ -202,7 +202,7 @@ fn case() -> impl Strategy<Value = Case> {
                     width,
                     height,
                     steps,
-                    tol: Tolerances { snap_tolerance, merge_distance },
+                    tol: Tolerances { snap_tolerance, merge_distance, extend_tolerance: 0.0 },
                     scale,
                 },
             )

@@ -56,8 +56,8 @@ fn random_segment_soups_keep_every_invariant() {
         .run(&(soup(), 0u8..3), |(segs, tol)| {
             let p = match tol {
                 0 => PlanarMapParams::default(),
-                1 => PlanarMapParams { snap_tolerance: 0.0, merge_distance: 0.0 },
-                _ => PlanarMapParams { snap_tolerance: 3.0, merge_distance: 0.5 },
+                1 => PlanarMapParams { snap_tolerance: 0.0, merge_distance: 0.0, extend_tolerance: 0.0 },
+                _ => PlanarMapParams { snap_tolerance: 3.0, merge_distance: 0.5, extend_tolerance: 3.0 },
             };
             let map = planar_map(&lines_of(120, 80, &segs), &buffers, &p).expect("planar map");
             check_map(&map, 0);

@@ -1,0 +1,193 @@
+//! A frame range: one [`Engine::run`] per frame on the same caches, and the sinks that gather
+//! every frame into one file (`write_animation`).
+//!
+//! A node whose key is the same at every frame (nothing it reads depends on the frame) runs at
+//! the first and is cached at the others. A gathering sink ([`regionink_core::Stage::gathers_frames`])
+//! is not run per frame: its inputs' nodes are, and after each frame the stage keeps what it needs
+//! of them (`gather_frame`); after the last frame it writes its file once (`write_gathered`).
+
+use std::panic::AssertUnwindSafe;
+use std::time::Instant;
+
+use regionink_core::{Context, Inputs};
+use serde_json::json;
+
+use super::{Engine, EvalError, NodeReport, RunOptions, RunReport, Status, store, target_indices};
+use crate::graph::{Graph, Sequence};
+
+/// A gathering sink and what it has kept so far.
+struct Gathering {
+    node: usize,
+    frames: Vec<Vec<u8>>,
+    seconds: f64,
+    failure: Option<String>,
+}
+
+impl Engine {
+    /// Evaluates the targets at every frame of `sequence`, in order. Stops after a frame in which
+    /// a node failed, when the run is cancelled, or when `go_on` (asked after each frame with its
+    /// report) says no; gathering sinks then write what they gathered only when every frame ran.
+    /// Returns the frames' reports merged (the gathering sinks' entries at the first frame).
+    pub fn run_frames(
+        &mut self,
+        sequence: &Sequence,
+        options: &RunOptions,
+        mut go_on: impl FnMut(&RunReport) -> bool,
+    ) -> Result<RunReport, EvalError> {
+        let Some(first) = sequence.graphs.first() else { return Ok(RunReport::default()) };
+        let targets = target_indices(first, options)?;
+        let mut gathering: Vec<Gathering> = targets
+            .iter()
+            .filter(|&&i| first.nodes[i].stage.gathers_frames(&first.nodes[i].params))
+            .map(|&node| Gathering { node, frames: Vec::new(), seconds: 0.0, failure: None })
+            .collect();
+        let per_frame = RunOptions { targets: per_frame_targets(first, &targets, &gathering), ..options.clone() };
+        let bar = options.progress.frames(sequence.graphs.len());
+        let mut runs = Vec::with_capacity(sequence.graphs.len());
+        // What one frame made and the next does not use is left to the disk cache: memory holds
+        // the shot's common nodes and the last frame, not every frame.
+        if sequence.graphs.len() > 1 {
+            self.store.set_keep_generations(1);
+        }
+        let mut complete = true;
+        for graph in &sequence.graphs {
+            bar.start(graph.frame.frame);
+            let report = match self.run(graph, &per_frame) {
+                Ok(r) => r,
+                Err(e) => {
+                    self.store.set_keep_generations(store::Store::default_keep_generations());
+                    return Err(e);
+                }
+            };
+            bar.done();
+            let mut stop = report.failed() || report.cancelled() || !go_on(&report);
+            if !stop {
+                for g in &mut gathering {
+                    self.gather(graph, &report, g, options);
+                    stop |= g.failure.is_some();
+                }
+            }
+            runs.push(report);
+            if stop || options.cancel.load(std::sync::atomic::Ordering::SeqCst) {
+                complete = runs.len() == sequence.graphs.len() && !stop;
+                break;
+            }
+        }
+        self.store.set_keep_generations(store::Store::default_keep_generations());
+        let mut report = RunReport::merge(runs);
+        for g in &mut gathering {
+            report.nodes.push(self.write_gathered(first, g, complete, options));
+        }
+        Ok(report)
+    }
+
+    /// Keeps what gathering sink `g` needs of this frame's outputs.
+    fn gather(&self, graph: &Graph, report: &RunReport, g: &mut Gathering, options: &RunOptions) {
+        let node = &graph.nodes[g.node];
+        let mut inputs = Inputs::new();
+        for inp in &node.inputs {
+            let source = &graph.nodes[inp.source].name;
+            let value = report
+                .nodes
+                .iter()
+                .find(|n| &n.name == source)
+                .and_then(|n| n.key)
+                .and_then(|key| self.cached_outputs(&key))
+                .and_then(|outputs| outputs.get(&inp.source_port).cloned());
+            match value {
+                Some(v) => {
+                    inputs.insert(inp.port.clone(), v);
+                }
+                None => {
+                    g.failure = Some(format!("the output of `{source}` at frame {} is gone", graph.frame.frame));
+                    return;
+                }
+            }
+        }
+        let ctx = context(graph, g.node, options);
+        let started = Instant::now();
+        let kept = std::panic::catch_unwind(AssertUnwindSafe(|| node.stage.gather_frame(&ctx, &inputs, &node.params)));
+        g.seconds += started.elapsed().as_secs_f64();
+        match kept {
+            Ok(Ok(bytes)) => g.frames.push(bytes),
+            Ok(Err(e)) => g.failure = Some(format!("at frame {}: {}", graph.frame.frame, e.message)),
+            Err(_) => g.failure = Some(format!("stage `{}` panicked (this is a bug in the stage)", node.stage.name())),
+        }
+    }
+
+    /// Writes what gathering sink `g` kept, when every frame ran; its report entry.
+    fn write_gathered(&self, first: &Graph, g: &mut Gathering, complete: bool, options: &RunOptions) -> NodeReport {
+        let node = &first.nodes[g.node];
+        let mut entry = NodeReport {
+            name: node.name.clone(),
+            frame: first.frame.frame,
+            stage: node.stage.name().to_string(),
+            key: None,
+            cached: false,
+            seconds: g.seconds,
+            summary: serde_json::Map::new(),
+            status: Status::Ran,
+            warnings: Vec::new(),
+            location: None,
+        };
+        if let Some(why) = g.failure.take() {
+            entry.status = Status::Failed(why);
+            return entry;
+        }
+        if !complete {
+            entry.status = if options.cancel.load(std::sync::atomic::Ordering::SeqCst) {
+                Status::Cancelled
+            } else {
+                Status::Skipped("a frame".into())
+            };
+            return entry;
+        }
+        let ctx = context(first, g.node, options);
+        let started = Instant::now();
+        let written =
+            std::panic::catch_unwind(AssertUnwindSafe(|| node.stage.write_gathered(&ctx, &g.frames, &node.params)));
+        entry.seconds += started.elapsed().as_secs_f64();
+        let records = ctx.records();
+        entry.warnings = records.warnings;
+        match written {
+            Ok(Ok(())) => {
+                entry.summary.insert("frames".into(), json!(g.frames.len()));
+                entry.summary.insert("files".into(), json!(records.writes.len()));
+            }
+            Ok(Err(e)) => entry.status = Status::Failed(e.message),
+            Err(_) => {
+                entry.status =
+                    Status::Failed(format!("stage `{}` panicked (this is a bug in the stage)", node.stage.name()))
+            }
+        }
+        entry
+    }
+}
+
+/// The nodes each frame's run evaluates: the targets, with each gathering sink replaced by the
+/// nodes it reads.
+fn per_frame_targets(graph: &Graph, targets: &[usize], gathering: &[Gathering]) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for &i in targets {
+        let node = &graph.nodes[i];
+        let names: Vec<&str> = if gathering.iter().any(|g| g.node == i) {
+            node.inputs.iter().map(|inp| graph.nodes[inp.source].name.as_str()).collect()
+        } else {
+            vec![node.name.as_str()]
+        };
+        for name in names {
+            if !out.iter().any(|n| n == name) {
+                out.push(name.to_string());
+            }
+        }
+    }
+    out
+}
+
+/// A gathering sink's context at `graph`'s frame.
+fn context(graph: &Graph, node: usize, options: &RunOptions) -> Context {
+    let n = &graph.nodes[node];
+    Context::new(&n.name, &graph.base_dir, options.progress.start(&n.name, n.stage.name()), options.cancel.clone())
+        .with_write_scope(n.write_scope.clone())
+        .with_frame(graph.frame)
+}
