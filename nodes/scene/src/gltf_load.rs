@@ -32,6 +32,9 @@ use gltf::accessor::{DataType, Dimensions};
 use gltf::mesh::{Mode, Semantic};
 use regionink_core::{Context, MeshObject, Scene, SceneCamera, StageError};
 
+use crate::animation::{self, Playback, Pose};
+use crate::deform;
+
 /// The most elements an accessor without a buffer view may have where it is read (as POSITION
 /// or indices): 2^24 = 16,777,216. Such an accessor is `count` zeros, sparse values aside, so a
 /// tiny file could otherwise ask for billions of rows (24 bytes each once decoded). Real
@@ -50,8 +53,8 @@ pub(crate) const MAX_SCENE_TRIANGLES: usize = 1 << 27;
 
 /// The bounds a load keeps to (the constants above; smaller in tests).
 #[derive(Clone, Copy, Debug)]
-struct Limits {
-    viewless: usize,
+pub(crate) struct Limits {
+    pub(crate) viewless: usize,
     vertices: usize,
     triangles: usize,
 }
@@ -59,12 +62,24 @@ struct Limits {
 const LIMITS: Limits =
     Limits { viewless: MAX_VIEWLESS_ELEMENTS, vertices: MAX_SCENE_VERTICES, triangles: MAX_SCENE_TRIANGLES };
 
-/// Parses glTF or GLB `bytes` (the content of `path`) into a scene (not yet sanitized).
-pub(crate) fn load_gltf(ctx: &Context, path: &Path, bytes: &[u8]) -> Result<Scene, StageError> {
-    load_gltf_within(ctx, path, bytes, LIMITS)
+/// Parses glTF or GLB `bytes` (the content of `path`) into a scene (not yet sanitized), in
+/// the rest pose, or posed by `playback`.
+pub(crate) fn load_gltf(
+    ctx: &Context,
+    path: &Path,
+    bytes: &[u8],
+    playback: Option<&Playback>,
+) -> Result<Scene, StageError> {
+    load_gltf_within(ctx, path, bytes, LIMITS, playback)
 }
 
-fn load_gltf_within(ctx: &Context, path: &Path, bytes: &[u8], limits: Limits) -> Result<Scene, StageError> {
+fn load_gltf_within(
+    ctx: &Context,
+    path: &Path,
+    bytes: &[u8],
+    limits: Limits,
+    playback: Option<&Playback>,
+) -> Result<Scene, StageError> {
     check_glb_header(path, bytes)?;
     // gltf is third-party code fed untrusted bytes: its header is pre-checked above, and a panic
     // inside it (there should be none) still becomes an error naming the file.
@@ -76,6 +91,16 @@ fn load_gltf_within(ctx: &Context, path: &Path, bytes: &[u8], limits: Limits) ->
     check_views_and_accessors(path, doc, &buffers)?;
     check_cameras(path, doc)?;
     check_tree(path, doc)?;
+    let animated = match playback {
+        Some(playback) => {
+            let animation = animation::pick(path, doc, &playback.animation)?;
+            let pose = animation::sample(path, doc, &buffers, limits, &animation, playback)?;
+            let world = world_matrices(doc, &pose);
+            let skins = vec![None; doc.skins().count()];
+            Some(Animated { pose, world, skins })
+        }
+        None => None,
+    };
     ctx.check_cancelled()?;
 
     let mut walker = Walker {
@@ -87,6 +112,7 @@ fn load_gltf_within(ctx: &Context, path: &Path, bytes: &[u8], limits: Limits) ->
         limits,
         placed_vertices: 0,
         placed_triangles: 0,
+        animated,
     };
     let roots: Vec<gltf::Node> = match doc.default_scene().or_else(|| doc.scenes().next()) {
         Some(scene) => scene.nodes().collect(),
@@ -120,7 +146,10 @@ fn load_gltf_within(ctx: &Context, path: &Path, bytes: &[u8], limits: Limits) ->
             ctx.check_cancelled()?;
         }
         ctx.progress_inc(1);
-        let local = DMat4::from_cols_array_2d(&node.transform().matrix().map(|c| c.map(f64::from)));
+        let local = match &walker.animated {
+            Some(a) => a.pose.local(&node),
+            None => DMat4::from_cols_array_2d(&node.transform().matrix().map(|c| c.map(f64::from))),
+        };
         let world = parent * local;
         if let Some(mesh) = node.mesh() {
             walker.place_mesh(&node, &mesh, &world)?;
@@ -514,7 +543,7 @@ fn check_scene_total(
 
 /// Checks that an accessor about to be read as `role` (`POSITION of mesh 0 primitive 1`) is
 /// not a view-less one of more than `max` elements (see [`MAX_VIEWLESS_ELEMENTS`]).
-fn check_viewless(path: &Path, accessor: &gltf::Accessor, role: &str, max: usize) -> Result<(), StageError> {
+pub(crate) fn check_viewless(path: &Path, accessor: &gltf::Accessor, role: &str, max: usize) -> Result<(), StageError> {
     let count = accessor.count();
     if accessor.view().is_some() || count <= max {
         return Ok(());
@@ -532,7 +561,7 @@ fn check_viewless(path: &Path, accessor: &gltf::Accessor, role: &str, max: usize
 
 /// Reads an accessor as rows of `N` f64 components (sparse substitutions applied), after
 /// [`check_viewless`].
-fn read_rows<const N: usize>(
+pub(crate) fn read_rows<const N: usize>(
     path: &Path,
     accessor: &gltf::Accessor,
     buffers: &[Vec<u8>],
@@ -580,6 +609,61 @@ struct Walker<'a> {
     /// Vertices and triangles placed so far, bounded by `MAX_SCENE_VERTICES` / `_TRIANGLES`.
     placed_vertices: usize,
     placed_triangles: usize,
+    /// The pose when an animation plays; `None` is the rest pose, skins and morph targets not
+    /// applied.
+    animated: Option<Animated>,
+}
+
+/// An animation's pose and what follows from it for the whole load.
+struct Animated {
+    pose: Pose,
+    /// Every node's world matrix in the pose (`None` for a node in a cycle).
+    world: Vec<Option<DMat4>>,
+    /// Per skin index: its joint matrices, once computed.
+    skins: Vec<Option<Vec<DMat4>>>,
+}
+
+/// The world matrix of every node of `doc` in `pose`, through each node's parent chain (the
+/// hierarchy is a tree, [`check_tree`]); `None` for a node on or below a cycle.
+fn world_matrices(doc: &gltf::Document, pose: &Pose) -> Vec<Option<DMat4>> {
+    let nodes: Vec<gltf::Node> = doc.nodes().collect();
+    let mut parent: Vec<Option<usize>> = vec![None; nodes.len()];
+    for node in &nodes {
+        for child in node.children() {
+            if let Some(slot) = parent.get_mut(child.index()) {
+                *slot = Some(node.index());
+            }
+        }
+    }
+    let mut world: Vec<Option<DMat4>> = vec![None; nodes.len()];
+    let mut done = vec![false; nodes.len()];
+    for start in 0..nodes.len() {
+        // Climb to a known ancestor or a root, then come back down.
+        let mut chain = Vec::new();
+        let mut at = Some(start);
+        while let Some(n) = at {
+            if done[n] || chain.len() > nodes.len() {
+                break;
+            }
+            chain.push(n);
+            at = parent[n];
+        }
+        let cyclic = chain.len() > nodes.len();
+        let mut above = match at {
+            Some(n) if done[n] => world[n],
+            _ if cyclic => None,
+            _ => Some(DMat4::IDENTITY),
+        };
+        for &n in chain.iter().rev() {
+            if done[n] {
+                continue;
+            }
+            above = if cyclic { None } else { above.map(|m| m * pose.local(&nodes[n])) };
+            world[n] = above;
+            done[n] = true;
+        }
+    }
+    world
 }
 
 impl Walker<'_> {
@@ -625,10 +709,19 @@ impl Walker<'_> {
             if base + rows.len() > u32::MAX as usize {
                 return Err(StageError::file(path, "more than 4 billion vertices in one mesh"));
             }
-            object.positions.extend(rows.iter().map(|r| {
-                let p = world.transform_point3(DVec3::new(r[0], r[1], r[2]));
-                Vec3::new(p.x as f32, p.y as f32, p.z as f32)
-            }));
+            let mirror = match self.deformed(node, mesh, &prim, &what, world, &rows)? {
+                None => {
+                    object.positions.extend(rows.iter().map(|r| {
+                        let p = world.transform_point3(DVec3::new(r[0], r[1], r[2]));
+                        Vec3::new(p.x as f32, p.y as f32, p.z as f32)
+                    }));
+                    mirror
+                }
+                Some((points, mirrored)) => {
+                    object.positions.extend(points.iter().map(|p| Vec3::new(p.x as f32, p.y as f32, p.z as f32)));
+                    mirrored
+                }
+            };
             let idx: Vec<u32> = match prim.indices() {
                 Some(acc) => {
                     if acc.dimensions() != Dimensions::Scalar
@@ -674,6 +767,45 @@ impl Walker<'_> {
             self.objects.push(object);
         }
         Ok(())
+    }
+
+    /// The world positions of `prim`'s vertices (`rows`, in the mesh's space) when an
+    /// animation plays, morphed and skinned, and whether they are mirrored; `None` in the rest
+    /// pose, where the caller places them by `world` as they are stored.
+    fn deformed(
+        &mut self,
+        node: &gltf::Node,
+        mesh: &gltf::Mesh,
+        prim: &gltf::Primitive,
+        what: &str,
+        world: &DMat4,
+        rows: &[[f64; 3]],
+    ) -> Result<Option<(Vec<DVec3>, bool)>, StageError> {
+        let (path, buffers, limits) = (self.path, self.buffers, self.limits);
+        let Some(animated) = &mut self.animated else { return Ok(None) };
+        let mut local: Vec<DVec3> = rows.iter().map(|r| DVec3::from_array(*r)).collect();
+        let weights = animated
+            .pose
+            .weights
+            .get(node.index())
+            .cloned()
+            .flatten()
+            .or_else(|| node.weights().or(mesh.weights()).map(|w| w.iter().map(|&x| f64::from(x)).collect()));
+        if let Some(weights) = weights {
+            deform::morph(path, buffers, limits, what, prim, &weights, &mut local)?;
+        }
+        let Some(skin) = node.skin() else {
+            let placed = local.iter().map(|p| world.transform_point3(*p)).collect();
+            return Ok(Some((placed, world.determinant() < 0.0)));
+        };
+        let slot = animated.skins.get_mut(skin.index()).ok_or_else(|| {
+            StageError::file(path, format!("node {} uses skin {}, which does not exist", node.index(), skin.index()))
+        })?;
+        let joints = match slot {
+            Some(joints) => joints,
+            None => slot.insert(deform::joint_matrices(path, buffers, limits, &skin, &animated.world)?),
+        };
+        deform::skin(path, buffers, limits, what, prim, joints, world, &local).map(Some)
     }
 
     fn place_camera(&mut self, ctx: &Context, node: &gltf::Node, camera: &gltf::Camera, world: &DMat4) {
@@ -731,7 +863,7 @@ mod tests {
                 "accessors":[{{"componentType":5126,"count":{count},"type":"VEC3","min":[0,0,0],"max":[0,0,0],
                     "sparse":{{"count":1,"indices":{{"bufferView":0,"componentType":5121}},"values":{{"bufferView":1}}}}}}]}}"#
             );
-            let e = load_gltf(&ctx, Path::new("m.gltf"), json.as_bytes()).expect_err("an error");
+            let e = load_gltf(&ctx, Path::new("m.gltf"), json.as_bytes(), None).expect_err("an error");
             assert!(e.message.starts_with("m.gltf: accessor 0: "), "{count}: {}", e.message);
         }
     }
@@ -780,7 +912,7 @@ mod tests {
     fn load_within(json: &str, limits: Limits) -> Result<Scene, StageError> {
         let dir = tempfile::tempdir().unwrap();
         let ctx = Context::detached("t", dir.path());
-        load_gltf_within(&ctx, Path::new("m.gltf"), json.as_bytes(), limits)
+        load_gltf_within(&ctx, Path::new("m.gltf"), json.as_bytes(), limits, None)
     }
 
     #[test]
@@ -873,7 +1005,7 @@ mod tests {
         let ctx = Context::detached("t", dir.path());
         let json = r#"{"asset":{"version":"2.0"},"nodes":[{"camera":0}],
             "cameras":[{"type":"orthographic","perspective":{"yfov":0.8,"znear":0.1}}]}"#;
-        let e = load_gltf(&ctx, Path::new("c.gltf"), json.as_bytes()).expect_err("an error");
+        let e = load_gltf(&ctx, Path::new("c.gltf"), json.as_bytes(), None).expect_err("an error");
         assert_eq!(e.message, "c.gltf: camera 0 is of type orthographic but has no `orthographic` projection");
     }
 

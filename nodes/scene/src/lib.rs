@@ -2,7 +2,8 @@
 //! extraction samples.
 //!
 //! - [`load_mesh`]: OBJ (tobj) and glTF/GLB (gltf) files into a [`Scene`](regionink_core::Scene),
-//!   every byte read through the stage `Context`.
+//!   every byte read through the stage `Context`; glTF animations sampled at the frame's time
+//!   ([`animation`], with skins and morph targets in `deform`).
 //! - [`procedural`]: a deterministic built-in mechanical part, several closed meshes.
 //! - [`camera`]: the orbit camera of SPEC 1, an explicit look-at, or a camera from the file.
 //! - [`render_buffers`]: a CPU rasterizer producing depth, normal and object-id buffers.
@@ -12,6 +13,7 @@
 //! **Invariant:** every `Scene` this crate produces has only finite vertices, in-range indices
 //! and no triangle that repeats an index (see [`mesh_util::sanitize`]).
 
+pub mod animation;
 pub mod camera;
 pub mod load_mesh;
 pub mod mesh_util;
@@ -19,6 +21,7 @@ pub mod procedural;
 pub mod reference;
 pub mod render_buffers;
 
+mod deform;
 mod gltf_load;
 mod obj_load;
 

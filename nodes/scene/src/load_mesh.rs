@@ -6,6 +6,10 @@
 //! the counts, and a file that ends up with no triangle is an error naming it. The formats
 //! themselves live in `obj_load` (tobj) and `gltf_load` (gltf, buffers resolved here).
 //!
+//! With `animation` set, a glTF file is posed by that animation at the frame's time
+//! ([`crate::animation`], `deform`) and the stage reads the time; unset, it loads the rest
+//! pose and does not.
+//!
 //! **Invariant:** every byte is read through `Context::read_file`, so the cache keys on the
 //! content of the model and of every external buffer it uses.
 
@@ -18,6 +22,7 @@ use regionink_core::{
 };
 use serde::{Deserialize, Serialize};
 
+pub use crate::animation::{AfterEnd, AnimationRef, Playback};
 use crate::mesh_util::{sanitize, z_up_to_y_up, z_up_to_y_up_d};
 
 /// Which axis is up in the file.
@@ -39,6 +44,10 @@ pub struct LoadMeshParams {
     pub path: String,
     /// up axis of the file: Y (default, no change) or Z (turned so +Z becomes +Y)
     pub up: UpAxis,
+    /// glTF animation to play at the frame's time, by name ("Walk") or index (0, 1, ...); unset (default): the rest pose, skins and morph targets not applied
+    pub animation: Option<AnimationRef>,
+    /// past the animation's last keyframe: Loop (default: start again, so a walk cycle keeps walking) or Hold (keep the last pose)
+    pub after_end: AfterEnd,
 }
 
 /// The `load_mesh` stage.
@@ -59,7 +68,9 @@ impl Stage for LoadMesh {
         "Loads a triangle model (.obj through tobj; .gltf/.glb through gltf with node transforms \
          applied, instanced meshes placed each time, skinned meshes in their stored bind pose) into \
          a scene of world-space meshes, one object per OBJ group/object or per placed glTF mesh, plus \
-         the file's cameras. Invalid triangles are dropped with a warning; no triangle at all is an error."
+         the file's cameras. With `animation`, a glTF animation is sampled at the frame's time: node \
+         transforms, skins, morph targets and cameras move. Invalid triangles are dropped with a \
+         warning; no triangle at all is an error."
     }
 
     fn validate(&self, params: &Self::Params) -> Vec<ParamIssue> {
@@ -72,7 +83,19 @@ impl Stage for LoadMesh {
                 format!("`{}` has an unknown extension; expected .obj, .gltf or .glb", params.path),
             ));
         }
+        if let Some(animation) = &params.animation {
+            if format_of(Path::new(&params.path)) == Some(Format::Obj) {
+                issues.push(ParamIssue::new("animation", "needs a .gltf or .glb file: OBJ files carry no animations"));
+            }
+            if *animation == AnimationRef::Name(String::new()) {
+                issues.push(ParamIssue::new("animation", "is an empty name; give an animation's name or index"));
+            }
+        }
         issues
+    }
+
+    fn reads_time(&self, params: &Self::Params) -> bool {
+        params.animation.is_some()
     }
 
     fn outputs(&self, _params: &Self::Params) -> Vec<PortSpec> {
@@ -81,7 +104,12 @@ impl Stage for LoadMesh {
 
     fn run(&self, ctx: &Context, _inputs: &Inputs, params: &Self::Params) -> Result<Outputs, StageError> {
         let path = ctx.resolve(&params.path);
-        let scene = load_scene(ctx, &path, params.up)?;
+        let playback = params.animation.as_ref().map(|animation| Playback {
+            animation: animation.clone(),
+            after_end: params.after_end,
+            time: ctx.frame().time(),
+        });
+        let scene = load_scene_at(ctx, &path, params.up, playback.as_ref())?;
         Ok(outputs([("scene", Value::Scene(Arc::new(scene)))]))
     }
 }
@@ -105,8 +133,15 @@ pub fn format_of(path: &Path) -> Option<Format> {
     }
 }
 
-/// Loads the model at `path` (already resolved) through `ctx`: the whole of `load_mesh`.
+/// Loads the model at `path` (already resolved) through `ctx` in its rest pose: `load_mesh`
+/// without `animation`.
 pub fn load_scene(ctx: &Context, path: &Path, up: UpAxis) -> Result<Scene, StageError> {
+    load_scene_at(ctx, path, up, None)
+}
+
+/// Loads the model at `path` (already resolved) through `ctx`, posed by `playback` when given
+/// (glTF only): the whole of `load_mesh`.
+pub fn load_scene_at(ctx: &Context, path: &Path, up: UpAxis, playback: Option<&Playback>) -> Result<Scene, StageError> {
     let format = format_of(path)
         .ok_or_else(|| StageError::file(path, "unknown model format (by extension); expected .obj, .gltf or .glb"))?;
     let bytes = ctx.read_file(path)?;
@@ -114,8 +149,17 @@ pub fn load_scene(ctx: &Context, path: &Path, up: UpAxis) -> Result<Scene, Stage
         return Err(StageError::file(path, "the file is empty"));
     }
     let mut scene = match format {
+        Format::Obj if playback.is_some() => {
+            return Err(StageError::param(
+                "animation",
+                format!(
+                    "{}: an OBJ file carries no animations; `animation` needs a .gltf or .glb file",
+                    path.display()
+                ),
+            ));
+        }
         Format::Obj => crate::obj_load::load_obj(ctx, path, &bytes)?,
-        Format::Gltf => crate::gltf_load::load_gltf(ctx, path, &bytes)?,
+        Format::Gltf => crate::gltf_load::load_gltf(ctx, path, &bytes, playback)?,
     };
     ctx.check_cancelled()?;
     let dropped = sanitize(&mut scene.objects);
@@ -158,10 +202,19 @@ mod tests {
         let p: LoadMeshParams = ron::from_str("(path: \"a.OBJ\", up: Z)").unwrap();
         assert_eq!(p.up, UpAxis::Z);
         assert!(s.validate(&p).is_empty());
-        let bad = LoadMeshParams { path: "a.stl".into(), up: UpAxis::Y };
+        let bad = LoadMeshParams { path: "a.stl".into(), ..Default::default() };
         assert!(s.validate(&bad)[0].message.contains("unknown extension"));
         assert!(ron::from_str::<LoadMeshParams>("(path: \"a.obj\", scale: 2)").is_err());
-        assert_eq!(regionink_core::DynStage::param_docs(&s).len(), 2);
+        assert_eq!(regionink_core::DynStage::param_docs(&s).len(), 4);
+        assert!(!s.reads_time(&p));
+        let walk: LoadMeshParams =
+            ron::from_str("(path: \"a.glb\", animation: Some(\"Walk\"), after_end: Hold)").unwrap();
+        assert_eq!(walk.animation, Some(AnimationRef::Name("Walk".into())));
+        assert_eq!(walk.after_end, AfterEnd::Hold);
+        assert!(s.reads_time(&walk) && s.validate(&walk).is_empty());
+        let obj =
+            LoadMeshParams { path: "a.obj".into(), animation: Some(AnimationRef::Index(0)), ..Default::default() };
+        assert_eq!(s.validate(&obj)[0].param, "animation");
         assert!(regionink_core::DynStage::param_docs(&s)[0].required);
     }
 
