@@ -328,7 +328,6 @@ fn read_keys(
             (4, true)
         }
         Property::MorphTargetWeights => {
-            check_accessor(path, &out_what, &output, Dimensions::Scalar, true)?;
             let targets = target_count(&node).ok_or_else(|| {
                 err(format!("it animates the morph weights of node {}, which has no mesh", node.index()))
             })?;
@@ -338,6 +337,7 @@ fn read_keys(
                     node.index()
                 )));
             }
+            check_accessor(path, &out_what, &output, Dimensions::Scalar, true)?;
             (targets, false)
         }
     };
