@@ -503,6 +503,9 @@ fn the_fox_walks() {
         let (lo, hi) = s.bounds().unwrap();
         (hi - lo).length()
     };
+    for (what, s) in [("rest", &rest), ("Walk at 0 s", &a), ("Walk at 0.3 s", &b)] {
+        println!("Fox {what}: bounds {:?}", s.bounds().unwrap());
+    }
     for s in [&a, &b] {
         let ratio = size(s) / size(&rest);
         assert!((0.5..2.0).contains(&ratio), "walking fox size / rest size = {ratio}");
