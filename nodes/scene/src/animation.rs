@@ -171,7 +171,7 @@ pub(crate) fn pick<'a>(
         AnimationRef::Index(i) => doc.animations().nth(*i),
         AnimationRef::Name(n) => doc.animations().find(|a| a.name() == Some(n.as_str())),
     };
-    found.ok_or_else(|| {
+    let animation = found.ok_or_else(|| {
         let what = match which {
             AnimationRef::Index(_) => "no animation at index",
             AnimationRef::Name(_) => "no animation named",
@@ -181,7 +181,34 @@ pub(crate) fn pick<'a>(
             n => format!("the file's {n} animation(s): {}", list(doc)),
         };
         StageError::param("animation", format!("{}: {what} {which}; {has}", path.display()))
-    })
+    })?;
+    check_targets(path, doc, &animation)?;
+    Ok(animation)
+}
+
+/// Checks that every channel of `animation` targets a node that exists, by a property glTF
+/// defines: gltf's validation leaves channel targets unchecked, and its `Target::node` and
+/// `Target::property` unwrap them (found by `tests/fuzz_load.rs`).
+fn check_targets(path: &Path, doc: &gltf::Document, animation: &gltf::Animation) -> Result<(), StageError> {
+    let nodes = doc.nodes().count();
+    let Some(json) = doc.as_json().animations.get(animation.index()) else { return Ok(()) };
+    for (i, channel) in json.channels.iter().enumerate() {
+        let node = channel.target.node.value();
+        let what = format!("animation {} channel {i}", animation.index());
+        if node >= nodes {
+            return Err(StageError::file(
+                path,
+                format!("{what} targets node {node}, but the file has {nodes} node(s)"),
+            ));
+        }
+        if !matches!(channel.target.path, gltf::json::validation::Checked::Valid(_)) {
+            return Err(StageError::file(
+                path,
+                format!("{what} animates an unknown property (not translation, rotation, scale or weights)"),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// One channel's keyframes, decoded and checked.

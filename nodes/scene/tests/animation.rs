@@ -432,6 +432,11 @@ fn malformed_animations_are_errors() {
     expect(&|doc| sampler(doc, "input", json!(5)), "keyframe times go back");
     expect(&|doc| sampler(doc, "input", json!(0)), "accessor 0 (times of animation 0 channel 0) is Vec3");
     expect(&|doc| sampler(doc, "interpolation", json!("CUBICSPLINE")), "CubicSpline needs 6 values");
+    // Found by tests/fuzz_load.rs: gltf leaves channel targets unchecked and unwraps them.
+    expect(
+        &|doc| doc["animations"][0]["channels"][0]["target"]["node"] = json!(9),
+        "animation 0 channel 0 targets node 9, but the file has 2 node(s)",
+    );
     expect(
         &|doc| doc["animations"][0]["channels"][0]["target"] = json!({"node": 1, "path": "weights"}),
         "morph weights of node 1, which has no mesh",

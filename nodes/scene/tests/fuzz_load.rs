@@ -4,7 +4,9 @@
 //! valid glTF (accessor counts, offsets, types and views, buffer lengths and URIs, strides,
 //! modes, node hierarchies, sparse blocks, camera projections) written as `.gltf` with a
 //! `data:` buffer, `.gltf` with an external buffer, or `.glb`, then with bytes flipped, cut or
-//! overwritten. Loading must give `Ok` (every triangle valid) or an `Err` naming the file, never
+//! overwritten; and the same for a small animated glTF (a skin, a morph target, an animated
+//! camera; LINEAR, STEP and CUBICSPLINE channels) loaded with its animation playing at a random
+//! time. Loading must give `Ok` (every triangle valid) or an `Err` naming the file, never
 //! panic.
 //!
 //! Cases: `REGIONINK_FUZZ_CASES` per test (defaults below, ~29 s for the file in the dev profile
@@ -21,7 +23,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use proptest::prelude::*;
 use proptest::sample::{Index, select};
 use regionink_core::{Context, Scene, StageError};
-use regionink_scene::load_mesh::{UpAxis, load_scene};
+use regionink_scene::load_mesh::{AfterEnd, AnimationRef, Playback, UpAxis, load_scene, load_scene_at};
 use serde_json::{Value, json};
 
 mod common;
@@ -547,5 +549,221 @@ fn mutated_gltf_never_panics() {
         counts.check(&path, &load(&path, c.up))
     });
     counts.report("fuzz_load gltf", cases, start);
+    result.unwrap();
+}
+
+// ---------------------------------------------------------------------------------------------
+// Animated glTF
+
+/// The blocks of the animated model's buffer, in order: name, accessor JSON (without its view),
+/// and the bytes.
+fn animated_blocks() -> Vec<(Value, Vec<u8>)> {
+    let f = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    let h = std::f32::consts::FRAC_1_SQRT_2;
+    let mut ibm = glam::Mat4::IDENTITY.to_cols_array().to_vec();
+    ibm.extend(glam::Mat4::from_translation(glam::Vec3::X).inverse().to_cols_array());
+    let mut cubic = Vec::new();
+    for v in [[0.0f32, 0.0, 0.0], [0.0, 0.0, 5.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 0.0, 6.0], [0.0, 0.0, 0.0]] {
+        cubic.extend(v);
+    }
+    let acc = |ty: &str, ct: u32, count: usize| json!({"componentType": ct, "count": count, "type": ty});
+    let mut pos = acc("VEC3", 5126, 4);
+    pos["min"] = json!([0.0, 0.0, 0.0]);
+    pos["max"] = json!([2.0, 1.0, 0.0]);
+    vec![
+        (pos, f(&[0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 1.0, 0.0, 2.0, 1.0, 0.0])),
+        (acc("SCALAR", 5123, 6), [0u16, 1, 2, 2, 1, 3].iter().flat_map(|i| i.to_le_bytes()).collect()),
+        (acc("SCALAR", 5126, 2), f(&[0.0, 1.0])),
+        (acc("VEC3", 5126, 2), f(&[0.0, 0.0, 0.0, 0.0, 1.0, 0.0])),
+        (acc("VEC4", 5126, 2), f(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, h, h])),
+        (acc("SCALAR", 5126, 2), f(&[0.0, 1.0])),
+        (acc("VEC4", 5121, 4), vec![0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0]),
+        (acc("VEC4", 5126, 4), f(&[1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.5, 0.5, 0.0, 0.0])),
+        (acc("MAT4", 5126, 2), f(&ibm)),
+        (acc("VEC3", 5126, 4), f(&[0.0, 0.0, 1.0].repeat(4))),
+        (acc("VEC3", 5126, 6), f(&cubic)),
+    ]
+}
+
+/// The animated model's buffer and a valid document for it: a skinned, morphed quad (node 0)
+/// on two joints (nodes 1 and 2) and a camera (node 3), all moved by animation 0.
+fn animated_base() -> (Vec<u8>, Value) {
+    let mut bin = Vec::new();
+    let (mut views, mut accessors) = (Vec::new(), Vec::new());
+    for (i, (mut accessor, bytes)) in animated_blocks().into_iter().enumerate() {
+        views.push(json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len()}));
+        bin.extend(bytes);
+        accessor["bufferView"] = json!(i);
+        accessors.push(accessor);
+    }
+    let sampler = |input: usize, output: usize, interpolation: &str| json!({"input": input, "output": output, "interpolation": interpolation});
+    let channel =
+        |sampler: usize, node: usize, path: &str| json!({"sampler": sampler, "target": {"node": node, "path": path}});
+    let doc = json!({
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": [0, 1, 3]}],
+        "nodes": [
+            {"mesh": 0, "skin": 0, "name": "quad"},
+            {"children": [2]},
+            {"translation": [1.0, 0.0, 0.0]},
+            {"camera": 0, "translation": [0.0, 0.0, 5.0]}
+        ],
+        "cameras": [{"type": "perspective", "perspective": {"yfov": 0.8, "znear": 0.1}}],
+        "skins": [{"joints": [1, 2], "inverseBindMatrices": 8}],
+        "meshes": [{"weights": [0.5], "primitives": [{
+            "attributes": {"POSITION": 0, "JOINTS_0": 6, "WEIGHTS_0": 7}, "indices": 1, "targets": [{"POSITION": 9}]
+        }]}],
+        "animations": [{"name": "move",
+            "samplers": [sampler(2, 3, "LINEAR"), sampler(2, 4, "LINEAR"), sampler(2, 5, "STEP"), sampler(2, 10, "CUBICSPLINE")],
+            "channels": [channel(0, 1, "translation"), channel(1, 2, "rotation"), channel(2, 0, "weights"), channel(3, 3, "translation")]
+        }],
+        "buffers": [{"byteLength": bin.len()}],
+        "bufferViews": views,
+        "accessors": accessors,
+    });
+    (bin, doc)
+}
+
+/// The places a mutation of the animated model can change.
+const ANIMATED_PATHS: &[&str] = &[
+    "accessors.2.count",
+    "accessors.2.componentType",
+    "accessors.2.type",
+    "accessors.3.count",
+    "accessors.3.type",
+    "accessors.4.componentType",
+    "accessors.4.normalized",
+    "accessors.4.count",
+    "accessors.5.count",
+    "accessors.5.componentType",
+    "accessors.6.componentType",
+    "accessors.6.type",
+    "accessors.6.count",
+    "accessors.7.componentType",
+    "accessors.7.normalized",
+    "accessors.7.count",
+    "accessors.8.count",
+    "accessors.8.type",
+    "accessors.9.count",
+    "accessors.9.bufferView",
+    "accessors.10.count",
+    "animations.0.samplers.0.interpolation",
+    "animations.0.samplers.1.interpolation",
+    "animations.0.samplers.2.interpolation",
+    "animations.0.samplers.3.interpolation",
+    "animations.0.samplers.1.input",
+    "animations.0.samplers.1.output",
+    "animations.0.samplers.2.output",
+    "animations.0.channels.0.target.node",
+    "animations.0.channels.1.target.path",
+    "animations.0.channels.2.target.node",
+    "animations.0.channels.2.target.path",
+    "animations.0.channels.3.sampler",
+    "animations.0.channels",
+    "animations.0.samplers",
+    "skins.0.joints",
+    "skins.0.inverseBindMatrices",
+    "nodes.0.skin",
+    "nodes.0.weights",
+    "nodes.1.children",
+    "nodes.2.children",
+    "nodes.2.matrix",
+    "meshes.0.weights",
+    "meshes.0.primitives.0.targets",
+    "meshes.0.primitives.0.attributes.JOINTS_0",
+    "meshes.0.primitives.0.attributes.WEIGHTS_0",
+    "meshes.0.primitives.0.attributes.JOINTS_1",
+    "bufferViews.2.byteLength",
+    "bufferViews.4.byteOffset",
+    "bufferViews.8.byteLength",
+];
+
+fn animated_value() -> impl Strategy<Value = Value> {
+    prop_oneof![
+        4 => json_value(),
+        1 => select(vec!["LINEAR", "STEP", "CUBICSPLINE", "translation", "rotation", "scale", "weights", "MAT4"])
+            .prop_map(Value::from),
+        1 => prop::collection::vec((0u8..5).prop_map(Value::from), 0..4).prop_map(Value::from),
+    ]
+}
+
+#[derive(Clone, Debug)]
+struct AnimatedCase {
+    edits: Vec<(&'static str, Option<Value>)>,
+    bin_edits: Vec<ByteEdit>,
+    glb: bool,
+    time: f64,
+    after_end: AfterEnd,
+}
+
+fn animated_case() -> impl Strategy<Value = AnimatedCase> {
+    (
+        prop::collection::vec((select(ANIMATED_PATHS), prop::option::weighted(0.85, animated_value())), 0..4),
+        prop::collection::vec(byte_edit(), 0..3),
+        any::<bool>(),
+        prop_oneof![3 => -1.0..3.0f64, 1 => select(vec![0.0, 1.0, -1e300, 1e300, 0.5, 1e-300])],
+        prop_oneof![Just(AfterEnd::Loop), Just(AfterEnd::Hold)],
+    )
+        .prop_map(|(edits, bin_edits, glb, time, after_end)| AnimatedCase {
+            edits,
+            bin_edits,
+            glb,
+            time,
+            after_end,
+        })
+}
+
+fn write_animated(dir: &Path, c: &AnimatedCase) -> std::path::PathBuf {
+    let (mut bin, mut doc) = animated_base();
+    for e in &c.bin_edits {
+        apply_bytes(&mut bin, e);
+    }
+    if !c.glb {
+        set_path(
+            &mut doc,
+            "buffers.0.uri",
+            Some(Value::from(format!("data:application/octet-stream;base64,{}", base64(&bin)))),
+        );
+    }
+    for (path, value) in &c.edits {
+        set_path(&mut doc, path, value.clone());
+    }
+    let json = serde_json::to_vec(&doc).unwrap();
+    let (name, bytes) = if c.glb { ("a.glb", glb(&json, &bin)) } else { ("a.gltf", json) };
+    let path = dir.join(name);
+    std::fs::write(&path, bytes).unwrap();
+    path
+}
+
+fn load_animated(path: &Path, time: f64, after_end: AfterEnd) -> Result<Scene, StageError> {
+    let ctx = Context::detached("fuzz", path.parent().unwrap());
+    let playback = Playback { animation: AnimationRef::Index(0), after_end, time };
+    load_scene_at(&ctx, path, UpAxis::Y, Some(&playback))
+}
+
+#[test]
+fn mutated_animated_gltf_never_panics() {
+    let dir = tempfile::tempdir().unwrap();
+    // The unmutated model plays, in both containers, and moves.
+    for glb in [false, true] {
+        let c = AnimatedCase { edits: Vec::new(), bin_edits: Vec::new(), glb, time: 0.0, after_end: AfterEnd::Loop };
+        let path = write_animated(dir.path(), &c);
+        let at =
+            |t: f64| load_animated(&path, t, AfterEnd::Hold).unwrap_or_else(|e| panic!("glb {glb}: {}", e.message));
+        let (a, b) = (at(0.0), at(1.0));
+        assert_eq!(a.cameras.len(), 1);
+        assert_ne!(a.objects[0].positions, b.objects[0].positions, "glb {glb}: the skin moves");
+        assert_ne!(a.cameras[0].eye, b.cameras[0].eye, "glb {glb}: the camera moves");
+    }
+    let counts = Counts::default();
+    let start = std::time::Instant::now();
+    let mut runner = runner(10_000, 23);
+    let cases = runner.config().cases;
+    let result = runner.run(&animated_case(), |c| {
+        let path = write_animated(dir.path(), &c);
+        counts.check(&path, &load_animated(&path, c.time, c.after_end))
+    });
+    counts.report("fuzz_load animated gltf", cases, start);
     result.unwrap();
 }
