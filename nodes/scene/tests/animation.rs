@@ -443,11 +443,14 @@ fn malformed_animations_are_errors() {
     );
 }
 
+/// A change to a glTF document.
+type Edit = dyn Fn(&mut Json);
+
 #[test]
 fn malformed_skins_are_errors() {
     let d = tempfile::tempdir().unwrap();
     let good: Json = serde_json::from_str(&std::fs::read_to_string(skinned_strip(d.path())).unwrap()).unwrap();
-    let cases: [(&dyn Fn(&mut Json), &str); 4] = [
+    let cases: [(&Edit, &str); 4] = [
         (&|doc| doc["skins"][0]["joints"] = json!([1]), "vertex 1 uses joint 1 but the skin has 1 joints"),
         (&|doc| doc["skins"][0]["inverseBindMatrices"] = json!(0), "expected Mat4 of float"),
         (
