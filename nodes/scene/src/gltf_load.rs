@@ -24,6 +24,12 @@
 //! their stored bind pose, placed by their node's transform. A node transform with a negative
 //! determinant (a mirror) has its triangles reversed so they stay counter-clockwise from the
 //! front. Every node with a camera becomes a `SceneCamera` in world space.
+//!
+//! When an animation plays (a [`Playback`]), the walk is the same but each node's local
+//! transform comes from the animation's pose ([`crate::animation`]), so placed meshes and
+//! cameras move; morph targets are blended and skinned meshes placed by their joints
+//! ([`crate::deform`]). Without one nothing of this runs: the rest pose is read exactly as
+//! described above.
 
 use std::path::{Path, PathBuf};
 
