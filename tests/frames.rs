@@ -24,6 +24,7 @@ const TURN: &str = r#"(
         "lines": (stage: "extract_lines", inputs: (scene: "scene", camera: "camera", buffers: "buffers")),
         "lines_png": (stage: "write_png", inputs: (image: "lines"), params: (path: "out/lines_{frame:04}.png")),
         "camera_json": (stage: "write_json", inputs: (value: "camera"), params: (path: "out/camera_{frame}.json")),
+        "shot": (stage: "write_animation", inputs: (image: "lines"), params: (path: "out/shot.png", scale: 0.5)),
     },
 )"#;
 
@@ -152,4 +153,38 @@ fn a_frame_pattern_given_with_set_as_a_bare_word_is_filled_in() {
     let (out, _) = run(&graph, &["--frames", "1..3", "--set", "lines_png.path=out/set_{frame:03}.png"]);
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(dir.path().join("out/set_001.png").is_file() && dir.path().join("out/set_002.png").is_file());
+}
+
+/// The animation control of an APNG: (frames, plays), and the first frame's delay.
+fn apng_control(bytes: &[u8]) -> ((u32, u32), (u16, u16)) {
+    let at = |tag: &[u8]| bytes.windows(4).position(|w| w == tag).expect("chunk") + 4;
+    let u32_at = |i: usize| u32::from_be_bytes(bytes[i..i + 4].try_into().unwrap());
+    let u16_at = |i: usize| u16::from_be_bytes(bytes[i..i + 2].try_into().unwrap());
+    let (actl, fctl) = (at(b"acTL"), at(b"fcTL"));
+    ((u32_at(actl), u32_at(actl + 4)), (u16_at(fctl + 20), u16_at(fctl + 22)))
+}
+
+#[test]
+fn write_animation_gathers_every_frame_into_one_file() {
+    let (dir, graph) = shot();
+    let (out, report) = run(&graph, &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let bytes = std::fs::read(dir.path().join("out/shot.png")).unwrap();
+    // Three frames, looping forever, 1/12 s each (the graph's fps).
+    assert_eq!(apng_control(&bytes), ((3, 0), (1, 12)));
+    let entries = statuses(&report, "shot");
+    assert_eq!(entries, vec![(0, "ran".to_string())], "written once, after the last frame");
+    let entry = report["nodes"].as_array().unwrap().iter().find(|n| n["name"] == "shot").unwrap();
+    assert_eq!(entry["summary"]["frames"], 3);
+    // Half size: 160 x 90.
+    let ihdr = bytes.windows(4).position(|w| w == b"IHDR").unwrap() + 4;
+    assert_eq!(&bytes[ihdr..ihdr + 8], &[0, 0, 0, 160, 0, 0, 0, 90]);
+    // The same bytes again.
+    let (out, _) = run(&graph, &[]);
+    assert!(out.status.success());
+    assert_eq!(std::fs::read(dir.path().join("out/shot.png")).unwrap(), bytes);
+    // One frame: a one-frame animation.
+    let (out, _) = run(&graph, &["--frames", "2"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(apng_control(&std::fs::read(dir.path().join("out/shot.png")).unwrap()).0, (1, 0));
 }
