@@ -13,8 +13,8 @@ use regionink_core::Registry;
 use super::file::{self, RawGraph};
 use super::frames::{self, FrameRange};
 use super::model::{Graph, Override};
-use super::validate::graph_at;
-use crate::diagnostics::{Diagnostic, Diagnostics, SourceFile};
+use super::validate::{graph_at, read_graph_file};
+use crate::diagnostics::{Diagnostic, Diagnostics};
 use crate::trust::Permissions;
 
 /// A graph at each frame of a range, in order.
@@ -34,13 +34,7 @@ pub fn load_sequence(
     permissions: &Permissions,
     range: Option<FrameRange>,
 ) -> Result<Sequence, Diagnostics> {
-    let source = SourceFile::read(path).map_err(|e| {
-        let what = if path.is_dir() { "is a directory, expected a graph file".to_string() } else { e.to_string() };
-        Diagnostics(vec![Diagnostic::new(format!("cannot read graph {}: {what}", path.display()))])
-    })?;
-    let base_dir =
-        path.parent().map(|p| if p.as_os_str().is_empty() { Path::new(".") } else { p }).unwrap_or(Path::new("."));
-    let base_dir = std::path::absolute(base_dir).unwrap_or_else(|_| base_dir.to_path_buf());
+    let (source, base_dir) = read_graph_file(path)?;
     let (raw, problems) = file::parse(source).map_err(Diagnostics)?;
     let range = range
         .or_else(|| raw.frames.as_ref().and_then(|f| FrameRange::parse(&f.value).ok()))

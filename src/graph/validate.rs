@@ -30,6 +30,12 @@ pub fn load(
     overrides: &[Override],
     permissions: &Permissions,
 ) -> Result<Graph, Diagnostics> {
+    let (source, base_dir) = read_graph_file(path)?;
+    load_text(source, &base_dir, registry, overrides, permissions)
+}
+
+/// A graph file's text and the folder its relative paths resolve against.
+pub(super) fn read_graph_file(path: &Path) -> Result<(SourceFile, std::path::PathBuf), Diagnostics> {
     let source = SourceFile::read(path).map_err(|e| {
         let what = if path.is_dir() { "is a directory, expected a graph file".to_string() } else { e.to_string() };
         Diagnostics(vec![Diagnostic::new(format!("cannot read graph {}: {what}", path.display()))])
@@ -37,7 +43,7 @@ pub fn load(
     let base_dir =
         path.parent().map(|p| if p.as_os_str().is_empty() { Path::new(".") } else { p }).unwrap_or(Path::new("."));
     let base_dir = std::path::absolute(base_dir).unwrap_or_else(|_| base_dir.to_path_buf());
-    load_text(source, &base_dir, registry, overrides, permissions)
+    Ok((source, base_dir))
 }
 
 /// Parses and validates graph text whose relative paths resolve against `base_dir`, at the
