@@ -188,3 +188,41 @@ fn write_animation_gathers_every_frame_into_one_file() {
     assert!(out.status.success(), "{}", stderr(&out));
     assert_eq!(apng_control(&std::fs::read(dir.path().join("out/shot.png")).unwrap()).0, (1, 0));
 }
+
+#[test]
+fn flicker_compares_a_shots_kept_lines_with_its_extracted_lines() {
+    let (dir, graph) = shot();
+    let (out, _) = run(&graph, &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let lines = dir.path().join("out/lines_{frame:04}.png");
+    let flicker = |kept: &Path, frames: &str| {
+        common::regionink()
+            .args(["flicker", "--json", "--frames", frames, "--lines"])
+            .arg(&lines)
+            .arg("--kept")
+            .arg(kept)
+            .output()
+            .unwrap()
+    };
+    // The same pictures as kept lines: no flicker of their own, ratio 1.
+    let out = flicker(&lines, "0..3");
+    assert!(out.status.success(), "{}", stderr(&out));
+    let o: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(o["lines_change"].as_array().unwrap().len(), 2);
+    assert!(o["lines_mean"].as_f64().unwrap() > 0.0, "the camera turns 4 degrees a frame: {o}");
+    assert!((o["ratio"].as_f64().unwrap() - 1.0).abs() < 1e-12, "{o}");
+    // Kept lines that stand still while the model turns: their change is 0, below the lines'.
+    let still = dir.path().join("still_{frame}.png");
+    for f in 0..3 {
+        std::fs::copy(dir.path().join("out/lines_0000.png"), dir.path().join(format!("still_{f}.png"))).unwrap();
+    }
+    let o: serde_json::Value = serde_json::from_slice(&flicker(&still, "0..3").stdout).unwrap();
+    assert_eq!(o["kept_mean"].as_f64().unwrap(), 0.0);
+    assert!(o["ratio"].as_f64().unwrap() < 1.0);
+    // One frame, a missing frame, a pattern without {frame}: errors, exit 2.
+    assert_eq!(flicker(&lines, "1").status.code(), Some(2));
+    let missing = flicker(&lines, "0..4");
+    assert_eq!(missing.status.code(), Some(2));
+    assert!(stderr(&missing).contains("lines_0003.png"), "{}", stderr(&missing));
+    assert_eq!(flicker(&dir.path().join("out/lines_0000.png"), "0..3").status.code(), Some(2));
+}
