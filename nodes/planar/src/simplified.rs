@@ -13,7 +13,7 @@ use tiny_skia::Pixmap;
 
 use crate::debug::stroke_curves;
 use crate::stage::{buffers_in, map_in};
-use crate::threshold::{TAU, threshold_with};
+use crate::threshold::{RegionColours, TAU, colour_by_surface, threshold_with};
 
 /// The input `priorities`.
 pub fn priorities_in(inputs: &Inputs) -> Result<&Arc<Priorities>, StageError> {
@@ -35,11 +35,14 @@ pub struct ThresholdParams {
     /// silhouettes before details: keep the outline of a part of an object that would merge into
     /// what encloses it while lines inside it are kept (false: every variable below tau goes)
     pub silhouettes: bool,
+    /// how region colours are keyed: ByRegion (each region of the frame its own) | BySurface (by
+    /// the object and the way its surface faces, so a region keeps its colour from frame to frame)
+    pub colours: RegionColours,
 }
 
 impl Default for ThresholdParams {
     fn default() -> Self {
-        Self { tau: TAU, colour_seed: 0, silhouettes: true }
+        Self { tau: TAU, colour_seed: 0, silhouettes: true, colours: RegionColours::ByRegion }
     }
 }
 
@@ -74,7 +77,10 @@ impl Stage for ThresholdStage {
     }
     fn run(&self, _ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
         let (map, priorities, buffers) = (map_in(inputs)?, priorities_in(inputs)?, buffers_in(inputs)?);
-        let s = threshold_with(map, priorities, buffers, p.tau, p.colour_seed, p.silhouettes)?;
+        let mut s = threshold_with(map, priorities, buffers, p.tau, p.colour_seed, p.silhouettes)?;
+        if p.colours == RegionColours::BySurface {
+            colour_by_surface(map, &mut s, buffers);
+        }
         Ok(outputs([("simplified", Value::Simplified(Arc::new(s)))]))
     }
 }

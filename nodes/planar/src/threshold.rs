@@ -26,6 +26,7 @@ use glam::DVec2;
 use regionink_core::planar::Triangle;
 use regionink_core::union_find::UnionFind;
 use regionink_core::{Buffers, PlanarMap, Priorities, PriorityIndex, Simplified, SimplifiedRegion, StageError};
+use serde::{Deserialize, Serialize};
 
 /// SPEC 6's threshold: priorities below it are deleted (the `threshold` stage's default tau, and
 /// the low mark of the optimizer's intermittent thresholding).
@@ -271,6 +272,90 @@ pub fn rebuild(
     })
 }
 
+/// How the original regions' colours are keyed (`threshold`'s `colours`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum RegionColours {
+    /// By the region's index in its map (as `planar_image` draws it): a still's regions all
+    /// differ, but indices change from frame to frame.
+    #[default]
+    ByRegion,
+    /// By what the region shows: its main object and the direction its surface faces (the mean
+    /// world-space normal, to the nearest of 26 directions 45 degrees apart). A region keeps its
+    /// colour while the camera or the object moves (a sequence's fills do not flicker); regions
+    /// of one object facing the same way share a colour.
+    BySurface,
+}
+
+/// The 26 directions a surface key rounds a normal to: the cube's face centres, edge midpoints
+/// and corners, from the origin.
+fn surface_direction(n: [f64; 3]) -> u32 {
+    let mut best = (f64::NEG_INFINITY, 0u32);
+    let mut k = 0u32;
+    for x in -1i32..=1 {
+        for y in -1i32..=1 {
+            for z in -1i32..=1 {
+                if (x, y, z) == (0, 0, 0) {
+                    continue;
+                }
+                let d = [f64::from(x), f64::from(y), f64::from(z)];
+                let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                let dot = (n[0] * d[0] + n[1] * d[1] + n[2] * d[2]) / len;
+                if dot > best.0 {
+                    best = (dot, k);
+                }
+                k += 1;
+            }
+        }
+    }
+    best.1
+}
+
+/// Per original region of `map`, the key [`RegionColours::BySurface`] colours it by: its most
+/// shown object and its rounded mean normal, from the buffers under its label pixels; `None`
+/// for a region that shows no object (background).
+pub fn surface_keys(map: &PlanarMap, buffers: &Buffers) -> Vec<Option<u32>> {
+    let n = map.regions.len();
+    let labels = &map.labels;
+    if labels.labels.len() != buffers.object.len() {
+        return vec![None; n];
+    }
+    let mut objects: Vec<Vec<(u32, u64)>> = vec![Vec::new(); n];
+    let mut normals = vec![[0.0f64; 3]; n];
+    for (i, &l) in labels.labels.iter().enumerate() {
+        let object = buffers.object[i];
+        let Some(counts) = objects.get_mut(l as usize) else { continue };
+        if object == 0 {
+            continue;
+        }
+        match counts.iter_mut().find(|(o, _)| *o == object) {
+            Some(c) => c.1 += 1,
+            None => counts.push((object, 1)),
+        }
+        for (sum, v) in normals[l as usize].iter_mut().zip(buffers.normal[i]) {
+            *sum += f64::from(v);
+        }
+    }
+    objects
+        .iter()
+        .zip(&normals)
+        .map(|(counts, &normal)| {
+            let &(object, _) = counts.iter().max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)))?;
+            Some(object.wrapping_mul(32).wrapping_add(surface_direction(normal)))
+        })
+        .collect()
+}
+
+/// Recolours `s` (thresholded from `map`) by [`RegionColours::BySurface`]: each region takes the
+/// colour of its largest part's surface key.
+pub fn colour_by_surface(map: &PlanarMap, s: &mut Simplified, buffers: &Buffers) {
+    let keys = surface_keys(map, buffers);
+    for region in &mut s.regions {
+        if let Some(Some(key)) = keys.get(region.largest_part as usize) {
+            region.colour = colour(s.colour_seed, *key);
+        }
+    }
+}
+
 /// Per rebuilt region: parts, colour, and depth and normal statistics from the buffers.
 fn attributes(
     map: &PlanarMap,
@@ -412,6 +497,51 @@ mod tests {
                 assert!(r.depth_min <= r.depth_max);
             }
         }
+    }
+
+    /// Colours by surface follow what a region shows, not its index: the same drawing built with
+    /// its regions numbered otherwise gives each surface the same colour; two faces of one
+    /// object facing different ways get different keys.
+    #[test]
+    fn colours_by_surface_do_not_depend_on_region_numbering() {
+        let (w, h) = (160u32, 96u32);
+        let mut buffers = fake_buffers(w, h);
+        for (i, n) in buffers.normal.iter_mut().enumerate() {
+            if buffers.object[i] != 0 && (i as u32 % w) >= w / 2 {
+                *n = [1.0, 0.0, 0.0];
+            }
+        }
+        let mut segs = crate::synthetic::random_segments(0, w, h, 0);
+        segs.push([DVec2::new(80.0, 0.0), DVec2::new(80.0, 96.0)]);
+        let build = |segs: &[[DVec2; 2]]| {
+            let tol = Tolerances { snap_tolerance: 0.5, merge_distance: 0.05, extend_tolerance: 0.0 };
+            crate::labels::finish(build_topology(w, h, segs, tol).unwrap(), &buffers).unwrap()
+        };
+        let a = build(&segs);
+        let mut reordered: Vec<[DVec2; 2]> = segs.iter().rev().copied().collect();
+        // A small triangle in a corner: one more region, numbered before some of the others.
+        reordered.insert(0, [DVec2::new(2.0, 2.0), DVec2::new(8.0, 2.0)]);
+        reordered.insert(1, [DVec2::new(8.0, 2.0), DVec2::new(2.0, 8.0)]);
+        reordered.insert(2, [DVec2::new(2.0, 8.0), DVec2::new(2.0, 2.0)]);
+        let b = build(&reordered);
+        let colours_at = |map: &PlanarMap, pixels: &[(u32, u32)]| {
+            let mut s = unsimplified(map, &buffers, 7).unwrap();
+            colour_by_surface(map, &mut s, &buffers);
+            let keys = surface_keys(map, &buffers);
+            pixels
+                .iter()
+                .map(|&(x, y)| {
+                    let r = map.labels.labels[(y * w + x) as usize] as usize;
+                    (s.regions[s.region_of[r] as usize].colour, keys[r], r)
+                })
+                .collect::<Vec<_>>()
+        };
+        let pixels = [(50, 48), (110, 48)];
+        let (ca, cb) = (colours_at(&a, &pixels), colours_at(&b, &pixels));
+        assert_ne!(ca[0].2, cb[0].2, "the test wants the left region numbered otherwise in b");
+        assert_eq!((ca[0].0, ca[1].0), (cb[0].0, cb[1].0), "same surfaces, same colours");
+        assert_ne!(ca[0].1, ca[1].1, "faces facing +z and +x have different keys");
+        assert!(ca[0].1.is_some() && ca[1].1.is_some());
     }
 
     #[test]
