@@ -47,7 +47,8 @@ pub struct Tolerances {
     /// Points within this distance merge (0: only identical points).
     pub merge_distance: f64,
     /// A dangling end that stops short of a line straight ahead of it, within this distance
-    /// along its own direction, extends onto it (0: off).
+    /// along its own direction, extends onto it; one that ends beside another dangling end
+    /// within this distance joins it (0: off).
     pub extend_tolerance: f64,
 }
 
@@ -439,7 +440,8 @@ fn ray_hit(p: DVec2, d: DVec2, reach: f64, a: DVec2, b: DVec2) -> Option<(f64, f
 /// side within `reach.snap`, else onto the first one straight ahead within `reach.extend` (a
 /// T-junction that stops short of the line it meets: an occluded line ends where visibility
 /// flips, which the depth test places up to a pixel or two before the occluding contour),
-/// splitting what it lands on.
+/// splitting what it lands on; else onto the nearest other dangling end within `reach.extend`
+/// (two strands of an outline that end side by side).
 fn snap_dangling(
     points: &mut [DVec2],
     segments: Vec<[u32; 2]>,
@@ -531,6 +533,25 @@ fn snap_dangling(
                 {
                     best = Some((t, si, sp, a.lerp(b, sp)));
                 }
+            }
+        }
+        if best.is_none() && reach.extend > 0.0 {
+            // Two lines that end side by side (an end-to-end gap): the end joins the nearest
+            // other dangling end within reach.
+            let own_vertices: Vec<u32> = own.iter().flat_map(|&si| all[si as usize]).collect();
+            let joined = candidates()
+                .flat_map(|si| all[si as usize])
+                .filter(|&u| u != v && degree[u as usize] == 1 && !own_vertices.contains(&u))
+                .filter(|&u| !on_frame(points[u as usize], w, h))
+                .map(|u| (points[u as usize].distance(p), u))
+                .filter(|&(d, _)| d <= reach.extend)
+                .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            if let Some((_, u)) = joined {
+                stats.snapped_ends += 1;
+                redirect.insert(v, u);
+                degree[u as usize] += 1;
+                degree[v as usize] += 1;
+                continue;
             }
         }
         let Some((_, si, t, q)) = best else { continue };
@@ -830,7 +851,7 @@ mod tests {
     /// where its visibility flipped): with the end extended straight ahead the square encloses
     /// a region; a line ending 1.5 px *beside* a line (parallel to it) is left alone.
     #[test]
-    fn ends_that_stop_short_of_a_line_ahead_extend_onto_it() {
+    fn ends_that_stop_short_of_a_line_ahead_or_beside_another_end_join_it() {
         let p = |x: f64, y: f64| DVec2::new(x, y);
         let square = vec![
             [p(20.0, 20.0), p(20.0, 60.0)],
@@ -845,6 +866,16 @@ mod tests {
         assert_eq!(regions(&square, 0.0), 1, "open: one region");
         assert_eq!(regions(&square, 2.0), 2, "closed: the square and the rest");
         assert_eq!(regions(&square, 1.0), 1, "1.5 px is beyond a 1 px reach");
+        // Two strands ending side by side, 1.2 px apart (neither points at the other): they join.
+        let strands = vec![
+            [p(20.0, 20.0), p(20.0, 60.0)],
+            [p(20.0, 60.0), p(60.0, 60.0)],
+            [p(60.0, 60.0), p(60.0, 20.0)],
+            [p(60.0, 20.0), p(40.0, 20.0)],
+            [p(20.0, 20.0), p(40.8, 20.9)],
+        ];
+        assert_eq!(regions(&strands, 0.0), 1);
+        assert_eq!(regions(&strands, 2.0), 2);
         // Beside, not ahead: a line ending next to a parallel line 1.5 px away stays open.
         let beside = vec![[p(20.0, 20.0), p(60.0, 20.0)], [p(20.0, 21.5), p(50.0, 21.5)]];
         let tol = Tolerances { snap_tolerance: 0.5, merge_distance: 0.05, extend_tolerance: 2.0 };

@@ -27,8 +27,9 @@ pub struct PlanarMapParams {
     #[param(min = 0.0, max = 10.0)]
     pub merge_distance: f64,
     /// px; a dangling end that stops short of a line straight ahead of it, within this distance,
-    /// extends onto it: an occluded line ends where its visibility flips, up to a pixel or two
-    /// before the contour that hides it (0 is off)
+    /// extends onto it (an occluded line ends where its visibility flips, up to a pixel or two
+    /// before the contour that hides it), and one that ends beside another dangling end joins
+    /// it (0 is off)
     #[param(min = 0.0, max = 100.0)]
     pub extend_tolerance: f64,
 }
@@ -98,7 +99,7 @@ impl Stage for PlanarMapStage {
          curve, and per region its area, neighbours, island flag, background flag and depth percentiles from a \
          label image at depth-buffer resolution. Extensions of the paper: near-duplicate points merge and \
          dangling ends within snap_tolerance snap onto the line or frame they miss, and ends that stop \
-         short of a line straight ahead (within extend_tolerance) extend onto it."
+         short of a line straight ahead, or beside another end (within extend_tolerance), join it."
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![
