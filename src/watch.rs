@@ -148,12 +148,7 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
             let watched: BTreeSet<PathBuf> =
                 report.watched.iter().map(|p| normalize(p)).chain(deps.iter().cloned()).collect();
             while let Ok(Ok(events)) = rx.try_recv() {
-                let hits: BTreeSet<PathBuf> = events
-                    .iter()
-                    .flat_map(|e| e.paths.iter())
-                    .map(|p| normalize(p))
-                    .filter(|p| watched.contains(p))
-                    .collect();
+                let hits = hits(&events, &watched);
                 if !hits.is_empty() {
                     pending.get_or_insert_with(BTreeSet::new).extend(hits);
                 }
@@ -310,6 +305,11 @@ fn run_rest(
     }
 }
 
+/// The files among `deps` that `events` touched.
+fn hits(events: &[notify_debouncer_full::DebouncedEvent], deps: &BTreeSet<PathBuf>) -> BTreeSet<PathBuf> {
+    events.iter().flat_map(|e| e.paths.iter()).map(|p| normalize(p)).filter(|p| deps.contains(p)).collect()
+}
+
 /// Waits until a file among `deps` changes (its paths), or Ctrl-C (`None`).
 fn wait_for_change(
     rx: &std::sync::mpsc::Receiver<notify_debouncer_full::DebounceEventResult>,
@@ -322,12 +322,7 @@ fn wait_for_change(
         }
         match rx.recv_timeout(Duration::from_millis(200)) {
             Ok(Ok(events)) => {
-                let hits: BTreeSet<PathBuf> = events
-                    .iter()
-                    .flat_map(|e| e.paths.iter())
-                    .map(|p| normalize(p))
-                    .filter(|p| deps.contains(p))
-                    .collect();
+                let hits = hits(&events, deps);
                 if !hits.is_empty() {
                     return Some(hits);
                 }
