@@ -229,7 +229,7 @@ fn run_once(
         }
         Ok((g, all)) => {
             step.preview.run_started(run, &g);
-            match engine.run(&g, step.run_options) {
+            match engine.run_frame(&all, &g, step.run_options) {
                 Err(e) => {
                     eprintln!("error: {e}");
                     step.preview.run_refused(run, e.to_string());
@@ -285,7 +285,7 @@ fn run_rest(
             first
         }
         Ok(report) => {
-            let drawn = report.frames().len();
+            let drawn = report.frames().into_iter().filter(|&f| all.range.contains(f)).count();
             let code = finish_run(&report, step.options.report.as_deref(), true);
             let outcome = if code != 0 {
                 "FAILED"

@@ -1,19 +1,36 @@
-//! A frame range: one [`Engine::run`] per frame on the same caches, and the sinks that gather
-//! every frame into one file (`write_animation`).
+//! A frame range: one run per frame on the same caches, the keyframes a node reads to stay
+//! coherent across frames, and the sinks that gather every frame into one file
+//! (`write_animation`).
+//!
+//! A node that reads keyframes ([`regionink_core::Stage::keyframes`]) is first evaluated at each
+//! of them (a run of that frame's graph targeting it), and its inputs and outputs there go to its
+//! run at this frame. Keyframes are frames of the shot, whatever range this process draws: a
+//! keyframe outside the range is computed (or found in the cache) all the same, so the bytes of
+//! a frame do not depend on how a shot was split.
 //!
 //! A node whose key is the same at every frame (nothing it reads depends on the frame) runs at
 //! the first and is cached at the others. A gathering sink ([`regionink_core::Stage::gathers_frames`])
 //! is not run per frame: its inputs' nodes are, and after each frame the stage keeps what it needs
 //! of them (`gather_frame`); after the last frame it writes its file once (`write_gathered`).
 
+use std::collections::HashMap;
 use std::panic::AssertUnwindSafe;
+use std::sync::Arc;
 use std::time::Instant;
 
-use regionink_core::{Context, Inputs};
+use regionink_core::{Context, Inputs, Keyframe};
 use serde_json::json;
 
-use super::{Engine, EvalError, NodeReport, RunOptions, RunReport, Status, store, target_indices};
+use super::{Engine, EvalError, KeyframeResults, NodeReport, RunOptions, RunReport, Status, store, target_indices};
 use crate::graph::{Graph, Sequence};
+
+/// Keyframe results already fetched in this sequence run, by node and frame, and the keyframes
+/// being evaluated (a chain that leads back to one of them is a cycle).
+#[derive(Default)]
+struct KeyframeMemo {
+    done: HashMap<(usize, i64), Arc<Keyframe>>,
+    visiting: Vec<(usize, i64)>,
+}
 
 /// A gathering sink and what it has kept so far.
 struct Gathering {
@@ -50,9 +67,10 @@ impl Engine {
             self.store.set_keep_generations(1);
         }
         let mut complete = true;
+        let mut memo = KeyframeMemo::default();
         for graph in &sequence.graphs {
             bar.start(graph.frame.frame);
-            let report = match self.run(graph, &per_frame) {
+            let report = match self.run_frame_with(sequence, graph, &per_frame, &mut memo) {
                 Ok(r) => r,
                 Err(e) => {
                     self.store.set_keep_generations(store::Store::default_keep_generations());
@@ -79,6 +97,106 @@ impl Engine {
             report.nodes.push(self.write_gathered(first, g, complete, options));
         }
         Ok(report)
+    }
+
+    /// Evaluates the targets of one frame's graph of `sequence` (`graph`), after the keyframes its
+    /// nodes read. The report holds the keyframes' node runs too, at their frames.
+    pub fn run_frame(&mut self, sequence: &Sequence, graph: &Graph, options: &RunOptions) -> Result<RunReport, EvalError> {
+        self.run_frame_with(sequence, graph, options, &mut KeyframeMemo::default())
+    }
+
+    fn run_frame_with(
+        &mut self,
+        sequence: &Sequence,
+        graph: &Graph,
+        options: &RunOptions,
+        memo: &mut KeyframeMemo,
+    ) -> Result<RunReport, EvalError> {
+        let targets = target_indices(graph, options)?;
+        let needed = graph.ancestors(&targets);
+        let mut nested = Vec::new();
+        let mut keyframes = KeyframeResults::new();
+        for &i in &needed {
+            let node = &graph.nodes[i];
+            let frames = node.stage.keyframes(&node.params, graph.frame.frame);
+            if frames.is_empty() {
+                continue;
+            }
+            // Frames run in order: a keyframe before the first this frame reads is not read again.
+            if memo.visiting.is_empty() {
+                memo.done.retain(|&(n, f), _| n != i || f >= frames[0]);
+            }
+            let got: Result<Vec<_>, String> =
+                frames.iter().map(|&f| self.keyframe(sequence, i, f, options, memo, &mut nested)).collect();
+            keyframes.insert(i, got);
+        }
+        let mut report = self.run_with_keyframes(graph, options, &targets, &needed, &keyframes);
+        for run in nested {
+            report.nodes.extend(run.nodes.into_iter().filter(|n| !n.cached));
+            report.reads.extend(run.reads);
+            report.watched.extend(run.watched);
+        }
+        Ok(report)
+    }
+
+    /// Node `node`'s inputs and outputs at keyframe `frame`, evaluated there (or found cached).
+    fn keyframe(
+        &mut self,
+        sequence: &Sequence,
+        node: usize,
+        frame: i64,
+        options: &RunOptions,
+        memo: &mut KeyframeMemo,
+        nested: &mut Vec<RunReport>,
+    ) -> Result<Arc<Keyframe>, String> {
+        if let Some(k) = memo.done.get(&(node, frame)) {
+            return Ok(k.clone());
+        }
+        let graph = sequence.graph_at(frame).ok_or_else(|| format!("keyframe {frame} is not in the sequence"))?;
+        let n = &graph.nodes[node];
+        if memo.visiting.contains(&(node, frame)) {
+            return Err(format!("the keyframes of node `{}` lead back to frame {frame}", n.name));
+        }
+        // The node and what it reads, so that their values are at hand afterwards.
+        let mut targets = vec![n.name.clone()];
+        for inp in &n.inputs {
+            targets.push(graph.nodes[inp.source].name.clone());
+        }
+        targets.dedup();
+        let run_options = RunOptions { targets, ..options.clone() };
+        memo.visiting.push((node, frame));
+        let report = self.run_frame_with(sequence, graph, &run_options, memo);
+        memo.visiting.pop();
+        let report = report.map_err(|e| e.to_string())?;
+        let key_of = |name: &str| report.nodes.iter().find(|e| e.name == name).and_then(|e| e.key);
+        if let Some(e) = report.nodes.iter().find(|e| e.name == n.name) {
+            match &e.status {
+                Status::Ran | Status::Cached => {}
+                Status::Failed(why) => return Err(format!("at its keyframe {frame}: {why}")),
+                Status::Skipped(source) => {
+                    return Err(format!("at its keyframe {frame}: skipped, because `{source}` failed"));
+                }
+                Status::Cancelled => return Err(format!("cancelled at its keyframe {frame}")),
+            }
+        }
+        let values_of = |name: &str| {
+            key_of(name)
+                .and_then(|k| self.cached_outputs(&k))
+                .ok_or_else(|| format!("the results of `{name}` at keyframe {frame} are gone"))
+        };
+        let key = key_of(&n.name).ok_or_else(|| format!("`{}` at keyframe {frame} has no key", n.name))?;
+        let outputs = (*values_of(&n.name)?).clone();
+        let mut inputs = Inputs::new();
+        for inp in &n.inputs {
+            let source = values_of(&graph.nodes[inp.source].name)?;
+            if let Some(v) = source.get(&inp.source_port) {
+                inputs.insert(inp.port.clone(), v.clone());
+            }
+        }
+        nested.push(report);
+        let k = Arc::new(Keyframe { frame, inputs, outputs, key });
+        memo.done.insert((node, frame), k.clone());
+        Ok(k)
     }
 
     /// Keeps what gathering sink `g` needs of this frame's outputs.

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 
-use regionink_core::{Context, FileRecord, Hash, Inputs, Outputs, RunInputs};
+use regionink_core::{Context, FileRecord, Hash, Inputs, Keyframe, Outputs, RunInputs};
 
 use super::store::Store;
 use super::{RunOptions, keys, report};
@@ -100,6 +100,7 @@ pub struct Job<'a> {
     pub node: &'a Node,
     pub prekey: Hash,
     pub inputs: Inputs,
+    pub keyframes: Vec<Arc<Keyframe>>,
     pub run_inputs: Arc<RunInputs>,
 }
 
@@ -110,7 +111,8 @@ pub fn run(job: Job) -> Ran {
     let ctx = Context::new(&node.name, job.base_dir, progress, job.options.cancel.clone())
         .with_run_inputs(job.run_inputs)
         .with_write_scope(node.write_scope.clone())
-        .with_frame(job.frame);
+        .with_frame(job.frame)
+        .with_keyframes(job.keyframes);
     let started = Instant::now();
     let result = std::panic::catch_unwind(AssertUnwindSafe(|| node.stage.run(&ctx, &job.inputs, &node.params)));
     let seconds = started.elapsed().as_secs_f64();

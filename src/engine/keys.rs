@@ -2,7 +2,8 @@
 //!
 //! A node's **pre-key** hashes what it is before it runs: its stage name and version, its
 //! canonical parameters (and the frame and fps when its stage reads the time), the graph's folder (relative paths name other files elsewhere) and, for
-//! each input, the **content hash** of the output it reads. The manifest stored under the
+//! each input, the **content hash** of the output it reads (and, for a node that reads
+//! keyframes, each keyframe's frame and key). The manifest stored under the
 //! pre-key lists the files the node read last time; the pre-key and those files' current
 //! hashes give its full **key**, under which its outputs are cached.
 //!
@@ -11,13 +12,19 @@
 //! re-runs (salsa's "backdating", the early cutoff of build systems).
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
-use regionink_core::{FileRecord, Hash, Outputs, Value};
+use regionink_core::{FileRecord, Hash, Keyframe, Outputs, Value};
 
 use crate::graph::{Graph, Node};
 
 /// A node's pre-key, given the content hash of each of its inputs (`None` while one is unknown).
-pub fn prekey(graph: &Graph, node: &Node, input_hash: impl Fn(usize, &str) -> Option<Hash>) -> Option<Hash> {
+pub fn prekey(
+    graph: &Graph,
+    node: &Node,
+    keyframes: Option<&Result<Vec<Arc<Keyframe>>, String>>,
+    input_hash: impl Fn(usize, &str) -> Option<Hash>,
+) -> Option<Hash> {
     let mut h = blake3::Hasher::new();
     h.update(b"regionink-prekey-v2\0");
     h.update(&regionink_core::VALUE_SCHEMA.to_le_bytes());
@@ -33,6 +40,20 @@ pub fn prekey(graph: &Graph, node: &Node, input_hash: impl Fn(usize, &str) -> Op
         h.update(b"time\0");
         h.update(&graph.frame.frame.to_le_bytes());
         h.update(&graph.frame.fps.to_le_bytes());
+    }
+    match keyframes {
+        None => {}
+        Some(Ok(keyframes)) => {
+            for k in keyframes {
+                h.update(b"keyframe\0");
+                h.update(&k.frame.to_le_bytes());
+                h.update(&k.key);
+            }
+        }
+        Some(Err(why)) => {
+            h.update(b"keyframe failed\0");
+            h.update(why.as_bytes());
+        }
     }
     for inp in &node.inputs {
         let content = input_hash(inp.source, &inp.source_port)?;

@@ -28,7 +28,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
-use regionink_core::{FileRecord, Hash, Outputs, Registry, hash_bytes};
+use regionink_core::{FileRecord, Hash, Keyframe, Outputs, Registry, hash_bytes};
 
 pub use report::{NodeReport, RunReport, Status};
 
@@ -43,6 +43,9 @@ pub enum EvalError {
     #[error("there is no node `{0}` to target{1}")]
     UnknownTarget(String, String),
 }
+
+/// For each node that reads keyframes (by index), its results there, or why they are missing.
+pub(crate) type KeyframeResults = std::collections::HashMap<usize, Result<Vec<Arc<Keyframe>>, String>>;
 
 /// A hook called with a node's name when its stage starts.
 pub type OnStart = Arc<dyn Fn(&str) + Send + Sync>;
@@ -109,16 +112,33 @@ impl Engine {
         report.reads.iter().filter(|r| current(r) != Some(r.hash)).map(|r| r.path.clone()).collect()
     }
 
-    /// Evaluates `graph`'s targets.
+    /// Evaluates `graph`'s targets. A node that reads keyframes (coherence across frames) needs
+    /// the other frames of its sequence: [`Engine::run_frames`] gives them, here it fails.
     pub fn run(&mut self, graph: &Graph, options: &RunOptions) -> Result<RunReport, EvalError> {
-        self.generation += 1;
-        let started = Instant::now();
         let targets = target_indices(graph, options)?;
         let needed = graph.ancestors(&targets);
-        let mut report = schedule::RunState::new(self, graph, options).run(&targets, &needed);
+        let keyframes = needed
+            .iter()
+            .filter(|&&i| !graph.nodes[i].stage.keyframes(&graph.nodes[i].params, graph.frame.frame).is_empty())
+            .map(|&i| (i, Err(format!("node `{}` reads keyframes, which only a sequence run gives", graph.nodes[i].name))))
+            .collect();
+        Ok(self.run_with_keyframes(graph, options, &targets, &needed, &keyframes))
+    }
+
+    fn run_with_keyframes(
+        &mut self,
+        graph: &Graph,
+        options: &RunOptions,
+        targets: &[usize],
+        needed: &[usize],
+        keyframes: &KeyframeResults,
+    ) -> RunReport {
+        self.generation += 1;
+        let started = Instant::now();
+        let mut report = schedule::RunState::new(self, graph, options, keyframes).run(targets, needed);
         report.seconds = started.elapsed().as_secs_f64();
         self.store.finish_run(self.generation);
-        Ok(report)
+        report
     }
 }
 

@@ -23,7 +23,7 @@ use regionink_core::{FileRecord, Hash, Inputs, Outputs, RunInputs, hash_bytes, h
 use super::invoke::{self, Failure, Job, PortMismatch, Ran};
 use super::report::{NodeReport, RunReport, Status};
 use super::store::Store;
-use super::{Engine, MAX_JOBS, RunOptions, keys};
+use super::{Engine, KeyframeResults, MAX_JOBS, RunOptions, keys};
 use crate::cache::EntryMeta;
 use crate::diagnostics::Location;
 use crate::graph::{Graph, Node};
@@ -76,6 +76,8 @@ pub struct RunState<'a> {
     cache_warnings: Vec<String>,
     /// What no node may write over.
     run_inputs: Arc<RunInputs>,
+    /// The results at their keyframes of the nodes that read keyframes.
+    keyframes: &'a KeyframeResults,
 }
 
 fn store(engine: &Engine) -> &Store {
@@ -83,7 +85,7 @@ fn store(engine: &Engine) -> &Store {
 }
 
 impl<'a> RunState<'a> {
-    pub fn new(engine: &'a Engine, graph: &'a Graph, options: &'a RunOptions) -> Self {
+    pub fn new(engine: &'a Engine, graph: &'a Graph, options: &'a RunOptions, keyframes: &'a KeyframeResults) -> Self {
         let run_inputs = Arc::new(RunInputs::default());
         run_inputs.protect(&graph.path);
         Self {
@@ -98,6 +100,7 @@ impl<'a> RunState<'a> {
             watched: Vec::new(),
             cache_warnings: Vec::new(),
             run_inputs,
+            keyframes,
         }
     }
 
@@ -129,7 +132,8 @@ impl<'a> RunState<'a> {
     }
 
     fn prekey(&self, i: usize) -> Option<Hash> {
-        keys::prekey(self.graph, &self.graph.nodes[i], |source, port| {
+        let keyframes = self.keyframes.get(&i);
+        keys::prekey(self.graph, &self.graph.nodes[i], keyframes, |source, port| {
             self.nodes[source].entry.as_ref()?.port_hashes.get(port).copied()
         })
     }
@@ -272,6 +276,14 @@ impl<'a> RunState<'a> {
             })
             .collect();
         let prekey = self.prekey(i).expect("inputs are done, so their output hashes are known");
+        let keyframes = match self.keyframes.get(&i) {
+            None => Vec::new(),
+            Some(Ok(k)) => k.clone(),
+            Some(Err(why)) => {
+                let why = why.clone();
+                return Box::new(move || Outcome::Ran(Box::new(Ran::failed(why))));
+            }
+        };
         let job = Job {
             store: store(engine),
             generation: engine.generation,
@@ -281,6 +293,7 @@ impl<'a> RunState<'a> {
             node,
             prekey,
             inputs,
+            keyframes,
             run_inputs: self.run_inputs.clone(),
         };
         Box::new(move || Outcome::Ran(Box::new(invoke::run(job))))

@@ -73,6 +73,11 @@ impl FrameRange {
         (self.end - self.start) as usize
     }
 
+    /// Whether `frame` is in the range.
+    pub fn contains(&self, frame: i64) -> bool {
+        (self.start..self.end).contains(&frame)
+    }
+
     /// Whether the range holds one frame.
     pub fn is_single(&self) -> bool {
         self.end - self.start == 1

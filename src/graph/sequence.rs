@@ -23,6 +23,20 @@ pub struct Sequence {
     pub range: FrameRange,
     /// One graph per frame, `graphs[k]` at frame `range.start + k`.
     pub graphs: Vec<Graph>,
+    /// The graph at each keyframe outside the range that a node inside it reads
+    /// ([`regionink_core::Stage::keyframes`]), validated with the others.
+    pub keyframe_graphs: BTreeMap<i64, Graph>,
+}
+
+impl Sequence {
+    /// The graph at `frame`: one of the range's, or a keyframe's outside it.
+    pub fn graph_at(&self, frame: i64) -> Option<&Graph> {
+        let offset = frame.checked_sub(self.range.start)?;
+        usize::try_from(offset)
+            .ok()
+            .and_then(|k| self.graphs.get(k))
+            .or_else(|| self.keyframe_graphs.get(&frame))
+    }
 }
 
 /// Reads the graph file once and validates it at every frame of `range` (else the file's own
@@ -41,7 +55,8 @@ pub fn load_sequence(
         .unwrap_or(FrameRange::single(0));
     let first = graph_at(&raw, problems, &base_dir, registry, overrides, permissions, range.start)?;
     let mut graphs = Vec::with_capacity(range.len());
-    if !mentions_frames(&raw, overrides) {
+    let same_at_every_frame = !mentions_frames(&raw, overrides);
+    if same_at_every_frame {
         // Every frame is the same graph: only the frame it is drawn for differs.
         for frame in range.frames() {
             let mut g = first.clone();
@@ -55,7 +70,39 @@ pub fn load_sequence(
         }
     }
     check_files_per_frame(&graphs)?;
-    Ok(Sequence { range, graphs })
+    let mut keyframe_graphs = BTreeMap::new();
+    for frame in keyframes_outside(&graphs, range) {
+        let graph = if same_at_every_frame {
+            let mut g = graphs[0].clone();
+            g.frame.frame = frame;
+            g
+        } else {
+            graph_at(&raw, Vec::new(), &base_dir, registry, overrides, permissions, frame)?
+        };
+        keyframe_graphs.insert(frame, graph);
+    }
+    Ok(Sequence { range, graphs, keyframe_graphs })
+}
+
+/// The keyframes the range's nodes read that lie outside it, and the keyframes those read, and
+/// so on (a keyframe's parameters are the first frame's: only which frames it reads is asked).
+fn keyframes_outside(graphs: &[Graph], range: FrameRange) -> std::collections::BTreeSet<i64> {
+    let mut found = std::collections::BTreeSet::new();
+    let mut todo: Vec<(usize, i64)> = Vec::new();
+    for g in graphs {
+        for (i, n) in g.nodes.iter().enumerate() {
+            todo.extend(n.stage.keyframes(&n.params, g.frame.frame).into_iter().map(|f| (i, f)));
+        }
+    }
+    let Some(first) = graphs.first() else { return found };
+    while let Some((i, frame)) = todo.pop() {
+        if range.contains(frame) || !found.insert(frame) {
+            continue;
+        }
+        let n = &first.nodes[i];
+        todo.extend(n.stage.keyframes(&n.params, frame).into_iter().map(|f| (i, f)));
+    }
+    found
 }
 
 fn mentions_frames(raw: &RawGraph, overrides: &[Override]) -> bool {

@@ -4,7 +4,7 @@
 //! keys the node's cache entry on it and watches it), every write is atomic (temp file in the
 //! same folder, then rename) and recorded (so a cached sink can check its output is still there).
 
-use crate::time::FrameTime;
+use crate::time::{FrameTime, Keyframe};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -157,6 +157,7 @@ pub struct Context {
     warnings: Mutex<Vec<String>>,
     attempted: Mutex<Vec<PathBuf>>,
     frame: FrameTime,
+    keyframes: Vec<Arc<Keyframe>>,
 }
 
 /// What a finished stage read, wrote and warned about.
@@ -188,6 +189,7 @@ impl Context {
             warnings: Mutex::default(),
             attempted: Mutex::default(),
             frame: FrameTime::default(),
+            keyframes: Vec::new(),
         }
     }
 
@@ -202,6 +204,19 @@ impl Context {
     /// frame.
     pub fn frame(&self) -> FrameTime {
         self.frame
+    }
+
+    /// The same context, with the node's results at the keyframes it asked for
+    /// ([`crate::Stage::keyframes`]), in the order it asked.
+    pub fn with_keyframes(mut self, keyframes: Vec<Arc<Keyframe>>) -> Self {
+        self.keyframes = keyframes;
+        self
+    }
+
+    /// The node's inputs and outputs at the keyframes its stage asked for at this frame; empty
+    /// outside a sequence run and at a keyframe itself.
+    pub fn keyframes(&self) -> &[Arc<Keyframe>] {
+        &self.keyframes
     }
 
     /// The same context, sharing `inputs` with the other nodes of its run: what it reads joins

@@ -50,13 +50,13 @@ pub use scene::{MeshObject, Scene, SceneCamera};
 pub use simplify::{Priorities, PriorityIndex, RoundRecord, Simplified, SimplifiedRegion};
 pub use stage::{DynStage, Effects, Inputs, Outputs, ParamDoc, ParamIssue, ParamTable, PortSpec, Stage, WrittenFile};
 pub use styled::{Fill, Stroke, Styled};
-pub use time::FrameTime;
+pub use time::{FrameTime, Keyframe, bracketing_keyframes, chained_keyframes};
 pub use value::{Value, ValueKind};
 
 /// The version of the value types' serialized layout. It is part of every cache key, so a
 /// build whose `Value` layout changed never decodes an older build's cache records: bump it
 /// whenever a value type in this crate changes shape.
-pub const VALUE_SCHEMA: u32 = 6;
+pub const VALUE_SCHEMA: u32 = 7;
 
 /// A 32-byte content hash (blake3), used for cache keys and file contents.
 pub type Hash = [u8; 32];

@@ -46,6 +46,36 @@ pub struct Priorities {
     pub history: Vec<RoundRecord>,
     /// The weights w1, w2, w3 the objective used (0 for a term an ablation switched off).
     pub weights: [f64; 3],
+    /// Coherence across frames: per entry of `z`, the decision (0 or 1) its keyframes gave it,
+    /// NaN where they gave none; empty outside a frame between or after keyframes.
+    pub prior: Vec<f32>,
+    /// Coherence across frames: per curve of the map, the decision its keyframes gave that curve
+    /// itself (NaN where none; empty when `prior` is): a curve whose variable ended as its prior
+    /// said takes it, so a variable that joins lines the keyframes decided apart keeps them apart.
+    pub curve_prior: Vec<f32>,
+}
+
+impl Priorities {
+    /// Per curve of `map`, the value `threshold` compares with tau: its own prior when it has one
+    /// and its priority ended on the side of the priority's prior, else its priority.
+    pub fn curve_values(&self, map: &PlanarMap) -> Vec<f32> {
+        map.curves
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let entry = match self.index {
+                    PriorityIndex::Variables => c.variable as usize,
+                    PriorityIndex::Curves => i,
+                };
+                let z = self.z.get(entry).copied().unwrap_or(0.0);
+                let followed = self.prior.get(entry).is_some_and(|&p| p.is_finite() && (z >= 0.5) == (p >= 0.5));
+                match self.curve_prior.get(i) {
+                    Some(&own) if own.is_finite() && followed => own,
+                    _ => z,
+                }
+            })
+            .collect()
+    }
 }
 
 /// A region of the simplified drawing: the union of original regions merged by `threshold`.

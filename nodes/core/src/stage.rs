@@ -276,6 +276,14 @@ pub trait Stage: Send + Sync + 'static {
     fn reads_time(&self, _params: &Self::Params) -> bool {
         false
     }
+    /// The other frames of the shot whose inputs and outputs of this node the stage reads when it
+    /// runs at `frame` (keyframes it stays coherent with); none by default. Over a sequence the
+    /// engine evaluates the node at each of them first (they may ask for keyframes of their own,
+    /// as long as no frame's chain leads back to itself) and hands them to `run` through
+    /// [`Context::keyframes`]; their keys enter this frame's key.
+    fn keyframes(&self, _params: &Self::Params, _frame: i64) -> Vec<i64> {
+        Vec::new()
+    }
     /// Whether the stage is a sink that writes one file for a whole frame range (an animation):
     /// over a range the engine then calls [`Stage::gather_frame`] at each frame and
     /// [`Stage::write_gathered`] once at the end, instead of [`Stage::run`] at each frame. Its
@@ -339,6 +347,8 @@ pub trait DynStage: Send + Sync {
     fn effects(&self, params: &ParsedParams) -> Effects;
     /// See [`Stage::reads_time`].
     fn reads_time(&self, params: &ParsedParams) -> bool;
+    /// See [`Stage::keyframes`].
+    fn keyframes(&self, params: &ParsedParams, frame: i64) -> Vec<i64>;
     /// See [`Stage::gathers_frames`].
     fn gathers_frames(&self, params: &ParsedParams) -> bool;
     /// See [`Stage::gather_frame`].
@@ -389,6 +399,9 @@ impl<S: Stage> DynStage for S {
     }
     fn reads_time(&self, params: &ParsedParams) -> bool {
         Stage::reads_time(self, typed::<S::Params>(params))
+    }
+    fn keyframes(&self, params: &ParsedParams, frame: i64) -> Vec<i64> {
+        Stage::keyframes(self, typed::<S::Params>(params), frame)
     }
     fn gathers_frames(&self, params: &ParsedParams) -> bool {
         Stage::gathers_frames(self, typed::<S::Params>(params))

@@ -5,6 +5,8 @@
 //! - [`region`], [`perceptual`], [`density`]: the three terms R, P, D with analytic gradients.
 //! - [`objective`]: S = w1 R + w2 P + w3 D over one map, and the figure 9 ablations.
 //! - [`optimizer`]: Adam / gradient descent, rounds and intermittent thresholding.
+//! - [`temporal`]: coherence across frames: curves matched through the mesh edges they lie on,
+//!   keyframes' priors, and the temporal term T.
 //! - [`stage`]: the stages `optimize` and `priorities_image`.
 //!
 //! **Invariant:** deterministic: every parallel sum is over fixed chunks combined in order, so
@@ -16,6 +18,7 @@ pub mod objective;
 pub mod optimizer;
 pub mod perceptual;
 pub mod region;
+pub mod temporal;
 
 #[cfg(test)]
 pub(crate) mod testutil;

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::objective::{Ablation, Objective, ObjectiveSettings, Terms};
 use crate::region::RegionGradient;
+use crate::temporal::Temporal;
 
 /// The update rule.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -78,7 +79,18 @@ pub struct OptimizeParams {
     /// the largest change of any z over a round that counts as settled
     #[param(min = 0.0, max = 1.0)]
     pub settle: f64,
+    /// extension (sequences, SPEC 9): every keyframe_stride-th frame of the shot (0, K, 2K, ...)
+    /// is optimized alone, the frames between start from and are pulled to their keyframes'
+    /// priorities (needs the `lines` input); 0: every frame alone
+    #[param(min = 0, max = 100000)]
+    pub keyframe_stride: u32,
+    /// weight w4 of the temporal term T = sum (z - zhat)^2 over the priorities a keyframe gives a prior
+    #[param(min = 0.0, max = 1e12)]
+    pub temporal_weight: f64,
 }
+
+/// The default weight of the temporal term.
+pub const DEFAULT_W4: f64 = 1.0;
 
 /// The default weight of the perceptual term for the normalized Laplacian pyramid distance.
 pub const DEFAULT_W2: f64 = 0.1;
@@ -104,6 +116,8 @@ impl Default for OptimizeParams {
             decide_from: 0.5,
             stop_when_done: true,
             settle: 1e-3,
+            keyframe_stride: 0,
+            temporal_weight: DEFAULT_W4,
         }
     }
 }
@@ -291,8 +305,26 @@ pub fn run(
     p: &OptimizeParams,
     on_round: &mut dyn FnMut(&RoundRecord) -> Result<(), StageError>,
 ) -> Result<Priorities, StageError> {
+    run_with_prior(map, objective, p, &Temporal::default(), on_round)
+}
+
+/// Runs the optimization with a prepared objective and the temporal term of `prior`, weighted
+/// by `p.temporal_weight` (its priorities start at their priors). The history's totals are S
+/// plus that weighted term.
+pub fn run_with_prior(
+    map: &PlanarMap,
+    objective: &Objective,
+    p: &OptimizeParams,
+    prior: &Temporal,
+    on_round: &mut dyn FnMut(&RoundRecord) -> Result<(), StageError>,
+) -> Result<Priorities, StageError> {
     let index = p.ablation.index();
     let mut z = initial_priorities(map, index, p.seed);
+    for (z, prior) in z.iter_mut().zip(&prior.prior) {
+        if let Some(zhat) = prior {
+            *z = *zhat;
+        }
+    }
     let n = z.len();
     let bounds = objective.bounds(map);
     let mut grad = vec![0.0f64; n];
@@ -308,7 +340,8 @@ pub fn run(
     while round < p.rounds {
         let start_of_round = z.clone();
         for step in 0..p.steps {
-            let terms = objective.evaluate(&z, Some(&mut grad));
+            let mut terms = objective.evaluate(&z, Some(&mut grad));
+            terms.total += p.temporal_weight * prior.evaluate(&z, p.temporal_weight, Some(&mut grad));
             last = terms;
             if step == 0 {
                 history.push(record(round, &terms, &z));
@@ -345,9 +378,10 @@ pub fn run(
         ran = round + 1;
         round = if p.stop_when_done { next_round(p, round, &start_of_round, &before, &z, &frozen) } else { round + 1 };
     }
-    let terms = objective.evaluate(&z, None);
+    let mut terms = objective.evaluate(&z, None);
+    terms.total += p.temporal_weight * prior.evaluate(&z, p.temporal_weight, None);
     history.push(record(ran, &terms, &z));
-    Ok(Priorities { index, z, history, weights: objective.weights })
+    Ok(Priorities { index, z, history, weights: objective.weights, prior: Vec::new(), curve_prior: Vec::new() })
 }
 
 #[cfg(test)]

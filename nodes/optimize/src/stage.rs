@@ -11,7 +11,9 @@ use regionink_planar::simplified::{opaque_image, priorities_in, white_pixmap};
 use regionink_planar::threshold::kept_curves;
 use serde::{Deserialize, Serialize};
 
-use crate::optimizer::{OptimizeParams, optimize};
+use crate::objective::Objective;
+use crate::optimizer::{OptimizeParams, run_with_prior};
+use crate::temporal::{self, Temporal};
 
 fn map_in(inputs: &Inputs) -> Result<&Arc<PlanarMap>, StageError> {
     typed_input(inputs, "map")
@@ -26,17 +28,26 @@ impl Stage for OptimizeStage {
         "optimize"
     }
     fn version(&self) -> u32 {
-        1
+        2
     }
     fn doc(&self) -> &'static str {
         "Optimizes a keep-priority z per variable of a prefiltered planar map (SPEC 5): S = w1 R + w2 P + w3 D, \
          R the cost of merging regions (max-product closure, path subgradient), P a perceptual distance to the \
          original drawing (normalized Laplacian pyramid), D the density of oriented, blurred strokes; Adam (or \
          gradient descent), rounds x steps, intermittent thresholding after each round. Outputs the final z and \
-         the terms per round."
+         the terms per round. Over a shot, `keyframe_stride` keeps it coherent (SPEC 9): frame 0 is optimized \
+         alone, every other frame starts from and is pulled to what its keyframes (chained from frame 0) decided on \
+         the same mesh edges, matched through the lines the curves lie on (the `lines` input)."
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
-        vec![PortSpec::new("map", ValueKind::PlanarMap, "the prefiltered planar map, with its initial z")]
+        vec![
+            PortSpec::new("map", ValueKind::PlanarMap, "the prefiltered planar map, with its initial z"),
+            PortSpec::new("lines", ValueKind::Lines, "the lines the map was built from (what `keyframe_stride` matches)")
+                .optional(),
+        ]
+    }
+    fn keyframes(&self, p: &Self::Params, frame: i64) -> Vec<i64> {
+        if p.keyframe_stride == 0 { Vec::new() } else { regionink_core::chained_keyframes(frame, p.keyframe_stride) }
     }
     fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::new("priorities", ValueKind::Priorities, "the final z and the terms per round")]
@@ -59,9 +70,75 @@ impl Stage for OptimizeStage {
             ));
             Ok(())
         };
-        let priorities = optimize(map, p, &mut on_round)?;
+        let objective = Objective::new(map, p.settings_for(map)?);
+        let (prior, curve_prior) = priors_of(ctx, inputs, map, p)?;
+        if !prior.prior.is_empty() {
+            ctx.progress_message(&format!("{} of {} priorities have a prior", prior.covered(), prior.prior.len()));
+        }
+        let mut priorities = run_with_prior(map, &objective, p, &prior, &mut on_round)?;
+        priorities.prior = nan_for_none(&prior.prior);
+        priorities.curve_prior = nan_for_none(&curve_prior);
         Ok(outputs([("priorities", Value::Priorities(Arc::new(priorities)))]))
     }
+}
+
+/// The priors of this frame from the keyframes the engine handed over, per priority (the
+/// temporal term's) and per curve; none at frame 0 or without `keyframe_stride`.
+fn priors_of(
+    ctx: &Context,
+    inputs: &Inputs,
+    map: &PlanarMap,
+    p: &OptimizeParams,
+) -> Result<(Temporal, Vec<Option<f32>>), StageError> {
+    let keyframes = ctx.keyframes();
+    let frame = ctx.frame().frame;
+    let asked = if p.keyframe_stride == 0 { Vec::new() } else { regionink_core::chained_keyframes(frame, p.keyframe_stride) };
+    if asked.is_empty() {
+        return Ok((Temporal::default(), Vec::new()));
+    }
+    let need_lines = || {
+        StageError::param(
+            "keyframe_stride",
+            "coherence across frames matches curves through the mesh edges they lie on: connect the `lines` input \
+             (the lines the planar map was built from)",
+        )
+    };
+    let lines: &Arc<regionink_core::Lines> = typed_input(inputs, "lines").map_err(|_| need_lines())?;
+    let handed: Vec<i64> = keyframes.iter().map(|k| k.frame).collect();
+    if handed != asked {
+        return Err(StageError::new(format!(
+            "frame {frame} reads keyframes {asked:?}, but {handed:?} were handed over (is this a sequence run?)"
+        )));
+    }
+    let index = p.ablation.index();
+    let pieces = temporal::priority_pieces(map, lines, index);
+    let curve_pieces = temporal::priority_pieces(map, lines, PriorityIndex::Curves);
+    let (mut priors, mut curve_priors) = (Vec::with_capacity(2), Vec::with_capacity(2));
+    for k in keyframes {
+        let (Ok(key_map), Ok(key_lines)) =
+            (typed_input::<PlanarMap>(&k.inputs, "map"), typed_input::<regionink_core::Lines>(&k.inputs, "lines"))
+        else {
+            return Err(need_lines());
+        };
+        // What the keyframe decided, curve by curve (its own priors included).
+        let decided = priorities_in(&k.outputs)?.curve_values(key_map);
+        let key_pieces = temporal::priority_pieces(key_map, key_lines, PriorityIndex::Curves);
+        priors.push(temporal::keyframe_prior(&pieces, &key_pieces, &decided));
+        curve_priors.push(temporal::keyframe_prior(&curve_pieces, &key_pieces, &decided));
+    }
+    let between = |of: &[Vec<Option<f32>>]| match of {
+        [first, second] => {
+            let t = (frame - handed[0]) as f32 / (handed[1] - handed[0]) as f32;
+            temporal::decided(&temporal::interpolate(first, second, t))
+        }
+        [previous] => temporal::decided(previous),
+        _ => unreachable!("chained_keyframes asks for one or two"),
+    };
+    Ok((Temporal { prior: between(&priors) }, between(&curve_priors)))
+}
+
+fn nan_for_none(prior: &[Option<f32>]) -> Vec<f32> {
+    prior.iter().map(|p| p.unwrap_or(f32::NAN)).collect()
 }
 
 /// Parameters of `priorities_image`.

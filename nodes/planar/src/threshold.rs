@@ -48,18 +48,12 @@ pub fn kept_curves(map: &PlanarMap, p: &Priorities, tau: f32) -> Result<Vec<bool
             if p.index == PriorityIndex::Variables { "variables" } else { "curves" }
         )));
     }
-    Ok(map
-        .curves
-        .iter()
-        .enumerate()
-        .map(|(i, c)| {
-            let z = match p.index {
-                PriorityIndex::Variables => p.z[c.variable as usize],
-                PriorityIndex::Curves => p.z[i],
-            };
-            z >= tau
-        })
-        .collect())
+    let priors_fit = (p.prior.is_empty() || p.prior.len() == expected)
+        && (p.curve_prior.is_empty() || p.curve_prior.len() == map.curves.len());
+    if !priors_fit {
+        return Err(StageError::new("the priorities' keyframe priors do not fit the map (were they optimized on another map?)"));
+    }
+    Ok(p.curve_values(map).into_iter().map(|z| z >= tau).collect())
 }
 
 /// A point strictly inside region `r` of `map`: the centroid of its largest triangle.
