@@ -226,3 +226,88 @@ fn flicker_compares_a_shots_kept_lines_with_its_extracted_lines() {
     assert!(stderr(&missing).contains("lines_0003.png"), "{}", stderr(&missing));
     assert_eq!(flicker(&dir.path().join("out/lines_0000.png"), "0..3").status.code(), Some(2));
 }
+
+/// A simplified shot kept coherent by keyframes (`optimize.keyframe_stride`).
+const COHERENT: &str = r#"(
+    version: 1,
+    frames: "0..5",
+    nodes: {
+        "scene": (stage: "procedural", params: (seed: 3)),
+        "camera": (
+            stage: "camera",
+            inputs: (scene: "scene"),
+            params: (mode: Orbit, azimuth: Expr("30 + 0.5 * frame"), elevation: 20.0, width: 320, height: 200),
+        ),
+        "buffers": (stage: "render_buffers", inputs: (scene: "scene", camera: "camera")),
+        "lines": (stage: "extract_lines", inputs: (scene: "scene", camera: "camera", buffers: "buffers")),
+        "planar_map": (stage: "planar_map", inputs: (lines: "lines", buffers: "buffers")),
+        "prefilter": (stage: "prefilter", inputs: (map: "planar_map", buffers: "buffers"), params: (alpha: 12.0)),
+        "optimize": (
+            stage: "optimize",
+            inputs: (map: "prefilter", lines: "lines"),
+            params: (rounds: 12, steps: 2, keyframe_stride: 2),
+        ),
+        "threshold": (stage: "threshold", inputs: (map: "prefilter", priorities: "optimize", buffers: "buffers")),
+        "after_lines": (stage: "simplified_image", inputs: (simplified: "threshold"), params: (picture: Lines)),
+        "after_png": (stage: "write_png", inputs: (image: "after_lines"), params: (path: "out/after_{frame:04}.png")),
+        "priorities": (stage: "write_json", inputs: (value: "optimize"), params: (path: "out/priorities_{frame}.json")),
+    },
+)"#;
+
+fn coherent_shot(text: &str) -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let graph = dir.path().join("coherent.ron");
+    std::fs::write(&graph, text).unwrap();
+    (dir, graph)
+}
+
+/// Keyframes are frames of the shot (0, 2, 4, chained from frame 0), whatever range a process
+/// draws: frame 3 drawn alone evaluates them too and gives the bytes it gives in the whole shot,
+/// and its priorities carry the decisions its keyframes handed over.
+#[test]
+fn a_coherent_frame_reads_the_shots_keyframes_and_is_the_same_bytes_however_the_shot_is_split() {
+    let (dir, graph) = coherent_shot(COHERENT);
+    let (out, report) = run(&graph, &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let whole: Vec<Vec<u8>> =
+        (0..5).map(|f| std::fs::read(dir.path().join(format!("out/after_{f:04}.png"))).unwrap()).collect();
+    // Each keyframe is optimized once in the whole shot.
+    let optimized: Vec<i64> = statuses(&report, "optimize").into_iter().filter(|s| s.1 == "ran").map(|s| s.0).collect();
+    assert_eq!(optimized, vec![0, 1, 2, 3, 4]);
+    let priorities = |f: i64| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join(format!("out/priorities_{f}.json"))).unwrap())
+            .unwrap()
+    };
+    assert_eq!(priorities(0)["prior"], serde_json::json!([]), "frame 0 is optimized alone");
+    let prior = priorities(3)["prior"].as_array().unwrap().clone();
+    assert_eq!(prior.len(), priorities(3)["z"].as_array().unwrap().len());
+    assert!(prior.iter().any(|p| p.is_number()), "frame 3 takes priors from frames 2 and 4");
+
+    std::fs::remove_dir_all(dir.path().join("out")).unwrap();
+    let (out, report) = run(&graph, &["--frames", "3"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let mut evaluated: Vec<i64> = statuses(&report, "optimize").into_iter().map(|s| s.0).collect();
+    evaluated.sort_unstable();
+    assert_eq!(evaluated, vec![0, 2, 3, 4], "frame 3 reads keyframes 2 and 4; 2 and 4 read the chain to 0");
+    assert_eq!(std::fs::read(dir.path().join("out/after_0003.png")).unwrap(), whole[3]);
+    assert!(!dir.path().join("out/after_0002.png").exists(), "a keyframe outside the range is not drawn");
+    let (out, _) = run(&graph, &["--frames", "1..3"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    for f in 1..3 {
+        assert_eq!(std::fs::read(dir.path().join(format!("out/after_{f:04}.png"))).unwrap(), whole[f]);
+    }
+}
+
+/// Coherence matches curves through the lines they lie on: without the `lines` input the frames
+/// between keyframes fail, naming the parameter, and nothing is drawn for them.
+#[test]
+fn coherence_without_the_lines_input_fails_naming_the_parameter() {
+    let text = COHERENT.replace(r#"inputs: (map: "prefilter", lines: "lines")"#, r#"inputs: (map: "prefilter")"#);
+    let (dir, graph) = coherent_shot(&text);
+    let (out, _) = run(&graph, &["--frames", "0..2"]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(err.contains("keyframe_stride") && err.contains("`lines`"), "{err}");
+    assert!(dir.path().join("out/after_0000.png").is_file(), "frame 0 needs no keyframe");
+    assert!(!dir.path().join("out/after_0001.png").exists());
+}
