@@ -501,7 +501,7 @@ fn run(registry: Registry, args: &RunArgs) -> u8 {
     limit_threads(args.jobs);
     options.progress = Progress::for_terminal(args.quiet);
     options.cancel = interrupt_flag();
-    match engine.run_frames(&sequence, &options, |_| true) {
+    match engine.run_frames(&sequence, &options, |_, _| true) {
         Ok(report) => finish_run(&report, args.report.as_deref(), args.quiet),
         Err(e) => {
             eprintln!("error: {e}");

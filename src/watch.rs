@@ -274,7 +274,9 @@ fn run_rest(
     let quiet = step.options.quiet;
     let total = all.graphs.len();
     let mut frames_seen = 0;
-    let ran = engine.run_frames(all, step.run_options, |r| {
+    let first_frame = all.range.start;
+    let ran = engine.run_frames(all, step.run_options, |r, engine| {
+        step.preview.frame_finished(r, engine, first_frame + frames_seen);
         frames_seen += 1;
         // The first frame was asked about already.
         frames_seen == 1 || go_on(r)

@@ -315,3 +315,43 @@ fn preview_port_in_use_is_a_clear_error() {
         Command::new(env!("CARGO_BIN_EXE_regionink")).args(["watch", "--port", "1"]).arg(&graph).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
 }
+
+/// Over a range the page can scrub through the frames: each picture lists its frames' addresses,
+/// and each frame's picture is that frame's.
+#[test]
+fn preview_of_a_range_serves_every_frames_pictures() {
+    let dir = tempfile::tempdir().unwrap();
+    let graph = dir.path().join("g.ron");
+    let text = GRAPH
+        .replace("azimuth: 30.0", r#"azimuth: Expr("30 + 20 * frame")"#)
+        .replace(r#""out/lines.png""#, r#""out/lines_{frame}.png""#)
+        .replace(r#""out/depth.png""#, r#""out/depth_{frame}.png""#);
+    std::fs::write(&graph, text).unwrap();
+    let (_w, addr) = start_with(&graph, &["--frames", "0..3"]);
+    let mut events = Events::open(addr);
+    let state = events.until("three frames are drawn", |s| s["frames"].as_array().is_some_and(|f| f.len() == 3));
+    assert_eq!(state["frames"], serde_json::json!([0, 1, 2]));
+    let frames = node(&state, "lines")["images"][0]["frames"].as_array().unwrap().clone();
+    let urls: Vec<String> = (0..3)
+        .map(|f| {
+            let entry = frames.iter().find(|e| e["frame"] == f).unwrap_or_else(|| panic!("no picture at frame {f}"));
+            entry["url"].as_str().unwrap().to_string()
+        })
+        .collect();
+    let pictures: Vec<Vec<u8>> = urls
+        .iter()
+        .map(|u| {
+            let reply = get(addr, u);
+            assert_eq!(reply.status, 200, "{u}");
+            assert_eq!(reply.header("Content-Type"), Some("image/png"));
+            reply.body
+        })
+        .collect();
+    // The camera turns 20 degrees a frame: each frame's lines are its own, and frame 2's are
+    // what the run wrote for frame 2.
+    assert_ne!(pictures[0], pictures[2]);
+    assert_eq!(pictures[2], std::fs::read(dir.path().join("out/lines_2.png")).unwrap());
+    let port = node(&state, "lines")["images"][0]["port"].as_str().unwrap().to_string();
+    assert_eq!(get(addr, &format!("/image/lines/{port}?frame=2")).body, pictures[2]);
+    assert_eq!(get(addr, &format!("/image/lines/{port}?frame=9")).status, 404, "a frame not drawn");
+}

@@ -43,13 +43,13 @@ struct Gathering {
 impl Engine {
     /// Evaluates the targets at every frame of `sequence`, in order. Stops after a frame in which
     /// a node failed, when the run is cancelled, or when `go_on` (asked after each frame with its
-    /// report) says no; gathering sinks then write what they gathered only when every frame ran.
+    /// report and the engine, whose cache holds its outputs) says no; gathering sinks then write what they gathered only when every frame ran.
     /// Returns the frames' reports merged (the gathering sinks' entries at the first frame).
     pub fn run_frames(
         &mut self,
         sequence: &Sequence,
         options: &RunOptions,
-        mut go_on: impl FnMut(&RunReport) -> bool,
+        mut go_on: impl FnMut(&RunReport, &Engine) -> bool,
     ) -> Result<RunReport, EvalError> {
         let Some(first) = sequence.graphs.first() else { return Ok(RunReport::default()) };
         let targets = target_indices(first, options)?;
@@ -78,7 +78,7 @@ impl Engine {
                 }
             };
             bar.done();
-            let mut stop = report.failed() || report.cancelled() || !go_on(&report);
+            let mut stop = report.failed() || report.cancelled() || !go_on(&report, self);
             if !stop {
                 for g in &mut gathering {
                     self.gather(graph, &report, g, options);

@@ -53,6 +53,17 @@ pub struct ImageView {
     pub width: u32,
     /// Pixels.
     pub height: u32,
+    /// Its picture at each frame of the range drawn so far (a range of one frame: none).
+    pub frames: Vec<FrameImageView>,
+}
+
+/// A picture at one frame of a range.
+#[derive(Clone, Debug, Serialize)]
+pub struct FrameImageView {
+    /// The frame.
+    pub frame: i64,
+    /// Where the page fetches it.
+    pub url: String,
 }
 
 /// One input edge.
@@ -126,6 +137,9 @@ pub struct State {
     pub seconds: f64,
     /// Nodes of the last graph that loaded, in topological order.
     pub nodes: Vec<NodeView>,
+    /// The frames of the range drawn so far whose pictures the page can scrub through (empty
+    /// for a still).
+    pub frames: Vec<i64>,
 }
 
 /// A PNG ready to serve.
@@ -141,6 +155,8 @@ struct Inner {
     state: State,
     /// Current pictures by (node, port).
     images: HashMap<(String, String), Png>,
+    /// Pictures of the range's frames by (node, port, frame).
+    frame_images: HashMap<(String, String, i64), Png>,
     /// Encoded pictures by (key, port), so an unchanged output is not encoded again.
     encoded: HashMap<(Hash, String), Png>,
     /// Stage seconds by key, from runs this preview saw.
@@ -177,9 +193,16 @@ impl Preview {
             error: None,
             seconds: 0.0,
             nodes: Vec::new(),
+            frames: Vec::new(),
         };
-        let inner =
-            Inner { state, images: HashMap::new(), encoded: HashMap::new(), computed: HashMap::new(), closed: false };
+        let inner = Inner {
+            state,
+            images: HashMap::new(),
+            frame_images: HashMap::new(),
+            encoded: HashMap::new(),
+            computed: HashMap::new(),
+            closed: false,
+        };
         Self { shared: Arc::new(Shared { inner: Mutex::new(inner), changed: Condvar::new() }), on: true }
     }
 
@@ -229,6 +252,60 @@ impl Preview {
         self.lock().images.get(&(node.to_string(), port.to_string())).cloned()
     }
 
+    /// The picture of `node`'s output `port` at `frame` of the range last drawn.
+    pub fn frame_image(&self, node: &str, port: &str, frame: i64) -> Option<Png> {
+        self.lock().frame_images.get(&(node.to_string(), port.to_string(), frame)).cloned()
+    }
+
+    /// Frame `frame` of a range finished with `report`: its pictures join the scrubber's.
+    pub fn frame_finished(&self, report: &RunReport, engine: &Engine, frame: i64) {
+        if !self.on {
+            return;
+        }
+        let mut encoded = self.lock().encoded.clone();
+        let mut pictures = Vec::new();
+        for r in report.nodes.iter().filter(|r| r.frame == frame) {
+            let Some(key) = r.key else { continue };
+            if matches!(r.status, Status::Failed(_) | Status::Skipped(_)) {
+                continue;
+            }
+            let Some(outputs) = engine.cached_outputs(&key) else { continue };
+            for (port, value) in outputs.iter().filter(|(_, v)| is_picture(v.kind())) {
+                let id = (key, port.clone());
+                let png = match encoded.get(&id) {
+                    Some(p) => p.clone(),
+                    None => match encode(value) {
+                        Some(p) => {
+                            encoded.insert(id, p.clone());
+                            p
+                        }
+                        None => continue,
+                    },
+                };
+                let url = format!("/image/{}/{}?v={}&frame={frame}", url_segment(&r.name), url_segment(port), &hex(&key)[..16]);
+                pictures.push((r.name.clone(), port.clone(), url, png));
+            }
+        }
+        self.update(|inner| {
+            if !inner.state.frames.contains(&frame) {
+                inner.state.frames.push(frame);
+            }
+            for (name, port, url, png) in pictures {
+                if let Some(view) = inner
+                    .state
+                    .nodes
+                    .iter_mut()
+                    .find(|n| n.name == name)
+                    .and_then(|n| n.images.iter_mut().find(|v| v.port == port))
+                {
+                    view.frames.retain(|f| f.frame != frame);
+                    view.frames.push(FrameImageView { frame, url });
+                }
+                inner.frame_images.insert((name, port, frame), png);
+            }
+        });
+    }
+
     /// A run is starting on `graph`, which loaded: the node list follows it.
     pub fn run_started(&self, run: u64, graph: &Graph) {
         self.update(|inner| {
@@ -262,6 +339,13 @@ impl Preview {
                 .collect();
             let names: std::collections::HashSet<&str> = graph.nodes.iter().map(|n| n.name.as_str()).collect();
             inner.images.retain(|(node, _), _| names.contains(node.as_str()));
+            inner.frame_images.clear();
+            inner.state.frames.clear();
+            for n in &mut inner.state.nodes {
+                for v in &mut n.images {
+                    v.frames.clear();
+                }
+            }
             inner.state.run = run;
             inner.state.phase = Phase::Running;
             inner.state.error = None;
@@ -313,6 +397,7 @@ impl Preview {
                     url: format!("/image/{}/{}?v={}", url_segment(name), url_segment(port), &hex(key)[..16]),
                     width: png.width,
                     height: png.height,
+                    frames: Vec::new(),
                 };
                 list.push((view, png));
             }

@@ -3,7 +3,7 @@
 //! Routes: `/` (the page), `/app.js`, `/style.css`, `/favicon.svg` (assets compiled into the
 //! binary: the page needs no network), `/api/state` (the [`State`](super::State) as JSON),
 //! `/events` (server-sent events: the state on connecting and after every change, a comment
-//! every 15 s to keep the stream alive), `/image/NODE/PORT` (a node's current picture, from
+//! every 15 s to keep the stream alive), `/image/NODE/PORT` (a node's current picture, `?frame=F` its picture at frame F of the range, from
 //! memory). Nothing else exists: there is no route to a file, so no path can reach one.
 //!
 //! A request whose `Host` header is not this server's loopback address (`127.0.0.1:PORT`,
@@ -83,6 +83,7 @@ fn accept(server: &Server, preview: &Preview, port: u16) {
             break;
         }
         let path = request.url().split('?').next().unwrap_or("").to_string();
+        let frame = frame_query(request.url());
         if !host_allowed(&request, port) {
             respond(
                 request,
@@ -111,7 +112,7 @@ fn accept(server: &Server, preview: &Preview, port: u16) {
             }
             continue;
         }
-        let response = route(&path, preview);
+        let response = route(&path, frame, preview);
         respond(request, response);
     }
 }
@@ -154,7 +155,13 @@ fn asset(body: &'static str, content_type: &str) -> Response<std::io::Cursor<Vec
     with_common_headers(Response::from_string(body).with_header(header("Content-Type", content_type)))
 }
 
-fn route(path: &str, preview: &Preview) -> Response<std::io::Cursor<Vec<u8>>> {
+/// The `frame=F` of a URL's query, if any.
+fn frame_query(url: &str) -> Option<i64> {
+    let (_, query) = url.split_once('?')?;
+    query.split('&').find_map(|kv| kv.strip_prefix("frame=")?.parse().ok())
+}
+
+fn route(path: &str, frame: Option<i64>, preview: &Preview) -> Response<std::io::Cursor<Vec<u8>>> {
     match path {
         "/" | "/index.html" => asset(INDEX_HTML, "text/html; charset=utf-8"),
         "/app.js" => asset(APP_JS, "text/javascript; charset=utf-8"),
@@ -166,7 +173,10 @@ fn route(path: &str, preview: &Preview) -> Response<std::io::Cursor<Vec<u8>>> {
                 Response::from_string(json).with_header(header("Content-Type", "application/json; charset=utf-8")),
             )
         }
-        _ => match image_route(path).and_then(|(node, port)| preview.image(&node, &port)) {
+        _ => match image_route(path).and_then(|(node, port)| match frame {
+            Some(f) => preview.frame_image(&node, &port, f),
+            None => preview.image(&node, &port),
+        }) {
             Some(png) => with_common_headers(
                 Response::from_data(png.bytes.as_ref().clone()).with_header(header("Content-Type", "image/png")),
             ),
@@ -218,6 +228,14 @@ fn stream_events(request: Request, preview: &Preview) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_frame_is_read_from_the_query() {
+        assert_eq!(frame_query("/image/a/b?v=12&frame=7"), Some(7));
+        assert_eq!(frame_query("/image/a/b?frame=-3"), Some(-3));
+        assert_eq!(frame_query("/image/a/b?v=12"), None);
+        assert_eq!(frame_query("/image/a/b?frame=x"), None);
+    }
 
     #[test]
     fn only_the_image_shape_routes_to_a_picture() {

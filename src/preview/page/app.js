@@ -11,6 +11,8 @@ const GAP_Y = 26;
 
 let current = null;
 let openNode = null;
+// The frame the scrubber shows; null: the range's first frame (the pictures of the run).
+let shownFrame = null;
 
 const $ = (id) => document.getElementById(id);
 
@@ -131,6 +133,28 @@ function renderDag(state) {
   }
 }
 
+// Where a picture is fetched at the frame the scrubber shows.
+function urlAt(im) {
+  if (shownFrame === null) return im.url;
+  return im.frames.find((f) => f.frame === shownFrame)?.url ?? im.url;
+}
+
+function renderScrubber(state) {
+  const box = $("scrubber");
+  const frames = [...state.frames].sort((a, b) => a - b);
+  box.hidden = frames.length < 2;
+  if (box.hidden) {
+    shownFrame = null;
+    return;
+  }
+  const input = $("frame");
+  input.min = frames[0];
+  input.max = frames[frames.length - 1];
+  if (shownFrame !== null && !frames.includes(shownFrame)) shownFrame = null;
+  input.value = shownFrame ?? frames[0];
+  $("frame-value").textContent = `frame ${input.value} (${frames.length} drawn)`;
+}
+
 function renderGrid(state) {
   const grid = $("grid");
   const wanted = [];
@@ -154,7 +178,8 @@ function renderGrid(state) {
     before = card.nextSibling;
     card.dataset.state = n.state;
     const img = card.querySelector("img");
-    if (img.getAttribute("src") !== im.url) img.setAttribute("src", im.url);
+    const url = urlAt(im);
+    if (img.getAttribute("src") !== url) img.setAttribute("src", url);
     const label = n.images.length > 1 ? `${n.name}.${im.port}` : n.name;
     card.querySelector("figcaption").textContent = `${label} · ${im.width}×${im.height} · ${n.state}`;
   }
@@ -188,12 +213,12 @@ function renderDetail() {
   $("detail-warnings").replaceChildren(...n.warnings.map((w) => el("li", { class: "warning" }, w)));
   const images = $("detail-images");
   const have = [...images.querySelectorAll("img")].map((i) => i.getAttribute("src"));
-  const want = n.images.map((im) => im.url);
+  const want = n.images.map(urlAt);
   if (have.join("\n") !== want.join("\n")) {
     images.replaceChildren(
       ...n.images.map((im) => {
         const f = el("figure");
-        f.append(el("img", { src: im.url, alt: `${n.name}.${im.port}` }), el("figcaption", {}, `${im.port} · ${im.width}×${im.height}`));
+        f.append(el("img", { src: urlAt(im), alt: `${n.name}.${im.port}` }), el("figcaption", {}, `${im.port} · ${im.width}×${im.height}`));
         return f;
       }),
     );
@@ -217,6 +242,7 @@ function render(state) {
   renderHeader(state);
   renderError(state);
   renderDag(state);
+  renderScrubber(state);
   renderGrid(state);
   renderDetail();
 }
@@ -231,4 +257,8 @@ function connect() {
 }
 
 $("detail").addEventListener("close", () => { openNode = null; });
+$("frame").addEventListener("input", (e) => {
+  shownFrame = Number(e.target.value);
+  if (current) render(current);
+});
 connect();
