@@ -101,7 +101,12 @@ impl Engine {
 
     /// Evaluates the targets of one frame's graph of `sequence` (`graph`), after the keyframes its
     /// nodes read. The report holds the keyframes' node runs too, at their frames.
-    pub fn run_frame(&mut self, sequence: &Sequence, graph: &Graph, options: &RunOptions) -> Result<RunReport, EvalError> {
+    pub fn run_frame(
+        &mut self,
+        sequence: &Sequence,
+        graph: &Graph,
+        options: &RunOptions,
+    ) -> Result<RunReport, EvalError> {
         self.run_frame_with(sequence, graph, options, &mut KeyframeMemo::default())
     }
 

@@ -120,7 +120,9 @@ impl Engine {
         let keyframes = needed
             .iter()
             .filter(|&&i| !graph.nodes[i].stage.keyframes(&graph.nodes[i].params, graph.frame.frame).is_empty())
-            .map(|&i| (i, Err(format!("node `{}` reads keyframes, which only a sequence run gives", graph.nodes[i].name))))
+            .map(|&i| {
+                (i, Err(format!("node `{}` reads keyframes, which only a sequence run gives", graph.nodes[i].name)))
+            })
             .collect();
         Ok(self.run_with_keyframes(graph, options, &targets, &needed, &keyframes))
     }

@@ -32,10 +32,7 @@ impl Sequence {
     /// The graph at `frame`: one of the range's, or a keyframe's outside it.
     pub fn graph_at(&self, frame: i64) -> Option<&Graph> {
         let offset = frame.checked_sub(self.range.start)?;
-        usize::try_from(offset)
-            .ok()
-            .and_then(|k| self.graphs.get(k))
-            .or_else(|| self.keyframe_graphs.get(&frame))
+        usize::try_from(offset).ok().and_then(|k| self.graphs.get(k)).or_else(|| self.keyframe_graphs.get(&frame))
     }
 }
 

@@ -271,18 +271,13 @@ impl Preview {
             }
             let Some(outputs) = engine.cached_outputs(&key) else { continue };
             for (port, value) in outputs.iter().filter(|(_, v)| is_picture(v.kind())) {
-                let id = (key, port.clone());
-                let png = match encoded.get(&id) {
-                    Some(p) => p.clone(),
-                    None => match encode(value) {
-                        Some(p) => {
-                            encoded.insert(id, p.clone());
-                            p
-                        }
-                        None => continue,
-                    },
-                };
-                let url = format!("/image/{}/{}?v={}&frame={frame}", url_segment(&r.name), url_segment(port), &hex(&key)[..16]);
+                let Some(png) = encode_once(&mut encoded, key, port, value) else { continue };
+                let url = format!(
+                    "/image/{}/{}?v={}&frame={frame}",
+                    url_segment(&r.name),
+                    url_segment(port),
+                    &hex(&key)[..16]
+                );
                 pictures.push((r.name.clone(), port.clone(), url, png));
             }
         }
@@ -381,17 +376,7 @@ impl Preview {
                 if !is_picture(value.kind()) {
                     continue;
                 }
-                let id = (*key, port.clone());
-                let png = match encoded.get(&id) {
-                    Some(p) => p.clone(),
-                    None => match encode(value) {
-                        Some(p) => {
-                            encoded.insert(id, p.clone());
-                            p
-                        }
-                        None => continue,
-                    },
-                };
+                let Some(png) = encode_once(&mut encoded, *key, port, value) else { continue };
                 let view = ImageView {
                     port: port.clone(),
                     url: format!("/image/{}/{}?v={}", url_segment(name), url_segment(port), &hex(key)[..16]),
@@ -491,6 +476,17 @@ fn encode(value: &Value) -> Option<Png> {
     let be = |at: usize| Some(u32::from_be_bytes(bytes.get(at..at + 4)?.try_into().ok()?));
     let (width, height) = (be(16)?, be(20)?);
     Some(Png { bytes: Arc::new(bytes), width, height })
+}
+
+/// The picture of output `port` under cache key `key`, encoded unless `encoded` has it already.
+fn encode_once(encoded: &mut HashMap<(Hash, String), Png>, key: Hash, port: &str, value: &Value) -> Option<Png> {
+    let id = (key, port.to_string());
+    if let Some(png) = encoded.get(&id) {
+        return Some(png.clone());
+    }
+    let png = encode(value)?;
+    encoded.insert(id, png.clone());
+    Some(png)
 }
 
 /// `text` as one URL path segment.

@@ -42,8 +42,12 @@ impl Stage for OptimizeStage {
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![
             PortSpec::new("map", ValueKind::PlanarMap, "the prefiltered planar map, with its initial z"),
-            PortSpec::new("lines", ValueKind::Lines, "the lines the map was built from (what `keyframe_stride` matches)")
-                .optional(),
+            PortSpec::new(
+                "lines",
+                ValueKind::Lines,
+                "the lines the map was built from (what `keyframe_stride` matches)",
+            )
+            .optional(),
         ]
     }
     fn keyframes(&self, p: &Self::Params, frame: i64) -> Vec<i64> {
@@ -92,7 +96,8 @@ fn priors_of(
 ) -> Result<(Temporal, Vec<Option<f32>>), StageError> {
     let keyframes = ctx.keyframes();
     let frame = ctx.frame().frame;
-    let asked = if p.keyframe_stride == 0 { Vec::new() } else { regionink_core::chained_keyframes(frame, p.keyframe_stride) };
+    let asked =
+        if p.keyframe_stride == 0 { Vec::new() } else { regionink_core::chained_keyframes(frame, p.keyframe_stride) };
     if asked.is_empty() {
         return Ok((Temporal::default(), Vec::new()));
     }

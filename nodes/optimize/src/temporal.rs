@@ -143,7 +143,11 @@ pub fn priority_pieces(map: &PlanarMap, lines: &Lines, index: PriorityIndex) -> 
 /// length-weighted mean over its pieces of the keyframe priority of the piece nearest in the world
 /// on the same mesh edge (`None` where less than [`MIN_SHARED`] of its length lies on edges the
 /// keyframe drew).
-pub fn keyframe_prior(frame_pieces: &[Vec<Piece>], keyframe_pieces: &[Vec<Piece>], keyframe_z: &[f32]) -> Vec<Option<f32>> {
+pub fn keyframe_prior(
+    frame_pieces: &[Vec<Piece>],
+    keyframe_pieces: &[Vec<Piece>],
+    keyframe_z: &[f32],
+) -> Vec<Option<f32>> {
     let mut on_edge: HashMap<EdgeKey, Vec<(Vec3, f32)>> = HashMap::new();
     for (i, pieces) in keyframe_pieces.iter().enumerate() {
         let Some(&z) = keyframe_z.get(i) else { continue };
@@ -307,10 +311,9 @@ mod tests {
         }
         assert!(prior.iter().any(Option::is_none) && prior.iter().any(Option::is_some));
         // Interpolation by frame distance, and one keyframe alone.
-        assert_eq!(interpolate(&[Some(0.0), None, None], &[Some(1.0), Some(0.4), None], 0.25), vec![
-            Some(0.25),
-            Some(0.4),
-            None
-        ]);
+        assert_eq!(
+            interpolate(&[Some(0.0), None, None], &[Some(1.0), Some(0.4), None], 0.25),
+            vec![Some(0.25), Some(0.4), None]
+        );
     }
 }

@@ -51,7 +51,9 @@ pub fn kept_curves(map: &PlanarMap, p: &Priorities, tau: f32) -> Result<Vec<bool
     let priors_fit = (p.prior.is_empty() || p.prior.len() == expected)
         && (p.curve_prior.is_empty() || p.curve_prior.len() == map.curves.len());
     if !priors_fit {
-        return Err(StageError::new("the priorities' keyframe priors do not fit the map (were they optimized on another map?)"));
+        return Err(StageError::new(
+            "the priorities' keyframe priors do not fit the map (were they optimized on another map?)",
+        ));
     }
     Ok(p.curve_values(map).into_iter().map(|z| z >= tau).collect())
 }
