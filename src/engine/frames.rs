@@ -121,12 +121,7 @@ impl Engine {
         let needed = graph.ancestors(&targets);
         let mut nested = Vec::new();
         let mut keyframes = KeyframeResults::new();
-        for &i in &needed {
-            let node = &graph.nodes[i];
-            let frames = node.stage.keyframes(&node.params, graph.frame.frame);
-            if frames.is_empty() {
-                continue;
-            }
+        for (i, frames) in super::keyframe_readers(graph, &needed) {
             // Frames run in order: a keyframe before the first this frame reads is not read again.
             if memo.visiting.is_empty() {
                 memo.done.retain(|&(n, f), _| n != i || f >= frames[0]);
@@ -165,16 +160,20 @@ impl Engine {
         // The node and what it reads, so that their values are at hand afterwards.
         let mut targets = vec![n.name.clone()];
         for inp in &n.inputs {
-            targets.push(graph.nodes[inp.source].name.clone());
+            let source = &graph.nodes[inp.source].name;
+            if !targets.contains(source) {
+                targets.push(source.clone());
+            }
         }
-        targets.dedup();
         let run_options = RunOptions { targets, ..options.clone() };
         memo.visiting.push((node, frame));
         let report = self.run_frame_with(sequence, graph, &run_options, memo);
         memo.visiting.pop();
         let report = report.map_err(|e| e.to_string())?;
-        let key_of = |name: &str| report.nodes.iter().find(|e| e.name == name).and_then(|e| e.key);
-        if let Some(e) = report.nodes.iter().find(|e| e.name == n.name) {
+        // The report also lists the keyframes that keyframe read, at their own frames.
+        let entry = |name: &str| report.nodes.iter().find(|e| e.name == name && e.frame == frame);
+        let key_of = |name: &str| entry(name).and_then(|e| e.key);
+        if let Some(e) = entry(&n.name) {
             match &e.status {
                 Status::Ran | Status::Cached => {}
                 Status::Failed(why) => return Err(format!("at its keyframe {frame}: {why}")),

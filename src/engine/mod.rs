@@ -117,10 +117,8 @@ impl Engine {
     pub fn run(&mut self, graph: &Graph, options: &RunOptions) -> Result<RunReport, EvalError> {
         let targets = target_indices(graph, options)?;
         let needed = graph.ancestors(&targets);
-        let keyframes = needed
-            .iter()
-            .filter(|&&i| !graph.nodes[i].stage.keyframes(&graph.nodes[i].params, graph.frame.frame).is_empty())
-            .map(|&i| {
+        let keyframes = keyframe_readers(graph, &needed)
+            .map(|(i, _)| {
                 (i, Err(format!("node `{}` reads keyframes, which only a sequence run gives", graph.nodes[i].name)))
             })
             .collect();
@@ -142,6 +140,15 @@ impl Engine {
         self.store.finish_run(self.generation);
         report
     }
+}
+
+/// The nodes among `needed` that read keyframes at `graph`'s frame, with those keyframes.
+fn keyframe_readers<'a>(graph: &'a Graph, needed: &'a [usize]) -> impl Iterator<Item = (usize, Vec<i64>)> + 'a {
+    needed.iter().filter_map(|&i| {
+        let node = &graph.nodes[i];
+        let frames = node.stage.keyframes(&node.params, graph.frame.frame);
+        (!frames.is_empty()).then_some((i, frames))
+    })
 }
 
 /// The nodes a run evaluates: `--target` nodes, else the sinks.

@@ -47,7 +47,7 @@ pub struct Keyframe {
     /// What the node gave at that frame, by port.
     pub outputs: Outputs,
     /// The node's cache key at that frame (it enters the key of every frame that reads it).
-    pub key: [u8; 32],
+    pub key: crate::Hash,
 }
 
 /// The keyframes of `frame` at `stride` frames apart, counted from frame 0 of the shot (never

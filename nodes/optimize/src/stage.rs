@@ -51,7 +51,7 @@ impl Stage for OptimizeStage {
         ]
     }
     fn keyframes(&self, p: &Self::Params, frame: i64) -> Vec<i64> {
-        if p.keyframe_stride == 0 { Vec::new() } else { regionink_core::chained_keyframes(frame, p.keyframe_stride) }
+        keyframes_of(p, frame)
     }
     fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::new("priorities", ValueKind::Priorities, "the final z and the terms per round")]
@@ -86,6 +86,11 @@ impl Stage for OptimizeStage {
     }
 }
 
+/// The keyframes `optimize` reads at `frame`: chained from frame 0 every `keyframe_stride` frames.
+fn keyframes_of(p: &OptimizeParams, frame: i64) -> Vec<i64> {
+    if p.keyframe_stride == 0 { Vec::new() } else { regionink_core::chained_keyframes(frame, p.keyframe_stride) }
+}
+
 /// The priors of this frame from the keyframes the engine handed over, per priority (the
 /// temporal term's) and per curve; none at frame 0 or without `keyframe_stride`.
 fn priors_of(
@@ -96,8 +101,7 @@ fn priors_of(
 ) -> Result<(Temporal, Vec<Option<f32>>), StageError> {
     let keyframes = ctx.keyframes();
     let frame = ctx.frame().frame;
-    let asked =
-        if p.keyframe_stride == 0 { Vec::new() } else { regionink_core::chained_keyframes(frame, p.keyframe_stride) };
+    let asked = keyframes_of(p, frame);
     if asked.is_empty() {
         return Ok((Temporal::default(), Vec::new()));
     }
@@ -115,9 +119,11 @@ fn priors_of(
             "frame {frame} reads keyframes {asked:?}, but {handed:?} were handed over (is this a sequence run?)"
         )));
     }
-    let index = p.ablation.index();
-    let pieces = temporal::priority_pieces(map, lines, index);
-    let curve_pieces = temporal::priority_pieces(map, lines, PriorityIndex::Curves);
+    let curve_pieces = temporal::curve_pieces(map, lines);
+    let pieces = match p.ablation.index() {
+        PriorityIndex::Variables => temporal::by_variable(map, &curve_pieces),
+        PriorityIndex::Curves => curve_pieces.clone(),
+    };
     let (mut priors, mut curve_priors) = (Vec::with_capacity(2), Vec::with_capacity(2));
     for k in keyframes {
         let (Ok(key_map), Ok(key_lines)) =
@@ -127,7 +133,7 @@ fn priors_of(
         };
         // What the keyframe decided, curve by curve (its own priors included).
         let decided = priorities_in(&k.outputs)?.curve_values(key_map);
-        let key_pieces = temporal::priority_pieces(key_map, key_lines, PriorityIndex::Curves);
+        let key_pieces = temporal::curve_pieces(key_map, key_lines);
         priors.push(temporal::keyframe_prior(&pieces, &key_pieces, &decided));
         curve_priors.push(temporal::keyframe_prior(&curve_pieces, &key_pieces, &decided));
     }

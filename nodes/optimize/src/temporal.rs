@@ -86,7 +86,8 @@ impl SegmentGrid {
         let mut best: Option<(f64, u32, f64)> = None;
         for &i in self.cells.get(&key)? {
             let ([a, b], _, _) = self.segments[i as usize];
-            let (d, t) = distance_to_segment(p, a, b);
+            let (t, q) = regionink_planar::build::closest(a, b, p);
+            let d = p.distance(q);
             if d <= REACH_PX && best.is_none_or(|(bd, bi, _)| d < bd || (d == bd && i < bi)) {
                 best = Some((d, i, t));
             }
@@ -98,29 +99,32 @@ impl SegmentGrid {
     }
 }
 
-/// The distance from `p` to segment `ab`, and the parameter of the nearest point.
-fn distance_to_segment(p: DVec2, a: DVec2, b: DVec2) -> (f64, f64) {
-    let d = b - a;
-    let len2 = d.length_squared();
-    let t = if len2 > 0.0 { ((p - a).dot(d) / len2).clamp(0.0, 1.0) } else { 0.0 };
-    (p.distance(a + d * t), t)
-}
-
 /// Per priority (variable, or curve for per-curve priorities) of `map`: the pieces of its curves
 /// that lie on lines, in curve order.
 pub fn priority_pieces(map: &PlanarMap, lines: &Lines, index: PriorityIndex) -> Vec<Vec<Piece>> {
+    let per_curve = curve_pieces(map, lines);
+    match index {
+        PriorityIndex::Curves => per_curve,
+        PriorityIndex::Variables => by_variable(map, &per_curve),
+    }
+}
+
+/// Per variable of `map`: the pieces of its curves ([`curve_pieces`]), in curve order.
+pub fn by_variable(map: &PlanarMap, per_curve: &[Vec<Piece>]) -> Vec<Vec<Piece>> {
+    let mut out: Vec<Vec<Piece>> = vec![Vec::new(); map.variables.len()];
+    for (curve, pieces) in map.curves.iter().zip(per_curve) {
+        if let Some(bag) = out.get_mut(curve.variable as usize) {
+            bag.extend_from_slice(pieces);
+        }
+    }
+    out
+}
+
+/// Per curve of `map`: the pieces of it that lie on lines.
+pub fn curve_pieces(map: &PlanarMap, lines: &Lines) -> Vec<Vec<Piece>> {
     let grid = SegmentGrid::new(lines);
-    let count = match index {
-        PriorityIndex::Variables => map.variables.len(),
-        PriorityIndex::Curves => map.curves.len(),
-    };
-    let mut out: Vec<Vec<Piece>> = vec![Vec::new(); count];
-    for (c, curve) in map.curves.iter().enumerate() {
-        let owner = match index {
-            PriorityIndex::Variables => curve.variable as usize,
-            PriorityIndex::Curves => c,
-        };
-        let Some(bag) = out.get_mut(owner) else { continue };
+    let mut out: Vec<Vec<Piece>> = vec![Vec::new(); map.curves.len()];
+    for (curve, bag) in map.curves.iter().zip(&mut out) {
         let points = map.curve_points(curve);
         let n = points.len();
         let count = if curve.closed && n > 2 { n } else { n.saturating_sub(1) };

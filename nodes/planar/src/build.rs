@@ -361,7 +361,7 @@ fn push_segment(segments: &mut Vec<[u32; 2]>, seen: &mut HashSet<(u32, u32)>, s:
 }
 
 /// Closest point of segment `a b` to `p`: (parameter, point).
-fn closest(a: DVec2, b: DVec2, p: DVec2) -> (f64, DVec2) {
+pub fn closest(a: DVec2, b: DVec2, p: DVec2) -> (f64, DVec2) {
     let d = b - a;
     let len2 = d.length_squared();
     if len2 <= 0.0 {
