@@ -12,6 +12,10 @@
 //!    another segment or the frame, moves to the nearest point there (to that segment's end
 //!    when the nearest point is an end), and the segment it lands on is split at it, so
 //!    T-junctions that miss by under a pixel close exactly (no crossing computation involved);
+//!    an end that stops short of a line straight ahead within `extend_tolerance` reaches it;
+//!    only then do ends still free join a free end beside them (within `extend_tolerance`), so
+//!    an end near both a line and another end meets the line, and an end whose last px cross
+//!    a line (an overshoot) is a junction already and joins no other end;
 //! 5. **points on lines split them**: points within 1e-6 px (relative beyond a 1024 px frame)
 //!    always merge, and a point within that distance of a segment splits it there, so that
 //!    overlapping collinear lines share their pieces exactly.
@@ -436,12 +440,46 @@ fn ray_hit(p: DVec2, d: DVec2, reach: f64, a: DVec2, b: DVec2) -> Option<(f64, f
     (t > 1e-9 && t <= reach && (0.0..=1.0).contains(&s)).then_some((t, s))
 }
 
+/// The two passes of [`snap_dangling`].
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Pass {
+    /// Ends onto the lines beside or ahead of them.
+    OntoLines,
+    /// Ends still free onto each other.
+    EndToEnd,
+}
+
+/// Whether the last `reach` px of dangling end `v`'s segment cross one of `candidates` (a line
+/// that overshoots the line it meets by a little).
+fn crosses_a_line_near_its_end(
+    v: u32,
+    own: &[u32],
+    all: &[[u32; 2]],
+    points: &[DVec2],
+    reach: f64,
+    candidates: impl Iterator<Item = u32>,
+) -> bool {
+    let Some(&first) = own.first() else { return false };
+    let s = all[first as usize];
+    let (p, other) = (points[v as usize], points[if s[0] == v { s[1] } else { s[0] } as usize]);
+    let len = p.distance(other);
+    if len <= 1e-12 {
+        return false;
+    }
+    let back = (other - p) / len;
+    candidates.into_iter().any(|si| {
+        let c = all[si as usize];
+        ray_hit(p, back, reach.min(len), points[c[0] as usize], points[c[1] as usize]).is_some()
+    })
+}
+
 /// Snaps every dangling end (degree 1, off the frame) onto the nearest other segment or frame
 /// side within `reach.snap`, else onto the first one straight ahead within `reach.extend` (a
 /// T-junction that stops short of the line it meets: an occluded line ends where visibility
 /// flips, which the depth test places up to a pixel or two before the occluding contour),
-/// splitting what it lands on; else onto the nearest other dangling end within `reach.extend`
-/// (two strands of an outline that end side by side).
+/// splitting what it lands on; then each end still free onto the nearest other free end within
+/// `reach.extend` (two strands of an outline that end side by side), unless its last px cross a
+/// line (it is a junction already).
 fn snap_dangling(
     points: &mut [DVec2],
     segments: Vec<[u32; 2]>,
@@ -494,81 +532,95 @@ fn snap_dangling(
         incident[s[0] as usize].push(si as u32);
         incident[s[1] as usize].push(si as u32);
     }
-    for v in 0..points.len() as u32 {
-        if degree[v as usize] != 1 || on_frame(points[v as usize], w, h) {
-            continue;
-        }
-        let own = own_polyline_near(v, &all, &incident, points, 2.0 * tol);
-        let p = points[v as usize];
-        let (lo, hi) = (key(p - DVec2::splat(tol)), key(p + DVec2::splat(tol)));
-        let candidates = || {
-            (lo.1..=hi.1)
-                .flat_map(move |y| (lo.0..=hi.0).map(move |x| (x, y)))
-                .filter_map(|c| grid.get(&c))
-                .flatten()
-                .copied()
-                .filter(|&si| {
-                    let s = all[si as usize];
-                    s[0] != v && s[1] != v && !own.contains(&si)
-                })
-        };
-        let mut best: Option<(f64, u32, f64, DVec2)> = None;
-        for si in candidates() {
-            let s = all[si as usize];
-            let (t, q) = closest(points[s[0] as usize], points[s[1] as usize], p);
-            let d = q.distance(p);
-            if d <= reach.snap && best.is_none_or(|(bd, bs, _, _)| d < bd || (d == bd && si < bs)) {
-                best = Some((d, si, t, q));
-            }
-        }
-        if best.is_none()
-            && reach.extend > 0.0
-            && let Some(dir) = end_direction(v, &own, &all, points, 2.0)
-        {
-            for si in candidates() {
-                let s = all[si as usize];
-                let (a, b) = (points[s[0] as usize], points[s[1] as usize]);
-                if let Some((t, sp)) = ray_hit(p, dir, reach.extend, a, b)
-                    && best.is_none_or(|(bt, bs, _, _)| t < bt || (t == bt && si < bs))
-                {
-                    best = Some((t, si, sp, a.lerp(b, sp)));
-                }
-            }
-        }
-        if best.is_none() && reach.extend > 0.0 {
-            // Two lines that end side by side (an end-to-end gap): the end joins the nearest
-            // other dangling end within reach.
-            let own_vertices: Vec<u32> = own.iter().flat_map(|&si| all[si as usize]).collect();
-            let joined = candidates()
-                .flat_map(|si| all[si as usize])
-                .filter(|&u| u != v && degree[u as usize] == 1 && !own_vertices.contains(&u))
-                .filter(|&u| !on_frame(points[u as usize], w, h))
-                .map(|u| (points[u as usize].distance(p), u))
-                .filter(|&(d, _)| d <= reach.extend)
-                .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-            if let Some((_, u)) = joined {
-                stats.snapped_ends += 1;
-                redirect.insert(v, u);
-                degree[u as usize] += 1;
-                degree[v as usize] += 1;
+    // Pass 1 snaps ends onto lines, pass 2 joins the ends still free end to end: an end beside
+    // both a line and another end meets the line, whatever the order of the ends.
+    let mut free: Vec<bool> = (0..points.len()).map(|v| degree[v] == 1 && !on_frame(points[v], w, h)).collect();
+    for pass in [Pass::OntoLines, Pass::EndToEnd] {
+        for v in 0..points.len() as u32 {
+            if !free[v as usize] || degree[v as usize] != 1 {
                 continue;
             }
-        }
-        let Some((_, si, t, q)) = best else { continue };
-        let s = all[si as usize];
-        stats.snapped_ends += 1;
-        // The vertex landed on is no longer dangling (so two ends never snap onto each other
-        // in a cycle).
-        if t <= 0.0 || q == points[s[0] as usize] {
-            redirect.insert(v, s[0]);
-            degree[s[0] as usize] += 1;
-        } else if t >= 1.0 || q == points[s[1] as usize] {
-            redirect.insert(v, s[1]);
-            degree[s[1] as usize] += 1;
-        } else {
-            let q = to_frame(q, w, h, 1e-9);
-            points[v as usize] = q;
-            splits.entry(si).or_default().push(v);
+            let own = own_polyline_near(v, &all, &incident, points, 2.0 * tol);
+            let p = points[v as usize];
+            let (lo, hi) = (key(p - DVec2::splat(tol)), key(p + DVec2::splat(tol)));
+            let candidates = || {
+                (lo.1..=hi.1)
+                    .flat_map(move |y| (lo.0..=hi.0).map(move |x| (x, y)))
+                    .filter_map(|c| grid.get(&c))
+                    .flatten()
+                    .copied()
+                    .filter(|&si| {
+                        let s = all[si as usize];
+                        s[0] != v && s[1] != v && !own.contains(&si)
+                    })
+            };
+            if pass == Pass::EndToEnd {
+                // An end that overshoots a line is a junction already (the line splits it
+                // there): pulling it back to another end could open the outline it closes.
+                if reach.extend > 0.0 && !crosses_a_line_near_its_end(v, &own, &all, points, tol, candidates()) {
+                    // Two lines that end side by side (an end-to-end gap): the end joins the nearest
+                    // other end within reach (one that met a line in pass 1 too).
+                    let own_vertices: Vec<u32> = own.iter().flat_map(|&si| all[si as usize]).collect();
+                    let joined = candidates()
+                        .flat_map(|si| all[si as usize])
+                        .filter(|&u| {
+                            u != v
+                                && degree[u as usize] == 1
+                                && !on_frame(points[u as usize], w, h)
+                                && !own_vertices.contains(&u)
+                        })
+                        .map(|u| (points[u as usize].distance(p), u))
+                        .filter(|&(d, _)| d <= reach.extend)
+                        .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                    if let Some((_, u)) = joined {
+                        stats.snapped_ends += 1;
+                        redirect.insert(v, u);
+                        degree[u as usize] += 1;
+                        degree[v as usize] += 1;
+                    }
+                }
+                continue;
+            }
+            let mut best: Option<(f64, u32, f64, DVec2)> = None;
+            for si in candidates() {
+                let s = all[si as usize];
+                let (t, q) = closest(points[s[0] as usize], points[s[1] as usize], p);
+                let d = q.distance(p);
+                if d <= reach.snap && best.is_none_or(|(bd, bs, _, _)| d < bd || (d == bd && si < bs)) {
+                    best = Some((d, si, t, q));
+                }
+            }
+            if best.is_none()
+                && reach.extend > 0.0
+                && let Some(dir) = end_direction(v, &own, &all, points, 2.0)
+            {
+                for si in candidates() {
+                    let s = all[si as usize];
+                    let (a, b) = (points[s[0] as usize], points[s[1] as usize]);
+                    if let Some((t, sp)) = ray_hit(p, dir, reach.extend, a, b)
+                        && best.is_none_or(|(bt, bs, _, _)| t < bt || (t == bt && si < bs))
+                    {
+                        best = Some((t, si, sp, a.lerp(b, sp)));
+                    }
+                }
+            }
+            let Some((_, si, t, q)) = best else { continue };
+            let s = all[si as usize];
+            stats.snapped_ends += 1;
+            free[v as usize] = false;
+            // The vertex landed on is no longer dangling (so two ends never snap onto each other
+            // in a cycle).
+            if t <= 0.0 || q == points[s[0] as usize] {
+                redirect.insert(v, s[0]);
+                degree[s[0] as usize] += 1;
+            } else if t >= 1.0 || q == points[s[1] as usize] {
+                redirect.insert(v, s[1]);
+                degree[s[1] as usize] += 1;
+            } else {
+                let q = to_frame(q, w, h, 1e-9);
+                points[v as usize] = q;
+                splits.entry(si).or_default().push(v);
+            }
         }
     }
     let resolve = |mut v: u32| {
@@ -881,6 +933,41 @@ mod tests {
         let tol = Tolerances { snap_tolerance: 0.5, merge_distance: 0.05, extend_tolerance: 2.0 };
         let t = build_topology(100, 80, &beside, tol).unwrap();
         assert_eq!(t.areas.len(), 1);
+    }
+
+    /// Found on Suzanne in a turntable (one frame in twelve lost its head into the background):
+    /// a cheek outline overshoots the chin's outline by 0.52 px, and a 1.6 px strand beside it
+    /// ends 0.23 px short of the chin. Joined end to end first, the outline's end was pulled back
+    /// to the strand's end, which then no longer counted as dangling and never met the chin: the
+    /// face leaked out through a 0.23 px gap. Ends meet lines before they meet each other, and an
+    /// end that overshoots a line joins no other end.
+    #[test]
+    fn an_outline_that_overshoots_a_line_beside_a_short_strand_stays_closed() {
+        let p = |x: f64, y: f64| DVec2::new(x, y);
+        let (chin_a, chin_b) = (p(811.7420374837284, 634.2492765990188), p(809.5408709944059, 637.6884706825275));
+        // A closed outline: the cheek comes down onto the chin line, which runs back up to the
+        // cheek's start around a box.
+        let segments = vec![
+            [p(802.8124273000167, 617.3746900568362), p(810.4901286558951, 637.1724565801117)],
+            [p(809.7527249875706, 634.8807010551385), p(810.0529656612093, 636.4686426583634)],
+            [p(830.0, 620.0), chin_a],
+            [chin_a, chin_b],
+            [chin_b, p(805.4995770893938, 645.7014406586602)],
+            [p(805.4995770893938, 645.7014406586602), p(780.0, 650.0)],
+            [p(780.0, 650.0), p(780.0, 600.0)],
+            [p(780.0, 600.0), p(802.8124273000167, 617.3746900568362)],
+            [p(830.0, 620.0), p(830.0, 600.0)],
+            [p(830.0, 600.0), p(802.8124273000167, 617.3746900568362)],
+        ];
+        let tol = Tolerances { snap_tolerance: 0.5, merge_distance: 0.05, extend_tolerance: 2.0 };
+        let topo = build_topology(900, 700, &segments, tol).unwrap();
+        // The background, the face left of the cheek and the face right of it: the cheek closes
+        // both against the chin.
+        assert_eq!(topo.areas.len(), 3, "{:?}", topo.areas);
+        // Each order of the segments gives the same regions (the passes do not depend on it).
+        let mut reversed = segments.clone();
+        reversed.reverse();
+        assert_eq!(build_topology(900, 700, &reversed, tol).unwrap().areas.len(), 3);
     }
 
     /// Found by `tests/fuzz_segments.rs`: the snapping grid had 8 px cells whatever the frame, so

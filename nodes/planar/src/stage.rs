@@ -90,7 +90,7 @@ impl Stage for PlanarMapStage {
     }
     // 3: points within 1e-6 px of a segment always split it (the clean-up's step 5).
     fn version(&self) -> u32 {
-        4
+        5
     }
     fn doc(&self) -> &'static str {
         "Builds the planar map of a drawing (SPEC 3): the constrained Delaunay triangulation of every visible \
