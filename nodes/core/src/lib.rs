@@ -56,7 +56,7 @@ pub use value::{Value, ValueKind};
 /// The version of the value types' serialized layout. It is part of every cache key, so a
 /// build whose `Value` layout changed never decodes an older build's cache records: bump it
 /// whenever a value type in this crate changes shape.
-pub const VALUE_SCHEMA: u32 = 7;
+pub const VALUE_SCHEMA: u32 = 8;
 
 /// A 32-byte content hash (blake3), used for cache keys and file contents.
 pub type Hash = [u8; 32];

@@ -57,6 +57,10 @@ pub struct LineVertex {
     pub edge: MeshEdge,
     /// Index of the object (in the scene) the edge belongs to.
     pub object: u32,
+    /// The same surface point in the scene's rest pose ([`crate::MeshObject::rest`]; `point`
+    /// when nothing is animated), from the least corner of the rest pose's bounding box: where
+    /// it is on the surface, whatever the animation does.
+    pub rest: Vec3,
 }
 
 /// A chain of visible segments of one kind on one object.
@@ -92,6 +96,12 @@ pub struct Lines {
     pub height: u32,
     /// The polylines, in a deterministic order.
     pub polylines: Vec<Polyline>,
+    /// Scene units per pixel for what is attached to the surface (a wavelength in px becomes
+    /// this many units on the rest pose): at the depth of the scene's centre, rounded to a
+    /// quarter octave, so the same at every frame of an orbit or of an object moving in place;
+    /// 0 when unknown.
+    #[serde(default)]
+    pub rest_units_per_px: f64,
 }
 
 impl Lines {

@@ -14,6 +14,20 @@ pub struct MeshObject {
     pub positions: Vec<Vec3>,
     /// Triangles as indices into `positions`, counter-clockwise seen from the front.
     pub triangles: Vec<[u32; 3]>,
+    /// Per vertex, where it is in the scene's rest pose (no animation playing: no skin, no
+    /// morph, every node at its stored transform), when an animation moved it; empty when the
+    /// positions are the rest pose. What is attached to the surface (surface-space noise)
+    /// follows these, so it moves with the object however the animation deforms it.
+    #[serde(default)]
+    pub rest: Vec<Vec3>,
+}
+
+impl MeshObject {
+    /// Vertex `i`'s rest-pose position (its position when the object is not animated).
+    pub fn rest_position(&self, i: u32) -> Option<Vec3> {
+        let i = i as usize;
+        if self.rest.len() == self.positions.len() { self.rest.get(i) } else { self.positions.get(i) }.copied()
+    }
 }
 
 /// A camera stored in a model file (glTF), in world space.

@@ -99,10 +99,12 @@ mod tests {
             depth: 0.5,
             edge: MeshEdge { a: 0, b: 1 },
             object: 0,
+            rest: Vec3::ZERO,
         };
         Lines {
             width: 40,
             height: 20,
+            rest_units_per_px: 0.0,
             polylines: vec![
                 Polyline {
                     kind: LineKind::Contour,

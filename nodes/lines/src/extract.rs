@@ -57,7 +57,7 @@ pub fn extract_with_stats(
     }
     let view = view_of(scene, camera)?;
     check_buffers(camera, buffers)?;
-    let mut lines = Lines { width: camera.width, height: camera.height, polylines: Vec::new() };
+    let mut lines = Lines { width: camera.width, height: camera.height, polylines: Vec::new(), rest_units_per_px: 0.0 };
     let mut stats = Stats::default();
     let Some((lo, hi)) = scene.bounds() else {
         return Ok((lines, stats));
@@ -148,7 +148,63 @@ pub fn extract_with_stats(
     let span = z1 - z0;
     let depth = move |z: f64| if span > 0.0 { ((z - z0) / span) as f32 } else { 0.0 };
     lines.polylines = chain(&tagged, p.min_length, &depth);
+    place_on_rest_pose(&mut lines, scene, &view);
     Ok((lines, stats))
+}
+
+/// Gives every vertex its rest-pose point (on its mesh edge, at the same fraction of the edge
+/// as its world point, relative to the rest pose's bounding box) and the lines their rest scale
+/// ([`Lines::rest_units_per_px`]).
+fn place_on_rest_pose(lines: &mut Lines, scene: &Scene, view: &View) {
+    let mut lo = glam::Vec3::splat(f32::INFINITY);
+    let mut hi = glam::Vec3::splat(f32::NEG_INFINITY);
+    for object in &scene.objects {
+        for &[a, b, c] in &object.triangles {
+            for v in [a, b, c] {
+                if let Some(p) = object.rest_position(v).filter(|p| p.is_finite()) {
+                    lo = lo.min(p);
+                    hi = hi.max(p);
+                }
+            }
+        }
+    }
+    if !lo.is_finite() {
+        return;
+    }
+    lines.rest_units_per_px = rest_units_per_px(scene, view);
+    for polyline in &mut lines.polylines {
+        let Some(object) = scene.objects.get(polyline.object as usize) else { continue };
+        let animated = object.rest.len() == object.positions.len();
+        for v in &mut polyline.vertices {
+            let rest =
+                match (animated, object.positions.get(v.edge.a as usize), object.positions.get(v.edge.b as usize)) {
+                    (true, Some(a), Some(b)) => {
+                        let d = *b - *a;
+                        let t = if d.length_squared() > 0.0 {
+                            ((v.point - *a).dot(d) / d.length_squared()).clamp(0.0, 1.0)
+                        } else {
+                            0.0
+                        };
+                        object.rest[v.edge.a as usize].lerp(object.rest[v.edge.b as usize], t)
+                    }
+                    _ => v.point, // not animated: the rest pose is the world
+                };
+            v.rest = rest - lo;
+        }
+    }
+}
+
+/// World units per pixel at the depth of the scene's centre, rounded to a quarter octave (so a
+/// camera that orbits, or an object that moves a little, keeps exactly the same scale from frame
+/// to frame; a zoom changes it in steps of 19 %); 0 when the centre is behind the eye.
+fn rest_units_per_px(scene: &Scene, view: &View) -> f64 {
+    let Some((lo, hi)) = scene.bounds() else { return 0.0 };
+    let depth = ((lo.as_dvec3() + hi.as_dvec3()) * 0.5 - view.eye).dot(view.forward);
+    let per_px = depth / view.k;
+    if !(per_px.is_finite() && per_px > 0.0) {
+        return 0.0;
+    }
+    ((per_px.log2() * 4.0).round() / 4.0).exp2()
 }
 
 fn kind_index(kind: LineKind) -> usize {

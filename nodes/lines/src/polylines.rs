@@ -67,6 +67,8 @@ pub fn chain(pieces: &[Tagged], min_length: f64, depth: &dyn Fn(f64) -> f32) -> 
         depth: depth(end.z),
         edge: t.edge,
         object: t.object,
+        // Placed by `extract` once the polylines are chained.
+        rest: to_f32(end.point),
     };
     let walk = |start: usize, enter: usize, visited: &mut Vec<bool>| {
         let first = &pieces[start];

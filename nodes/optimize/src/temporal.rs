@@ -248,6 +248,7 @@ mod tests {
                     depth: 0.5,
                     edge: MeshEdge { a: v.saturating_sub(1), b: v.max(1) },
                     object,
+                    rest: glam::Vec3::new(x as f32, y as f32, 0.0),
                 }
             })
             .collect();
@@ -288,7 +289,7 @@ mod tests {
             if third {
                 polylines.push(line(2, &[(10.0 + dx, 70.5), (110.0 + dx, 70.5)], 50));
             }
-            Lines { width: w, height: h, polylines }
+            Lines { width: w, height: h, polylines, rest_units_per_px: 0.0 }
         };
         let map_of = |lines: &Lines| {
             let segs = regionink_planar::segments_of(lines);

@@ -13,7 +13,14 @@ use regionink_core::rng::SplitMix64;
 fn polyline(points: Vec<DVec2>) -> Polyline {
     let vertices = points
         .into_iter()
-        .map(|pos| LineVertex { pos, point: Vec3::ZERO, depth: 0.5, edge: MeshEdge { a: 0, b: 1 }, object: 0 })
+        .map(|pos| LineVertex {
+            pos,
+            point: Vec3::ZERO,
+            depth: 0.5,
+            edge: MeshEdge { a: 0, b: 1 },
+            object: 0,
+            rest: Vec3::ZERO,
+        })
         .collect();
     Polyline { kind: LineKind::Contour, object: 0, closed: false, vertices }
 }
@@ -52,7 +59,7 @@ pub fn busy_drawing_with(rows: usize, cols: usize, strokes: usize) -> (Lines, Bu
         let d = DVec2::new(rnd() - 0.5, rnd() - 0.5) * 30.0;
         polylines.push(polyline(vec![p, p + d * 0.5, p + d]));
     }
-    let lines = Lines { width: 1920, height: 1080, polylines };
+    let lines = Lines { width: 1920, height: 1080, polylines, rest_units_per_px: 0.0 };
     let (bw, bh) = (3840u32, 2160u32);
     let n = (bw * bh) as usize;
     let mut depth = vec![f32::INFINITY; n];

@@ -138,9 +138,11 @@ fn load_gltf_within(
     let node_count = doc.nodes().count();
     ctx.progress_length(node_count as u64);
     // Iterative walk; a path deeper than the node count can only be a cycle.
-    let mut stack: Vec<(gltf::Node, DMat4, usize)> = roots.into_iter().rev().map(|n| (n, DMat4::IDENTITY, 0)).collect();
+    // Each node with its parent's world matrix in the pose and in the rest pose.
+    let mut stack: Vec<(gltf::Node, DMat4, DMat4, usize)> =
+        roots.into_iter().rev().map(|n| (n, DMat4::IDENTITY, DMat4::IDENTITY, 0)).collect();
     let mut visits = 0usize;
-    while let Some((node, parent, depth)) = stack.pop() {
+    while let Some((node, parent, rest_parent, depth)) = stack.pop() {
         if depth > node_count {
             return Err(StageError::file(
                 path,
@@ -152,20 +154,21 @@ fn load_gltf_within(
             ctx.check_cancelled()?;
         }
         ctx.progress_inc(1);
+        let stored = DMat4::from_cols_array_2d(&node.transform().matrix().map(|c| c.map(f64::from)));
         let local = match &walker.animated {
             Some(a) => a.pose.local(&node),
-            None => DMat4::from_cols_array_2d(&node.transform().matrix().map(|c| c.map(f64::from))),
+            None => stored,
         };
-        let world = parent * local;
+        let (world, rest_world) = (parent * local, rest_parent * stored);
         if let Some(mesh) = node.mesh() {
-            walker.place_mesh(&node, &mesh, &world)?;
+            walker.place_mesh(&node, &mesh, &world, &rest_world)?;
         }
         if let Some(camera) = node.camera() {
             walker.place_camera(ctx, &node, &camera, &world);
         }
         let children: Vec<gltf::Node> = node.children().collect();
         for child in children.into_iter().rev() {
-            stack.push((child, world, depth + 1));
+            stack.push((child, world, rest_world, depth + 1));
         }
     }
     if walker.skipped_modes > 0 {
@@ -673,7 +676,15 @@ fn world_matrices(doc: &gltf::Document, pose: &Pose) -> Vec<Option<DMat4>> {
 }
 
 impl Walker<'_> {
-    fn place_mesh(&mut self, node: &gltf::Node, mesh: &gltf::Mesh, world: &DMat4) -> Result<(), StageError> {
+    /// Places `mesh` by `node` (its world matrix `world` in the pose, `rest_world` in the rest
+    /// pose); when an animation plays, each vertex's rest-pose position goes to `rest`.
+    fn place_mesh(
+        &mut self,
+        node: &gltf::Node,
+        mesh: &gltf::Mesh,
+        world: &DMat4,
+        rest_world: &DMat4,
+    ) -> Result<(), StageError> {
         let path = self.path;
         let mirror = world.determinant() < 0.0;
         let mut object = MeshObject {
@@ -714,6 +725,10 @@ impl Walker<'_> {
             let base = object.positions.len();
             if base + rows.len() > u32::MAX as usize {
                 return Err(StageError::file(path, "more than 4 billion vertices in one mesh"));
+            }
+            let to_f32 = |p: DVec3| Vec3::new(p.x as f32, p.y as f32, p.z as f32);
+            if self.animated.is_some() {
+                object.rest.extend(rows.iter().map(|r| to_f32(rest_world.transform_point3(DVec3::from_array(*r)))));
             }
             let mirror = match self.deformed(node, mesh, &prim, &what, world, &rows)? {
                 None => {

@@ -178,7 +178,7 @@ pub fn load_scene_at(ctx: &Context, path: &Path, up: UpAxis, playback: Option<&P
     }
     if up == UpAxis::Z {
         for object in &mut scene.objects {
-            for p in &mut object.positions {
+            for p in object.positions.iter_mut().chain(object.rest.iter_mut()) {
                 *p = z_up_to_y_up(*p);
             }
         }

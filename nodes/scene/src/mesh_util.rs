@@ -120,10 +120,14 @@ pub fn check_mesh(object: &MeshObject) -> MeshCheck {
 /// make million-triangle meshes from real models.
 pub fn subdivide(o: &MeshObject) -> MeshObject {
     let mut positions = o.positions.clone();
+    let mut rest = o.rest.clone();
     let mut mids: std::collections::HashMap<(u32, u32), u32> = std::collections::HashMap::new();
     let mut mid = |a: u32, b: u32, positions: &mut Vec<glam::Vec3>| {
         *mids.entry((a.min(b), a.max(b))).or_insert_with(|| {
             positions.push((positions[a as usize] + positions[b as usize]) * 0.5);
+            if !rest.is_empty() {
+                rest.push((rest[a as usize] + rest[b as usize]) * 0.5);
+            }
             (positions.len() - 1) as u32
         })
     };
@@ -132,7 +136,7 @@ pub fn subdivide(o: &MeshObject) -> MeshObject {
         let (ab, bc, ca) = (mid(a, b, &mut positions), mid(b, c, &mut positions), mid(c, a, &mut positions));
         triangles.extend([[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
     }
-    MeshObject { name: o.name.clone(), positions, triangles }
+    MeshObject { name: o.name.clone(), positions, triangles, rest }
 }
 
 #[cfg(test)]
@@ -146,8 +150,9 @@ mod tests {
                 name: "a".into(),
                 positions: vec![Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::new(f32::NAN, 0.0, 0.0)],
                 triangles: vec![[0, 1, 2], [0, 1, 3], [0, 1, 9], [1, 1, 2], [2, 1, 0]],
+                rest: Vec::new(),
             },
-            MeshObject { name: "b".into(), positions: vec![Vec3::ZERO], triangles: vec![[0, 0, 0]] },
+            MeshObject { name: "b".into(), positions: vec![Vec3::ZERO], triangles: vec![[0, 0, 0]], rest: Vec::new() },
         ];
         let d = sanitize(&mut objects);
         assert_eq!(d, Dropped { non_finite: 1, out_of_range: 1, repeated: 2, empty_objects: 1 });
@@ -172,6 +177,7 @@ mod tests {
             name: "t".into(),
             positions: vec![Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::Z],
             triangles: vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+            rest: Vec::new(),
         };
         let c = check_mesh(&o);
         assert!(c.closed_oriented && c.volume > 0.0 && !c.duplicate_positions, "{c:?}");

@@ -179,6 +179,7 @@ impl Builder {
             name: name.to_string(),
             positions: self.positions.iter().map(|p| Vec3::new(p.x as f32, p.y as f32, p.z as f32)).collect(),
             triangles: self.triangles,
+            rest: Vec::new(),
         }
     }
 }

@@ -585,6 +585,7 @@ mod tests {
                     Vec3::new(-1.0, 1.0, z),
                 ],
                 triangles: vec![[0, 1, 2], [0, 2, 3]],
+                rest: Vec::new(),
             }],
             cameras: vec![],
         }
@@ -627,6 +628,7 @@ mod tests {
                 ],
                 // Wound clockwise from the eye: the normal must still come out facing it.
                 triangles: vec![[0, 2, 1], [0, 3, 2]],
+                rest: Vec::new(),
             }],
             cameras: vec![],
         };
@@ -665,6 +667,7 @@ mod tests {
                     Vec3::new(-10.0, -1.0, 10.0),
                 ],
                 triangles: vec![[0, 2, 1], [0, 3, 2]],
+                rest: Vec::new(),
             }],
             cameras: vec![],
         };
@@ -704,6 +707,7 @@ mod tests {
                     Vec3::splat(1e30),
                 ],
                 triangles: vec![[0, 1, 2], [2, 3, 7], [2, 2, 2], [1, 2, 3]],
+                rest: Vec::new(),
             }],
             cameras: vec![],
         };

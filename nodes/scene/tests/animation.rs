@@ -282,6 +282,14 @@ fn a_two_joint_skin_bends_the_strip() {
     let ctx = Context::detached("t", d.path());
     let rest = load_scene(&ctx, &f, UpAxis::Y).unwrap();
     close(rest.objects[0].positions[5].as_dvec3(), DVec3::new(7.0, 5.2, 5.0));
+    // The unanimated load is its own rest pose; every posed load keeps that rest pose per vertex
+    // (what surface-space noise is attached to), however the skin bends.
+    assert!(rest.objects[0].rest.is_empty());
+    for t in [0.0, 0.5, 1.0] {
+        let posed = load_at(&f, t, AfterEnd::Loop).unwrap();
+        assert_eq!(posed.objects[0].rest, rest.objects[0].positions, "at {t} s");
+        assert_ne!(posed.objects[0].positions, rest.objects[0].positions);
+    }
 }
 
 #[test]

@@ -11,7 +11,7 @@ use std::time::Instant;
 use regionink_planar::{PrefilterParams, planar_map, prefilter};
 use regionink_stylize::composite::{rasterize_styled, styled_svg};
 use regionink_stylize::stage::{encode_png, unsimplified};
-use regionink_stylize::style::{RegionStyle, StrokeModifier, StyleParams, stylize};
+use regionink_stylize::style::{NoiseSpace, RegionStyle, StrokeModifier, StyleParams, stylize};
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -48,9 +48,15 @@ fn main() {
             "sketchy (wobble, 3 passes, palette)",
             StyleParams {
                 strokes: vec![
-                    StrokeModifier::Wobble { amplitude: 2.0, wavelength: 60.0, seed: 1 },
+                    StrokeModifier::Wobble { amplitude: 2.0, wavelength: 60.0, seed: 1, space: NoiseSpace::Screen },
                     StrokeModifier::Width(1.6),
-                    StrokeModifier::Sketchy { passes: 3, jitter: 1.2, overshoot: 5.0, seed: 1 },
+                    StrokeModifier::Sketchy {
+                        passes: 3,
+                        jitter: 1.2,
+                        overshoot: 5.0,
+                        seed: 1,
+                        space: NoiseSpace::Screen,
+                    },
                     StrokeModifier::Opacity(0.8),
                 ],
                 regions: RegionStyle::Palette(vec![[240, 200, 160], [160, 200, 240], [200, 240, 160]]),

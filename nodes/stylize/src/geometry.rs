@@ -3,11 +3,14 @@
 //! curves, which is what keeps fills and lines consistent (SPEC 7, paper figure 7e).
 //!
 //! Displacement never separates what the map joins: a curve's ends (junctions, frame points) are
-//! pinned by smoothing, and wobble is a function of position only, so every curve meeting at a
+//! pinned by smoothing, and wobble is a function of position only (on the screen, or through the
+//! surface point under the undisplaced position: [`NoiseAt`]), so every curve meeting at a
 //! junction moves it to the same place. Points on the frame do not move.
 
-use glam::DVec2;
+use glam::{DVec2, DVec3};
 use regionink_core::PlanarMap;
+
+use crate::surface::Surface;
 
 /// A curve's polyline (the last point not repeated when closed).
 #[derive(Clone, Debug, PartialEq)]
@@ -138,6 +141,55 @@ impl NoiseField {
         };
         DVec2::new(component(0), component(1))
     }
+
+    /// The displacement direction at `q`, a point in 3D given in cells of the field (a surface
+    /// point over the field's wavelength in surface units): the same smooth value noise one
+    /// dimension up, each component in [-1, 1].
+    pub fn at3(&self, q: DVec3) -> DVec2 {
+        let f = q.floor();
+        let t = q - f;
+        let fade = |t: f64| t * t * t * (t * (t * 6.0 - 15.0) + 10.0);
+        let (u, v, w) = (fade(t.x), fade(t.y), fade(t.z));
+        let (ix, iy, iz) = (f.x as i64, f.y as i64, f.z as i64);
+        let component = |c: u64| {
+            let h = |dx: i64, dy: i64, dz: i64| {
+                hash(self.seed, ix + dx, iy + dy, c ^ ((iz + dz) as u64).wrapping_mul(0x2545_F491_4F6C_DD1D))
+            };
+            let plane = |dz: i64| {
+                let top = h(0, 0, dz) + (h(1, 0, dz) - h(0, 0, dz)) * u;
+                let bottom = h(0, 1, dz) + (h(1, 1, dz) - h(0, 1, dz)) * u;
+                top + (bottom - top) * v
+            };
+            let (near, far) = (plane(0), plane(1));
+            near + (far - near) * w
+        };
+        DVec2::new(component(0), component(1))
+    }
+
+    /// Length of the field's features (px).
+    pub fn wavelength(&self) -> f64 {
+        self.wavelength
+    }
+}
+
+/// Where a curve's points read a noise field: at their screen positions, or at their anchors on
+/// the rest-pose surface ([`crate::surface`]), one per point.
+#[derive(Clone, Copy)]
+pub enum NoiseAt<'a> {
+    /// At the screen position.
+    Screen,
+    /// At the anchors (one per point of the curve).
+    Surface { anchors: &'a [DVec3], surface: &'a Surface },
+}
+
+impl NoiseAt<'_> {
+    /// The field at point `i` (at `p` on the screen).
+    pub fn field(&self, field: &NoiseField, i: usize, p: DVec2) -> DVec2 {
+        match self {
+            Self::Screen => field.at(p),
+            Self::Surface { anchors, surface } => field.at3(surface.cells(anchors[i], field.wavelength)),
+        }
+    }
 }
 
 /// Unit normals (left of the walking direction) of a polyline, averaged at interior points.
@@ -175,6 +227,13 @@ pub fn normals(points: &[DVec2], closed: bool) -> Vec<DVec2> {
 /// open curve's ends the move turns into the field's full vector (so curves meeting at a junction
 /// move it together), and it fades to nothing at the frame.
 pub fn wobble(line: &CurveLine, field: &NoiseField, amplitude: f64, frame: (f64, f64)) -> Vec<DVec2> {
+    wobble_at(line, field, NoiseAt::Screen, amplitude, frame)
+}
+
+/// [`wobble`] reading the field where `at` says. On the surface, the field's value near an open
+/// curve's end blends into the end's own value too: a junction's anchor is the same for every
+/// curve that meets there (its lines may lie at different depths), so they move it together.
+pub fn wobble_at(line: &CurveLine, field: &NoiseField, at: NoiseAt, amplitude: f64, frame: (f64, f64)) -> Vec<DVec2> {
     let pts = &line.points;
     let n = pts.len();
     if n == 0 || amplitude == 0.0 {
@@ -189,11 +248,13 @@ pub fn wobble(line: &CurveLine, field: &NoiseField, amplitude: f64, frame: (f64,
     let total = along[n - 1];
     let blend_length = (field.wavelength * 0.5).max(1e-6);
     let margin = (field.wavelength * 0.5).max(1e-6);
+    let surface_values = match at {
+        NoiseAt::Screen => None,
+        NoiseAt::Surface { .. } => Some(surface_noise(line, field, at, &along, blend_length)),
+    };
     (0..n)
         .map(|i| {
             let p = pts[i];
-            let f = field.at(p) * amplitude;
-            let across = normal[i] * f.dot(normal[i]);
             let full = if line.closed {
                 0.0
             } else {
@@ -201,6 +262,12 @@ pub fn wobble(line: &CurveLine, field: &NoiseField, amplitude: f64, frame: (f64,
                 let t = (1.0 - s / blend_length).clamp(0.0, 1.0);
                 t * t * (3.0 - 2.0 * t)
             };
+            let value = match &surface_values {
+                None => at.field(field, i, p),
+                Some(values) => values[i],
+            };
+            let f = value * amplitude;
+            let across = normal[i] * f.dot(normal[i]);
             let frame_distance = p.x.min(p.y).min(frame.0 - p.x).min(frame.1 - p.y).max(0.0);
             let keep = (frame_distance / margin).clamp(0.0, 1.0);
             p + (across + (f - across) * full) * keep
@@ -208,9 +275,39 @@ pub fn wobble(line: &CurveLine, field: &NoiseField, amplitude: f64, frame: (f64,
         .collect()
 }
 
+/// The field along a curve read on the surface. An open curve's end may be anchored on another
+/// line than the rest of it (a T-junction: the line it ends on lies at another depth), so the
+/// value the curve carries up to its end is that of its next-to-end point, and the difference to
+/// the end's own value is blended in over the last `blend_length` px (never reaching the other
+/// end): continuous along the curve, the end's own value at the end.
+fn surface_noise(line: &CurveLine, field: &NoiseField, at: NoiseAt, along: &[f64], blend_length: f64) -> Vec<DVec2> {
+    let pts = &line.points;
+    let n = pts.len();
+    let mut values: Vec<DVec2> = (0..n).map(|i| at.field(field, i, pts[i])).collect();
+    if line.closed || n < 3 {
+        return values;
+    }
+    let (first, last) = (values[0], values[n - 1]);
+    let (start_jump, end_jump) = (first - values[1], last - values[n - 2]);
+    values[0] = values[1];
+    values[n - 1] = values[n - 2];
+    let total = along[n - 1];
+    let reach = blend_length.min(total).max(1e-9);
+    let weight = |s: f64| {
+        let t = (1.0 - s / reach).clamp(0.0, 1.0);
+        t * t * (3.0 - 2.0 * t)
+    };
+    for i in 0..n {
+        values[i] += start_jump * weight(along[i]) + end_jump * weight(total - along[i]);
+    }
+    values[0] = first;
+    values[n - 1] = last;
+    values
+}
+
 /// Appends `points` (walked backwards when `reversed`) to a chain of polylines, without
 /// repeating the point where they join.
-pub fn append_joined(out: &mut Vec<DVec2>, points: &[DVec2], reversed: bool) {
+pub fn append_joined<T: Copy>(out: &mut Vec<T>, points: &[T], reversed: bool) {
     let skip = usize::from(!out.is_empty());
     if reversed {
         out.extend(points.iter().rev().skip(skip));
@@ -230,6 +327,92 @@ pub fn curve_lines(map: &PlanarMap, spacing: f64) -> Vec<CurveLine> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Lines for curves: each polyline's points on screen (shifted by `shift`), its rest-pose
+    /// points where they were unshifted, at `depth` (z of the rest point).
+    fn surface_lines(polylines: &[(&[DVec2], f32)], shift: DVec2) -> regionink_core::Lines {
+        use regionink_core::{LineKind, LineVertex, MeshEdge, Polyline};
+        let polylines = polylines
+            .iter()
+            .map(|(pts, depth)| Polyline {
+                kind: LineKind::Contour,
+                object: 0,
+                closed: false,
+                vertices: pts
+                    .iter()
+                    .map(|p| LineVertex {
+                        pos: *p + shift,
+                        point: glam::Vec3::ZERO,
+                        depth: 0.5,
+                        edge: MeshEdge { a: 0, b: 1 },
+                        object: 0,
+                        rest: glam::Vec3::new(p.x as f32 * 0.01, p.y as f32 * 0.01, *depth),
+                    })
+                    .collect::<Vec<_>>(),
+            })
+            .collect();
+        regionink_core::Lines { width: 400, height: 300, polylines, rest_units_per_px: 0.01 }
+    }
+
+    /// No shower door: a drawing that moves on screen (a camera pan) takes its surface-space
+    /// wobble with it, point for point; screen-space wobble stays where it was and changes the
+    /// shape of the moved line.
+    #[test]
+    fn surface_wobble_moves_with_the_surface_and_screen_wobble_does_not() {
+        let field = NoiseField::new(5, 30.0);
+        let raw = [DVec2::new(80.0, 150.0), DVec2::new(200.0, 120.0), DVec2::new(320.0, 160.0)];
+        let frame = (400.0, 300.0);
+        let mut moved_screen = 0.0f64;
+        for shift in [DVec2::new(17.25, -9.5), DVec2::new(-31.0, 22.75)] {
+            let wobbled = |shift: DVec2, surface_space: bool| {
+                let line = CurveLine { points: resample(&raw.map(|p| p + shift), false, 1.5), closed: false };
+                let surface = crate::surface::Surface::new(&surface_lines(&[(&raw, 1.0)], shift)).unwrap();
+                let anchors = surface.anchors(&line.points).unwrap();
+                let at = if surface_space {
+                    NoiseAt::Surface { anchors: &anchors, surface: &surface }
+                } else {
+                    NoiseAt::Screen
+                };
+                wobble_at(&line, &field, at, 4.0, frame)
+            };
+            let (still, moved) = (wobbled(DVec2::ZERO, true), wobbled(shift, true));
+            assert_eq!(still.len(), moved.len());
+            for (a, b) in still.iter().zip(&moved) {
+                assert!((*a + shift).distance(*b) < 1e-6, "{a} + {shift} vs {b}");
+            }
+            let (still, moved) = (wobbled(DVec2::ZERO, false), wobbled(shift, false));
+            for (a, b) in still.iter().zip(&moved) {
+                moved_screen = moved_screen.max((*a + shift).distance(*b));
+            }
+        }
+        assert!(moved_screen > 1.0, "screen-space wobble changes with the pan: {moved_screen}");
+    }
+
+    /// A T-junction: a line at one depth ends on a line at another (their rest points differ
+    /// there); both curves that meet at the junction move it to the same place.
+    #[test]
+    fn surface_wobble_moves_a_junction_between_lines_at_different_depths_together() {
+        let field = NoiseField::new(9, 25.0);
+        let junction = DVec2::new(200.0, 150.0);
+        let across = [DVec2::new(100.0, 150.0), junction, DVec2::new(300.0, 150.0)];
+        let ending = [DVec2::new(200.0, 60.0), junction];
+        let surface =
+            crate::surface::Surface::new(&surface_lines(&[(&across, 0.0), (&ending, 3.0)], DVec2::ZERO)).unwrap();
+        let wobbled = |pts: &[DVec2]| {
+            let line = CurveLine { points: resample(pts, false, 1.5), closed: false };
+            let anchors = surface.anchors(&line.points).unwrap();
+            wobble_at(&line, &field, NoiseAt::Surface { anchors: &anchors, surface: &surface }, 4.0, (400.0, 300.0))
+        };
+        let (left, right, down) = (wobbled(&across[..2]), wobbled(&across[1..]), wobbled(&ending));
+        let j = *left.last().unwrap();
+        assert!(j.distance(junction) > 0.0, "the junction moves");
+        assert_eq!(Some(&j), right.first());
+        assert_eq!(Some(&j), down.last());
+        // Along the ending line, no jump where the junction's anchor takes over.
+        for w in down.windows(2) {
+            assert!(w[0].distance(w[1]) < 1.5 + 2.0, "{} -> {}", w[0], w[1]);
+        }
+    }
 
     #[test]
     fn resampling_keeps_the_ends_and_evens_the_spacing() {

@@ -5,6 +5,8 @@
 //! - [`long_strokes`]: curves joined through junctions into long strokes.
 //! - [`rings`]: each region's boundary as rings of curves and frame edges.
 //! - [`style`]: the stroke modifiers, the region styles, and [`style::stylize`].
+//! - [`surface`]: curve points anchored to the rest-pose surface, for noise that moves with the
+//!   object (`space: Surface`).
 //! - [`outline`]: a stroke's width profile as polygons; [`composite`]: the styled drawing rasterized (tiny-skia) and as SVG.
 //! - [`stage`]: the stages `stylize` and `composite`.
 //!
@@ -18,6 +20,7 @@ pub mod outline;
 pub mod rings;
 pub mod stage;
 pub mod style;
+pub mod surface;
 
 pub use stage::{CompositeStage, StylizeStage};
 pub use style::{RegionStyle, StrokeModifier, StyleParams, stylize};
@@ -55,6 +58,31 @@ mod tests {
         let bad = stylize.parse_params("(strokes: [Opacity(2.0)], chain_angle: 400.0)").unwrap();
         let issues = stylize.validate(&bad);
         assert_eq!(issues.len(), 2, "{issues:?}");
+    }
+
+    #[test]
+    fn surface_noise_without_lines_is_an_error_that_names_the_parameter() {
+        let registry = {
+            let mut r = regionink_core::Registry::new();
+            super::register(&mut r);
+            r
+        };
+        let stylize = registry.get("stylize").unwrap();
+        let p = stylize
+            .parse_params("(strokes: [Wobble(amplitude: 2.0, wavelength: 60.0, seed: 1, space: Surface), Width(2.0)])")
+            .expect("space: Surface parses");
+        assert!(stylize.validate(&p).is_empty());
+        let map = regionink_planar::synthetic::random_map(1, 120, 80, 6);
+        let buffers = regionink_planar::synthetic::fake_buffers(120, 80);
+        let inputs: Inputs = [
+            ("drawing".to_string(), Value::PlanarMap(Arc::new(map))),
+            ("buffers".to_string(), Value::Buffers(Arc::new(buffers))),
+        ]
+        .into();
+        let ctx = Context::detached("stylize", std::path::Path::new("."));
+        let err = stylize.run(&ctx, &inputs, &p).unwrap_err();
+        assert_eq!(err.param.as_deref(), Some("strokes"), "{err}");
+        assert!(err.to_string().contains("connect the `lines` input"), "{err}");
     }
 
     #[test]

@@ -5,13 +5,14 @@ use std::sync::Arc;
 
 use regionink_core::stage::{input, outputs, typed_input, write_sink};
 use regionink_core::{
-    Context, ImageData, Inputs, Outputs, ParamIssue, Params, PortSpec, Simplified, Stage, StageError, Styled, Value,
-    ValueKind,
+    Context, ImageData, Inputs, Lines, Outputs, ParamIssue, Params, PortSpec, Simplified, Stage, StageError, Styled,
+    Value, ValueKind,
 };
 use serde::{Deserialize, Serialize};
 
 use crate::composite::{check_size, rasterize_styled, styled_svg};
-use crate::style::{StyleParams, stylize};
+use crate::style::{StyleParams, stylize_on};
+use crate::surface::Surface;
 
 pub use regionink_planar::unsimplified;
 
@@ -40,14 +41,15 @@ impl Stage for StylizeStage {
         "stylize"
     }
     fn version(&self) -> u32 {
-        1
+        2
     }
     fn doc(&self) -> &'static str {
         "Stylizes a drawing (SPEC 7): kept curves chained through junctions into strokes, the stroke modifiers \
          applied in order (Smooth, Wobble, Width, Taper, Sketchy, Colour, Opacity), regions filled by the region \
          style (None, Transferred, Palette, Shaded, Toon) inside the same displaced curves the strokes follow. \
          With `fills_from` (a PlanarMap), the fills are that map's regions on its own geometry instead: the naive \
-         comparison of paper figure 8b."
+         comparison of paper figure 8b. Wobble and Sketchy with `space: Surface` read their noise on the model's \
+         rest-pose surface through the `lines` input, so it moves with the object in a sequence."
     }
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
         p.issues().into_iter().map(|(name, msg)| ParamIssue::new(name, msg)).collect()
@@ -65,6 +67,12 @@ impl Stage for StylizeStage {
                 "fills_from",
                 ValueKind::PlanarMap,
                 "fill this map's regions on its own geometry instead (naive comparison, figure 8b)",
+            )
+            .optional(),
+            PortSpec::new(
+                "lines",
+                ValueKind::Lines,
+                "the lines the drawing was built from: where `space: Surface` noise finds the surface",
             )
             .optional(),
         ]
@@ -86,7 +94,20 @@ impl Stage for StylizeStage {
                 f.map.width, f.map.height, s.map.width, s.map.height
             )));
         }
-        let styled = stylize(&s, p, fills.as_deref());
+        let surface = match inputs.get("lines") {
+            Some(_) => Some(Surface::new(typed_input::<Lines>(inputs, "lines")?).ok_or_else(|| {
+                StageError::new("the `lines` input does not say how large the scene is (not extracted from a scene)")
+            })?),
+            None if p.uses_surface() => {
+                return Err(StageError::param(
+                    "strokes",
+                    "a modifier with `space: Surface` reads the surface through the extracted lines: connect the \
+                     `lines` input (the lines the planar map was built from)",
+                ));
+            }
+            None => None,
+        };
+        let styled = stylize_on(&s, p, fills.as_deref(), surface.as_ref());
         Ok(outputs([("styled", Value::Styled(Arc::new(styled)))]))
     }
 }

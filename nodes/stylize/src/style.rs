@@ -1,14 +1,15 @@
 //! The look of a drawing: an ordered stack of stroke modifiers and a region style (SPEC 7), and
 //! [`stylize`], which applies them to a simplified drawing to give a [`Styled`] scene.
 
-use glam::{DVec2, Vec3};
+use glam::{DVec2, DVec3, Vec3};
 use regionink_core::Params;
 use regionink_core::{Fill, Simplified, Stroke, Styled};
 use serde::{Deserialize, Serialize};
 
-use crate::geometry::{CurveLine, NoiseField, append_joined, curve_lines, normals, smooth, wobble};
+use crate::geometry::{CurveLine, NoiseAt, NoiseField, append_joined, curve_lines, normals, smooth, wobble_at};
 use crate::long_strokes::{Chain, chain};
 use crate::rings::{region_rings, ring_points};
+use crate::surface::Surface;
 
 /// One stroke modifier. The stack is applied in order: geometric modifiers (`Smooth`, `Wobble`)
 /// move the curves (and so the fills they bound); the others shape the strokes drawn over them.
@@ -27,6 +28,9 @@ pub enum StrokeModifier {
         wavelength: f64,
         /// Seed of the wobble.
         seed: u64,
+        /// Where the noise lives: Screen, or Surface (it moves with the object; needs `lines`).
+        #[serde(default)]
+        space: NoiseSpace,
     },
     /// Multiplies the width (px; strokes start 1 px wide).
     Width(f64),
@@ -49,6 +53,9 @@ pub enum StrokeModifier {
         overshoot: f64,
         /// Seed of the extra passes.
         seed: u64,
+        /// Where the passes' wander lives: Screen, or Surface (it moves with the object).
+        #[serde(default)]
+        space: NoiseSpace,
     },
     /// Stroke colour (sRGB).
     Colour([u8; 3]),
@@ -72,6 +79,20 @@ impl Default for Light {
     fn default() -> Self {
         Self { direction: [-0.4, 0.8, 0.6], colour: [255, 255, 255], intensity: 0.8 }
     }
+}
+
+/// Where a modifier's noise lives.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum NoiseSpace {
+    /// On the screen: the same on every frame wherever the object is (a still's choice; in a
+    /// sequence the lines slide through a fixed pattern, the "shower door").
+    #[default]
+    Screen,
+    /// On the object's rest-pose surface, read through the extracted lines (the `lines` input
+    /// of `stylize`): the pattern moves with the object, through camera moves and animation.
+    /// `wavelength` is in px at the depth of the scene's centre (rounded to a quarter octave, so
+    /// the same through an orbit; a zoom changes it in steps).
+    Surface,
 }
 
 /// The colour a shaded region starts from.
@@ -164,6 +185,17 @@ impl Default for StyleParams {
 
 impl StyleParams {
     /// Problems with the parameters, as (parameter, message).
+    /// Whether a modifier's noise lives on the surface (so the stage needs the lines).
+    pub fn uses_surface(&self) -> bool {
+        self.strokes.iter().any(|m| {
+            matches!(
+                m,
+                StrokeModifier::Wobble { space: NoiseSpace::Surface, .. }
+                    | StrokeModifier::Sketchy { space: NoiseSpace::Surface, .. }
+            )
+        })
+    }
+
     pub fn issues(&self) -> Vec<(&'static str, String)> {
         let mut out = Vec::new();
         let finite = regionink_core::stage::in_range;
@@ -313,8 +345,30 @@ fn rgba(c: [u8; 3], opacity: f64) -> [u8; 4] {
 
 /// The displaced curve lines of `s`'s map after the geometric modifiers.
 pub fn displaced_curves(s: &Simplified, p: &StyleParams) -> Vec<CurveLine> {
+    displaced_curves_on(s, p, None).0
+}
+
+/// Per curve, its points' anchors on `surface` (`None` for a curve with no line near, whose
+/// noise stays on the screen).
+type Anchors = Vec<Option<Vec<DVec3>>>;
+
+/// Where curve `c`'s points read noise in `space`.
+fn noise_at<'a>(space: NoiseSpace, surface: Option<&'a Surface>, anchors: &'a Anchors, c: usize) -> NoiseAt<'a> {
+    match (space, surface, anchors.get(c)) {
+        (NoiseSpace::Surface, Some(surface), Some(Some(anchors))) => NoiseAt::Surface { anchors, surface },
+        _ => NoiseAt::Screen,
+    }
+}
+
+/// [`displaced_curves`], with surface-space noise read on `surface`; also each curve's anchors
+/// (taken on the undisplaced curves; empty without a surface).
+pub fn displaced_curves_on(s: &Simplified, p: &StyleParams, surface: Option<&Surface>) -> (Vec<CurveLine>, Anchors) {
     let frame = (f64::from(s.map.width), f64::from(s.map.height));
     let mut lines = curve_lines(&s.map, p.spacing);
+    let anchors: Anchors = match surface {
+        Some(surface) if p.uses_surface() => lines.iter().map(|l| surface.anchors(&l.points)).collect(),
+        _ => Vec::new(),
+    };
     for m in &p.strokes {
         match *m {
             StrokeModifier::Smooth { radius } => {
@@ -322,23 +376,23 @@ pub fn displaced_curves(s: &Simplified, p: &StyleParams) -> Vec<CurveLine> {
                     l.points = smooth(&l.points, l.closed, radius, p.spacing);
                 }
             }
-            StrokeModifier::Wobble { amplitude, wavelength, seed } => {
+            StrokeModifier::Wobble { amplitude, wavelength, seed, space } => {
                 let field = NoiseField::new(seed, wavelength);
-                for l in &mut lines {
-                    l.points = wobble(l, &field, amplitude, frame);
+                for (c, l) in lines.iter_mut().enumerate() {
+                    l.points = wobble_at(l, &field, noise_at(space, surface, &anchors, c), amplitude, frame);
                 }
             }
             _ => {}
         }
     }
-    lines
+    (lines, anchors)
 }
 
 /// The stroke shape a stack describes beyond geometry.
 struct StrokeLook {
     width: f64,
     taper: Option<(f64, f64)>,
-    sketchy: Option<(u32, f64, f64, u64)>,
+    sketchy: Option<(u32, f64, f64, u64, NoiseSpace)>,
     colour: [u8; 3],
     opacity: f64,
 }
@@ -349,8 +403,8 @@ fn look(p: &StyleParams) -> StrokeLook {
         match *m {
             StrokeModifier::Width(w) => look.width *= w,
             StrokeModifier::Taper { length, min } => look.taper = Some((length, min)),
-            StrokeModifier::Sketchy { passes, jitter, overshoot, seed } => {
-                look.sketchy = Some((passes, jitter, overshoot, seed))
+            StrokeModifier::Sketchy { passes, jitter, overshoot, seed, space } => {
+                look.sketchy = Some((passes, jitter, overshoot, seed, space))
             }
             StrokeModifier::Colour(c) => look.colour = c,
             StrokeModifier::Opacity(a) => look.opacity = a,
@@ -393,11 +447,25 @@ fn widths(points: &[DVec2], closed: bool, look: &StrokeLook) -> Vec<f32> {
         .collect()
 }
 
-/// An extra sketchy pass of a stroke: jittered along its normal, run past its ends.
-fn sketch_pass(points: &[DVec2], closed: bool, pass: u32, jitter: f64, overshoot: f64, seed: u64) -> Vec<DVec2> {
+/// An extra sketchy pass of a stroke: jittered along its normal (the noise read where `at`
+/// says), run past its ends.
+fn sketch_pass(
+    points: &[DVec2],
+    closed: bool,
+    pass: u32,
+    jitter: f64,
+    overshoot: f64,
+    seed: u64,
+    at: NoiseAt,
+) -> Vec<DVec2> {
     let field = NoiseField::new(seed.wrapping_add(u64::from(pass).wrapping_mul(0x51_7CC1_B727_220A)), 30.0);
     let normal = normals(points, closed);
-    let mut out: Vec<DVec2> = points.iter().zip(&normal).map(|(&p, &n)| p + n * (field.at(p).x * jitter)).collect();
+    let mut out: Vec<DVec2> = points
+        .iter()
+        .zip(&normal)
+        .enumerate()
+        .map(|(i, (&p, &n))| p + n * (at.field(&field, i, p).x * jitter))
+        .collect();
     if !closed && out.len() >= 2 && overshoot > 0.0 {
         let n = out.len();
         let d0 = (out[0] - out[1]).normalize_or_zero();
@@ -413,7 +481,18 @@ fn sketch_pass(points: &[DVec2], closed: bool, pass: u32, jitter: f64, overshoot
 /// same displaced curves. With `fills_from`, the fills are that drawing's regions instead, on its
 /// own undisplaced geometry (the naive comparison of paper figure 8b).
 pub fn stylize(s: &Simplified, p: &StyleParams, fills_from: Option<&Simplified>) -> Styled {
-    let lines = displaced_curves(s, p);
+    stylize_on(s, p, fills_from, None)
+}
+
+/// [`stylize`], with the noise of `space: Surface` modifiers read on `surface` (without one it
+/// stays on the screen).
+pub fn stylize_on(
+    s: &Simplified,
+    p: &StyleParams,
+    fills_from: Option<&Simplified>,
+    surface: Option<&Surface>,
+) -> Styled {
+    let (lines, anchors) = displaced_curves_on(s, p, surface);
     let look = look(p);
     let mut strokes = Vec::new();
     for chain in chain(&s.map, p.chain_angle) {
@@ -421,14 +500,30 @@ pub fn stylize(s: &Simplified, p: &StyleParams, fills_from: Option<&Simplified>)
         if points.len() < 2 {
             continue;
         }
+        // The chain's anchors, joined as its points are (when every curve of it has some).
+        let chain_anchors: Option<Vec<DVec3>> = chain.steps.iter().try_fold(Vec::new(), |mut out, step| {
+            let a = anchors.get(step.curve as usize)?.as_ref()?;
+            append_joined(&mut out, a, step.reversed);
+            Some(out)
+        });
+        let chain_anchors = chain_anchors.map(|mut a| {
+            a.truncate(points.len());
+            a
+        });
         let curves: Vec<u32> = chain.steps.iter().map(|st| st.curve).collect();
         let colour = rgba(look.colour, look.opacity);
         let passes = look.sketchy.map_or(1, |k| k.0);
         for pass in 0..passes {
             let pts = match (pass, look.sketchy) {
                 (0, _) | (_, None) => points.clone(),
-                (_, Some((_, jitter, overshoot, seed))) => {
-                    sketch_pass(&points, chain.closed, pass, jitter, overshoot, seed)
+                (_, Some((_, jitter, overshoot, seed, space))) => {
+                    let at = match (space, surface, &chain_anchors) {
+                        (NoiseSpace::Surface, Some(surface), Some(anchors)) if anchors.len() == points.len() => {
+                            NoiseAt::Surface { anchors, surface }
+                        }
+                        _ => NoiseAt::Screen,
+                    };
+                    sketch_pass(&points, chain.closed, pass, jitter, overshoot, seed, at)
                 }
             };
             let w = widths(&pts, chain.closed, &look);

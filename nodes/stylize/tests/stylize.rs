@@ -14,7 +14,7 @@ use regionink_planar::{PrefilterParams, planar_map, prefilter};
 use regionink_scene::camera::{CameraParams, orbit};
 use regionink_stylize::composite::{rasterize_styled, styled_svg};
 use regionink_stylize::stage::{encode_png, unsimplified};
-use regionink_stylize::style::{Base, Light, RegionStyle, StrokeModifier, StyleParams, stylize};
+use regionink_stylize::style::{Base, Light, NoiseSpace, RegionStyle, StrokeModifier, StyleParams, stylize};
 
 struct Drawings {
     original: PlanarMap,
@@ -85,10 +85,16 @@ fn looks() -> Vec<(&'static str, StyleParams)> {
             StyleParams {
                 strokes: vec![
                     StrokeModifier::Smooth { radius: 1.5 },
-                    StrokeModifier::Wobble { amplitude: 3.0, wavelength: 40.0, seed: 2 },
+                    StrokeModifier::Wobble { amplitude: 3.0, wavelength: 40.0, seed: 2, space: NoiseSpace::Screen },
                     StrokeModifier::Width(1.6),
                     StrokeModifier::Taper { length: 12.0, min: 0.5 },
-                    StrokeModifier::Sketchy { passes: 3, jitter: 1.2, overshoot: 4.0, seed: 1 },
+                    StrokeModifier::Sketchy {
+                        passes: 3,
+                        jitter: 1.2,
+                        overshoot: 4.0,
+                        seed: 1,
+                        space: NoiseSpace::Screen,
+                    },
                     ink,
                     StrokeModifier::Opacity(0.85),
                 ],
@@ -249,7 +255,7 @@ fn same_parameters_give_the_same_bytes() {
     // A different seed changes a wobbled drawing.
     let mut style = looks().remove(4).1;
     let a = styled_svg(&stylize(&d.ours, &style, None));
-    style.strokes[1] = StrokeModifier::Wobble { amplitude: 3.0, wavelength: 40.0, seed: 3 };
+    style.strokes[1] = StrokeModifier::Wobble { amplitude: 3.0, wavelength: 40.0, seed: 3, space: NoiseSpace::Screen };
     assert_ne!(a, styled_svg(&stylize(&d.ours, &style, None)));
 }
 

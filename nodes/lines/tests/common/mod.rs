@@ -139,7 +139,7 @@ pub fn length_of(lines: &Lines, kind: LineKind) -> f64 {
 }
 
 pub fn object(name: &str, positions: Vec<Vec3>, triangles: Vec<[u32; 3]>) -> MeshObject {
-    MeshObject { name: name.into(), positions, triangles }
+    MeshObject { name: name.into(), positions, triangles, rest: Vec::new() }
 }
 
 pub fn scene(objects: Vec<MeshObject>) -> Scene {

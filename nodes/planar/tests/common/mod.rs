@@ -17,7 +17,7 @@ pub fn ctx() -> Context {
 pub use regionink_scene::reference::{REFERENCE_MODELS as MODELS, models_dir};
 
 fn vertex(p: DVec2) -> LineVertex {
-    LineVertex { pos: p, point: Vec3::ZERO, depth: 0.5, edge: MeshEdge { a: 0, b: 1 }, object: 0 }
+    LineVertex { pos: p, point: Vec3::ZERO, depth: 0.5, edge: MeshEdge { a: 0, b: 1 }, object: 0, rest: Vec3::ZERO }
 }
 
 /// Lines with one polyline per segment.
@@ -31,7 +31,7 @@ pub fn lines_of(width: u32, height: u32, segs: &[[(f64, f64); 2]]) -> Lines {
             vertices: vec![vertex(DVec2::new(s[0].0, s[0].1)), vertex(DVec2::new(s[1].0, s[1].1))],
         })
         .collect();
-    Lines { width, height, polylines }
+    Lines { width, height, polylines, rest_units_per_px: 0.0 }
 }
 
 /// Buffers at `scale` with an object (depth = x / width) where `object(x, y)` in image pixels.
