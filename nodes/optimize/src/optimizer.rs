@@ -80,13 +80,20 @@ pub struct OptimizeParams {
     #[param(min = 0.0, max = 1.0)]
     pub settle: f64,
     /// extension (sequences, SPEC 9): every keyframe_stride-th frame of the shot (0, K, 2K, ...)
-    /// is optimized alone, the frames between start from and are pulled to their keyframes'
-    /// priorities (needs the `lines` input); 0: every frame alone
+    /// is optimized alone (each keyframe pulled to the one before), the frames between hold their
+    /// keyframes' decisions (needs the `lines` input); 0: every frame alone
     #[param(min = 0, max = 100000)]
     pub keyframe_stride: u32,
     /// weight w4 of the temporal term T = sum (z - zhat)^2 over the priorities a keyframe gives a prior
     #[param(min = 0.0, max = 1e12)]
     pub temporal_weight: f64,
+    /// a frame between two keyframes keeps what they decided (the priorities with a prior are held
+    /// at it, only the others are optimized); false: they are only pulled there by the temporal term
+    pub hold_between_keyframes: bool,
+    /// rounds of a frame that holds its keyframes' decisions (the same schedule shape, shorter:
+    /// only curves they do not cover are left to decide)
+    #[param(min = 1, max = 100000)]
+    pub rounds_between_keyframes: u32,
 }
 
 /// The default weight of the temporal term.
@@ -118,6 +125,8 @@ impl Default for OptimizeParams {
             settle: 1e-3,
             keyframe_stride: 0,
             temporal_weight: DEFAULT_W4,
+            hold_between_keyframes: true,
+            rounds_between_keyframes: 20,
         }
     }
 }
@@ -333,8 +342,8 @@ pub fn run_with_prior(
     let mut t = 0i32;
     let mut history = Vec::with_capacity(p.rounds as usize + 1);
     let mut last = Terms::default();
-    // Decisions taken while the thresholds anneal are final.
-    let mut frozen = vec![false; n];
+    // Decisions taken while the thresholds anneal are final; held priors are final from the start.
+    let mut frozen: Vec<bool> = (0..n).map(|i| prior.hold && prior.prior.get(i).is_some_and(Option::is_some)).collect();
     // The next round to run, and the rounds run so far (the last one's number + 1).
     let (mut round, mut ran) = (0, 0);
     while round < p.rounds {
@@ -469,6 +478,27 @@ mod tests {
         let kept = |z: &[f32]| z.iter().map(|&z| z >= LOW).collect::<Vec<_>>();
         assert_eq!(kept(&early.z), kept(&full.z));
         assert!(early.z.iter().all(|&z| z == 1.0), "{:?}", early.z);
+    }
+
+    /// A frame between keyframes holds what they decided: every priority with a prior ends at it,
+    /// even against the objective (here a prior that deletes every other line of drawing whose
+    /// lines all stay alone); the rest are optimized as usual.
+    #[test]
+    fn held_priors_end_where_the_keyframes_put_them() {
+        let map = squares(3, 40.0, 30.0);
+        let p = OptimizeParams { alpha: Some(8.0), ..Default::default() };
+        let objective = Objective::new(&map, p.settings_for(&map).unwrap());
+        let n = map.variables.len();
+        let prior: Vec<Option<f32>> =
+            (0..n).map(|i| (i % 3 != 2).then_some(if i % 2 == 0 { 0.0 } else { 1.0 })).collect();
+        let held = Temporal { prior: prior.clone(), hold: true };
+        let z = run_with_prior(&map, &objective, &p, &held, &mut |_| Ok(())).unwrap().z;
+        for (i, (z, prior)) in z.iter().zip(&prior).enumerate() {
+            match prior {
+                Some(zhat) => assert_eq!(z, zhat, "variable {i}"),
+                None => assert_eq!(*z, 1.0, "variable {i}: no prior, decided by the objective as alone"),
+            }
+        }
     }
 
     /// The skip rule: settled rounds before the thresholds move jump to where they start; a

@@ -28,7 +28,7 @@ impl Stage for OptimizeStage {
         "optimize"
     }
     fn version(&self) -> u32 {
-        2
+        3
     }
     fn doc(&self) -> &'static str {
         "Optimizes a keep-priority z per variable of a prefiltered planar map (SPEC 5): S = w1 R + w2 P + w3 D, \
@@ -36,8 +36,9 @@ impl Stage for OptimizeStage {
          original drawing (normalized Laplacian pyramid), D the density of oriented, blurred strokes; Adam (or \
          gradient descent), rounds x steps, intermittent thresholding after each round. Outputs the final z and \
          the terms per round. Over a shot, `keyframe_stride` keeps it coherent (SPEC 9): frame 0 is optimized \
-         alone, every other frame starts from and is pulled to what its keyframes (chained from frame 0) decided on \
-         the same mesh edges, matched through the lines the curves lie on (the `lines` input)."
+         alone, every other keyframe starts from and is pulled to what the keyframe before decided, and a frame \
+         between two keyframes holds what they decided on the same mesh edges (`hold_between_keyframes`), \
+         matched through the lines the curves lie on (the `lines` input)."
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![
@@ -61,7 +62,6 @@ impl Stage for OptimizeStage {
         if map.z.is_empty() && !map.variables.is_empty() && p.ablation != crate::objective::Ablation::NoRegionGrouping {
             ctx.warn("the map carries no initial z (was it prefiltered?): drawing one from `seed`");
         }
-        ctx.progress_length(u64::from(p.rounds));
         // Rounds skipped or left out by `stop_when_done` advance the bar too.
         let mut shown = 0;
         let mut on_round = |r: &regionink_core::RoundRecord| {
@@ -79,7 +79,12 @@ impl Stage for OptimizeStage {
         if !prior.prior.is_empty() {
             ctx.progress_message(&format!("{} of {} priorities have a prior", prior.covered(), prior.prior.len()));
         }
-        let mut priorities = run_with_prior(map, &objective, p, &prior, &mut on_round)?;
+        // A frame that holds its keyframes' decisions optimizes only what they do not cover, on a
+        // shorter schedule of the same shape.
+        let between = OptimizeParams { rounds: p.rounds_between_keyframes.min(p.rounds), ..p.clone() };
+        let schedule = if prior.hold { &between } else { p };
+        ctx.progress_length(u64::from(schedule.rounds));
+        let mut priorities = run_with_prior(map, &objective, schedule, &prior, &mut on_round)?;
         priorities.prior = nan_for_none(&prior.prior);
         priorities.curve_prior = nan_for_none(&curve_prior);
         Ok(outputs([("priorities", Value::Priorities(Arc::new(priorities)))]))
@@ -145,7 +150,8 @@ fn priors_of(
         [previous] => temporal::decided(previous),
         _ => unreachable!("chained_keyframes asks for one or two"),
     };
-    Ok((Temporal { prior: between(&priors) }, between(&curve_priors)))
+    let hold = p.hold_between_keyframes && handed.len() == 2;
+    Ok((Temporal { prior: between(&priors), hold }, between(&curve_priors)))
 }
 
 fn nan_for_none(prior: &[Option<f32>]) -> Vec<f32> {

@@ -207,6 +207,9 @@ pub fn decided(prior: &[Option<f32>]) -> Vec<Option<f32>> {
 pub struct Temporal {
     /// Per priority, its prior.
     pub prior: Vec<Option<f32>>,
+    /// The priorities with a prior are held at it (not optimized): a frame between keyframes
+    /// keeps what they decided.
+    pub hold: bool,
 }
 
 impl Temporal {
@@ -258,7 +261,7 @@ mod tests {
     /// The gradient of T, checked against central finite differences.
     #[test]
     fn temporal_gradient_matches_finite_differences() {
-        let t = Temporal { prior: vec![Some(0.2), None, Some(1.0), Some(0.0), Some(0.7)] };
+        let t = Temporal { prior: vec![Some(0.2), None, Some(1.0), Some(0.0), Some(0.7)], hold: false };
         let z = [0.5f32, 0.3, 0.25, 0.9, 0.7];
         let weight = 3.0;
         let mut grad = vec![0.0; z.len()];
