@@ -298,6 +298,23 @@ fn a_coherent_frame_reads_the_shots_keyframes_and_is_the_same_bytes_however_the_
     }
 }
 
+/// A keyframe evaluated early (frame 1 reads keyframe 4) is not evaluated again when the range
+/// reaches it, even with no disk cache: its results stay in memory until then.
+#[test]
+fn a_keyframe_met_again_in_the_range_is_not_evaluated_twice() {
+    let text =
+        COHERENT.replace(r#"frames: "0..5""#, r#"frames: "0..6""#).replace("keyframe_stride: 2", "keyframe_stride: 4");
+    assert!(text.contains("keyframe_stride: 4") && text.contains(r#""0..6""#));
+    let (_dir, graph) = coherent_shot(&text);
+    let (out, report) = run(&graph, &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    for node in ["optimize", "buffers", "prefilter"] {
+        let mut ran: Vec<i64> = statuses(&report, node).into_iter().filter(|s| s.1 == "ran").map(|s| s.0).collect();
+        ran.sort_unstable();
+        assert_eq!(ran, vec![0, 1, 2, 3, 4, 5, 8], "`{node}`: frame 5 reads keyframes 4 and 8");
+    }
+}
+
 /// Coherence matches curves through the lines they lie on: without the `lines` input the frames
 /// between keyframes fail, naming the parameter, and nothing is drawn for them.
 #[test]

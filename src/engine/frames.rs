@@ -18,7 +18,7 @@ use std::panic::AssertUnwindSafe;
 use std::sync::Arc;
 use std::time::Instant;
 
-use regionink_core::{Context, Inputs, Keyframe};
+use regionink_core::{Context, Hash, Inputs, Keyframe};
 use serde_json::json;
 
 use super::{Engine, EvalError, KeyframeResults, NodeReport, RunOptions, RunReport, Status, store, target_indices};
@@ -30,6 +30,9 @@ use crate::graph::{Graph, Sequence};
 struct KeyframeMemo {
     done: HashMap<(usize, i64), Arc<Keyframe>>,
     visiting: Vec<(usize, i64)>,
+    /// Per keyframe run, its frame and the cache keys of what it computed: held in memory until
+    /// the range has passed that frame (its nodes are the frame's own when the range reaches it).
+    pinned: Vec<(i64, Vec<Hash>)>,
 }
 
 /// A gathering sink and what it has kept so far.
@@ -73,6 +76,7 @@ impl Engine {
             let report = match self.run_frame_with(sequence, graph, &per_frame, &mut memo) {
                 Ok(r) => r,
                 Err(e) => {
+                    self.unpin_all(&mut memo);
                     self.store.set_keep_generations(store::Store::default_keep_generations());
                     return Err(e);
                 }
@@ -91,6 +95,7 @@ impl Engine {
                 break;
             }
         }
+        self.unpin_all(&mut memo);
         self.store.set_keep_generations(store::Store::default_keep_generations());
         let mut report = RunReport::merge(runs);
         for g in &mut gathering {
@@ -107,7 +112,17 @@ impl Engine {
         graph: &Graph,
         options: &RunOptions,
     ) -> Result<RunReport, EvalError> {
-        self.run_frame_with(sequence, graph, options, &mut KeyframeMemo::default())
+        let mut memo = KeyframeMemo::default();
+        let report = self.run_frame_with(sequence, graph, options, &mut memo);
+        self.unpin_all(&mut memo);
+        report
+    }
+
+    /// Lets every keyframe result `memo` held age again (the range is over).
+    fn unpin_all(&mut self, memo: &mut KeyframeMemo) {
+        for (_, keys) in memo.pinned.drain(..) {
+            self.store.unpin(&keys);
+        }
     }
 
     fn run_frame_with(
@@ -131,6 +146,14 @@ impl Engine {
             keyframes.insert(i, got);
         }
         let mut report = self.run_with_keyframes(graph, options, &targets, &needed, &keyframes);
+        if memo.visiting.is_empty() {
+            let frame = graph.frame.frame;
+            let (passed, ahead): (Vec<_>, Vec<_>) = memo.pinned.drain(..).partition(|(f, _)| *f <= frame);
+            memo.pinned = ahead;
+            for (_, keys) in passed {
+                self.store.unpin(&keys);
+            }
+        }
         for run in nested {
             report.nodes.extend(run.nodes.into_iter().filter(|n| !n.cached));
             report.reads.extend(run.reads);
@@ -197,6 +220,9 @@ impl Engine {
                 inputs.insert(inp.port.clone(), v.clone());
             }
         }
+        let computed: Vec<Hash> = report.nodes.iter().filter_map(|e| e.key).collect();
+        self.store.pin(&computed);
+        memo.pinned.push((frame, computed));
         nested.push(report);
         let k = Arc::new(Keyframe { frame, inputs, outputs, key });
         memo.done.insert((node, frame), k.clone());

@@ -3,7 +3,7 @@
 //! runs) and the optional [`DiskCache`], reads through memory first, writes both, and turns a
 //! damaged record into a warning and a miss (the record is discarded, the node recomputed).
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use regionink_core::{Hash, Outputs, hex};
@@ -24,6 +24,8 @@ struct MemEntry {
 struct Memory {
     manifests: HashMap<Hash, Manifest>,
     entries: HashMap<Hash, MemEntry>,
+    /// Entries kept whatever their age (a keyframe's results until the range reaches its frame).
+    pinned: HashSet<Hash>,
 }
 
 /// In-memory entries not used in this many runs are dropped (typst's `evict(10)`).
@@ -152,10 +154,26 @@ impl Store {
         KEEP_GENERATIONS
     }
 
-    /// After run `generation`: drops memory entries unused for a while, and bounds the disk.
+    /// Keeps the memory entries of `keys` however long they go unused, until [`Store::unpin`].
+    pub fn pin(&self, keys: &[Hash]) {
+        self.memory().pinned.extend(keys.iter().copied());
+    }
+
+    /// Lets the entries of `keys` age again.
+    pub fn unpin(&self, keys: &[Hash]) {
+        let mut memory = self.memory();
+        for k in keys {
+            memory.pinned.remove(k);
+        }
+    }
+
+    /// After run `generation`: drops memory entries unused for a while (unless pinned), and
+    /// bounds the disk.
     pub fn finish_run(&self, generation: u64) {
         let keep = self.keep_generations;
-        self.memory().entries.retain(|_, e| e.last_used + keep >= generation);
+        let memory = &mut *self.memory();
+        let pinned = &memory.pinned;
+        memory.entries.retain(|k, e| e.last_used + keep >= generation || pinned.contains(k));
         if let Some(disk) = &self.disk {
             disk.enforce_limit();
         }
