@@ -68,13 +68,22 @@ impl Scene {
     /// The axis-aligned bounding box of all vertices referenced by a triangle, in world space,
     /// or `None` for an empty scene.
     pub fn bounds(&self) -> Option<(Vec3, Vec3)> {
+        self.bounds_by(|object, i| object.positions.get(i as usize).copied())
+    }
+
+    /// [`Scene::bounds`] of the rest pose ([`MeshObject::rest_position`]).
+    pub fn rest_bounds(&self) -> Option<(Vec3, Vec3)> {
+        self.bounds_by(MeshObject::rest_position)
+    }
+
+    fn bounds_by(&self, position: impl Fn(&MeshObject, u32) -> Option<Vec3>) -> Option<(Vec3, Vec3)> {
         let mut lo = Vec3::splat(f32::INFINITY);
         let mut hi = Vec3::splat(f32::NEG_INFINITY);
         let mut any = false;
         for object in &self.objects {
             for tri in &object.triangles {
                 for &i in tri {
-                    if let Some(&p) = object.positions.get(i as usize) {
+                    if let Some(p) = position(object, i) {
                         lo = lo.min(p);
                         hi = hi.max(p);
                         any = true;

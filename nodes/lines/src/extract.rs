@@ -148,30 +148,16 @@ pub fn extract_with_stats(
     let span = z1 - z0;
     let depth = move |z: f64| if span > 0.0 { ((z - z0) / span) as f32 } else { 0.0 };
     lines.polylines = chain(&tagged, p.min_length, &depth);
-    place_on_rest_pose(&mut lines, scene, &view);
+    place_on_rest_pose(&mut lines, scene, &view, (lo, hi));
     Ok((lines, stats))
 }
 
 /// Gives every vertex its rest-pose point (on its mesh edge, at the same fraction of the edge
 /// as its world point, relative to the rest pose's bounding box) and the lines their rest scale
-/// ([`Lines::rest_units_per_px`]).
-fn place_on_rest_pose(lines: &mut Lines, scene: &Scene, view: &View) {
-    let mut lo = glam::Vec3::splat(f32::INFINITY);
-    let mut hi = glam::Vec3::splat(f32::NEG_INFINITY);
-    for object in &scene.objects {
-        for &[a, b, c] in &object.triangles {
-            for v in [a, b, c] {
-                if let Some(p) = object.rest_position(v).filter(|p| p.is_finite()) {
-                    lo = lo.min(p);
-                    hi = hi.max(p);
-                }
-            }
-        }
-    }
-    if !lo.is_finite() {
-        return;
-    }
-    lines.rest_units_per_px = rest_units_per_px(scene, view);
+/// ([`Lines::rest_units_per_px`]); `bounds` are the scene's (world) bounds.
+fn place_on_rest_pose(lines: &mut Lines, scene: &Scene, view: &View, bounds: (glam::Vec3, glam::Vec3)) {
+    let Some((lo, _)) = scene.rest_bounds() else { return };
+    lines.rest_units_per_px = rest_units_per_px(bounds, view);
     for polyline in &mut lines.polylines {
         let Some(object) = scene.objects.get(polyline.object as usize) else { continue };
         let animated = object.rest.len() == object.positions.len();
@@ -194,11 +180,11 @@ fn place_on_rest_pose(lines: &mut Lines, scene: &Scene, view: &View) {
     }
 }
 
-/// World units per pixel at the depth of the scene's centre, rounded to a quarter octave (so a
-/// camera that orbits, or an object that moves a little, keeps exactly the same scale from frame
-/// to frame; a zoom changes it in steps of 19 %); 0 when the centre is behind the eye.
-fn rest_units_per_px(scene: &Scene, view: &View) -> f64 {
-    let Some((lo, hi)) = scene.bounds() else { return 0.0 };
+/// World units per pixel at the depth of the centre of the scene's `bounds`, rounded to a quarter
+/// octave (so a camera that orbits, or an object that moves a little, keeps exactly the same
+/// scale from frame to frame; a zoom changes it in steps of 19 %); 0 when the centre is behind
+/// the eye.
+fn rest_units_per_px((lo, hi): (glam::Vec3, glam::Vec3), view: &View) -> f64 {
     let depth = ((lo.as_dvec3() + hi.as_dvec3()) * 0.5 - view.eye).dot(view.forward);
     let per_px = depth / view.k;
     if !(per_px.is_finite() && per_px > 0.0) {

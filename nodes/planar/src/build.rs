@@ -535,7 +535,8 @@ fn snap_dangling(
     // Pass 1 snaps ends onto lines, pass 2 joins the ends still free end to end: an end beside
     // both a line and another end meets the line, whatever the order of the ends.
     let mut free: Vec<bool> = (0..points.len()).map(|v| degree[v] == 1 && !on_frame(points[v], w, h)).collect();
-    for pass in [Pass::OntoLines, Pass::EndToEnd] {
+    let passes: &[Pass] = if reach.extend > 0.0 { &[Pass::OntoLines, Pass::EndToEnd] } else { &[Pass::OntoLines] };
+    for &pass in passes {
         for v in 0..points.len() as u32 {
             if !free[v as usize] || degree[v as usize] != 1 {
                 continue;
@@ -557,7 +558,7 @@ fn snap_dangling(
             if pass == Pass::EndToEnd {
                 // An end that overshoots a line is a junction already (the line splits it
                 // there): pulling it back to another end could open the outline it closes.
-                if reach.extend > 0.0 && !crosses_a_line_near_its_end(v, &own, &all, points, tol, candidates()) {
+                if !crosses_a_line_near_its_end(v, &own, &all, points, tol, candidates()) {
                     // Two lines that end side by side (an end-to-end gap): the end joins the nearest
                     // other end within reach (one that met a line in pass 1 too).
                     let own_vertices: Vec<u32> = own.iter().flat_map(|&si| all[si as usize]).collect();

@@ -165,11 +165,6 @@ impl NoiseField {
         };
         DVec2::new(component(0), component(1))
     }
-
-    /// Length of the field's features (px).
-    pub fn wavelength(&self) -> f64 {
-        self.wavelength
-    }
 }
 
 /// Where a curve's points read a noise field: at their screen positions, or at their anchors on
@@ -248,9 +243,9 @@ pub fn wobble_at(line: &CurveLine, field: &NoiseField, at: NoiseAt, amplitude: f
     let total = along[n - 1];
     let blend_length = (field.wavelength * 0.5).max(1e-6);
     let margin = (field.wavelength * 0.5).max(1e-6);
-    let surface_values = match at {
-        NoiseAt::Screen => None,
-        NoiseAt::Surface { .. } => Some(surface_noise(line, field, at, &along, blend_length)),
+    let values = match at {
+        NoiseAt::Screen => pts.iter().enumerate().map(|(i, &p)| at.field(field, i, p)).collect(),
+        NoiseAt::Surface { .. } => surface_noise(line, field, at, &along, blend_length),
     };
     (0..n)
         .map(|i| {
@@ -262,11 +257,7 @@ pub fn wobble_at(line: &CurveLine, field: &NoiseField, at: NoiseAt, amplitude: f
                 let t = (1.0 - s / blend_length).clamp(0.0, 1.0);
                 t * t * (3.0 - 2.0 * t)
             };
-            let value = match &surface_values {
-                None => at.field(field, i, p),
-                Some(values) => values[i],
-            };
-            let f = value * amplitude;
+            let f = values[i] * amplitude;
             let across = normal[i] * f.dot(normal[i]);
             let frame_distance = p.x.min(p.y).min(frame.0 - p.x).min(frame.1 - p.y).max(0.0);
             let keep = (frame_distance / margin).clamp(0.0, 1.0);

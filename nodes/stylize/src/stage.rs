@@ -94,18 +94,19 @@ impl Stage for StylizeStage {
                 f.map.width, f.map.height, s.map.width, s.map.height
             )));
         }
-        let surface = match inputs.get("lines") {
-            Some(_) => Some(Surface::new(typed_input::<Lines>(inputs, "lines")?).ok_or_else(|| {
+        // The surface is looked up only when a modifier reads it.
+        let surface = match (p.uses_surface(), inputs.get("lines")) {
+            (false, _) => None,
+            (true, Some(_)) => Some(Surface::new(typed_input::<Lines>(inputs, "lines")?).ok_or_else(|| {
                 StageError::new("the `lines` input does not say how large the scene is (not extracted from a scene)")
             })?),
-            None if p.uses_surface() => {
+            (true, None) => {
                 return Err(StageError::param(
                     "strokes",
                     "a modifier with `space: Surface` reads the surface through the extracted lines: connect the \
                      `lines` input (the lines the planar map was built from)",
                 ));
             }
-            None => None,
         };
         let styled = stylize_on(&s, p, fills.as_deref(), surface.as_ref());
         Ok(outputs([("styled", Value::Styled(Arc::new(styled)))]))

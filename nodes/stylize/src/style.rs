@@ -352,10 +352,10 @@ pub fn displaced_curves(s: &Simplified, p: &StyleParams) -> Vec<CurveLine> {
 /// noise stays on the screen).
 type Anchors = Vec<Option<Vec<DVec3>>>;
 
-/// Where curve `c`'s points read noise in `space`.
-fn noise_at<'a>(space: NoiseSpace, surface: Option<&'a Surface>, anchors: &'a Anchors, c: usize) -> NoiseAt<'a> {
-    match (space, surface, anchors.get(c)) {
-        (NoiseSpace::Surface, Some(surface), Some(Some(anchors))) => NoiseAt::Surface { anchors, surface },
+/// Where points with `anchors` (one each, or none) read noise in `space`.
+fn noise_at<'a>(space: NoiseSpace, surface: Option<&'a Surface>, anchors: Option<&'a [DVec3]>) -> NoiseAt<'a> {
+    match (space, surface, anchors) {
+        (NoiseSpace::Surface, Some(surface), Some(anchors)) => NoiseAt::Surface { anchors, surface },
         _ => NoiseAt::Screen,
     }
 }
@@ -379,7 +379,8 @@ pub fn displaced_curves_on(s: &Simplified, p: &StyleParams, surface: Option<&Sur
             StrokeModifier::Wobble { amplitude, wavelength, seed, space } => {
                 let field = NoiseField::new(seed, wavelength);
                 for (c, l) in lines.iter_mut().enumerate() {
-                    l.points = wobble_at(l, &field, noise_at(space, surface, &anchors, c), amplitude, frame);
+                    let at = noise_at(space, surface, anchors.get(c).and_then(Option::as_deref));
+                    l.points = wobble_at(l, &field, at, amplitude, frame);
                 }
             }
             _ => {}
@@ -500,16 +501,23 @@ pub fn stylize_on(
         if points.len() < 2 {
             continue;
         }
-        // The chain's anchors, joined as its points are (when every curve of it has some).
-        let chain_anchors: Option<Vec<DVec3>> = chain.steps.iter().try_fold(Vec::new(), |mut out, step| {
-            let a = anchors.get(step.curve as usize)?.as_ref()?;
-            append_joined(&mut out, a, step.reversed);
-            Some(out)
-        });
-        let chain_anchors = chain_anchors.map(|mut a| {
-            a.truncate(points.len());
-            a
-        });
+        // For sketchy passes on the surface, the chain's anchors, joined as its points are (when
+        // every curve of it has some).
+        let chain_anchors: Option<Vec<DVec3>> = match look.sketchy {
+            Some((.., NoiseSpace::Surface)) => chain
+                .steps
+                .iter()
+                .try_fold(Vec::new(), |mut out, step| {
+                    append_joined(&mut out, anchors.get(step.curve as usize)?.as_ref()?, step.reversed);
+                    Some(out)
+                })
+                .map(|mut a| {
+                    a.truncate(points.len());
+                    a
+                })
+                .filter(|a| a.len() == points.len()),
+            _ => None,
+        };
         let curves: Vec<u32> = chain.steps.iter().map(|st| st.curve).collect();
         let colour = rgba(look.colour, look.opacity);
         let passes = look.sketchy.map_or(1, |k| k.0);
@@ -517,12 +525,7 @@ pub fn stylize_on(
             let pts = match (pass, look.sketchy) {
                 (0, _) | (_, None) => points.clone(),
                 (_, Some((_, jitter, overshoot, seed, space))) => {
-                    let at = match (space, surface, &chain_anchors) {
-                        (NoiseSpace::Surface, Some(surface), Some(anchors)) if anchors.len() == points.len() => {
-                            NoiseAt::Surface { anchors, surface }
-                        }
-                        _ => NoiseAt::Screen,
-                    };
+                    let at = noise_at(space, surface, chain_anchors.as_deref());
                     sketch_pass(&points, chain.closed, pass, jitter, overshoot, seed, at)
                 }
             };
