@@ -137,6 +137,26 @@ impl Kind {
     }
 }
 
+/// A claim on computing one node (by pre-key) in a cache shared by many processes: while one
+/// holds it, the others that need the node wait in [`DiskCache::claim`], then find its entry.
+/// It is an advisory lock (`flock`) on a file under `claims/`, released when dropped, and by the
+/// kernel when its process dies (even by SIGKILL), so a crashed worker never blocks the rest.
+/// It saves work and nothing else: correctness rests on the records (content-keyed, written by
+/// atomic rename, checksummed), so two processes that compute the same node anyway — a lost or
+/// unsupported lock, a wait past [`CLAIM_WAIT`] — write the same entry twice, harmlessly.
+#[derive(Debug)]
+pub struct Claim {
+    _file: Option<std::fs::File>,
+    /// Whether another process held it first (so the entry may be there now).
+    pub waited: bool,
+}
+
+/// The longest [`DiskCache::claim`] waits for another process before computing the node too.
+pub const CLAIM_WAIT: std::time::Duration = std::time::Duration::from_secs(30 * 60);
+
+/// Claim files unused this long are removed when a cache is opened.
+const STALE_CLAIM_AGE: std::time::Duration = std::time::Duration::from_secs(24 * 3600);
+
 /// The on-disk cache in one folder.
 #[derive(Clone, Debug)]
 pub struct DiskCache {
@@ -190,7 +210,44 @@ impl DiskCache {
             std::fs::create_dir_all(&dir)?;
             sweep_stale_temp_files(&dir);
         }
+        sweep_stale_claims(&root.join(CLAIMS));
         Ok(Self { root, limit: None, key: None })
+    }
+
+    /// Claims the computation of the node with pre-key `prekey` (see [`Claim`]), waiting while
+    /// another process holds it: at most `max_wait`, and not after `cancel` is set. A claim that
+    /// cannot be taken (no lock support, the folder not writable) is an empty one: the caller
+    /// computes the node as if alone.
+    pub fn claim(&self, prekey: &Hash, cancel: &std::sync::atomic::AtomicBool, max_wait: std::time::Duration) -> Claim {
+        let empty = Claim { _file: None, waited: false };
+        let dir = self.root.join(CLAIMS);
+        if std::fs::create_dir_all(&dir).is_err() {
+            return empty;
+        }
+        let Ok(file) = std::fs::File::options().create(true).truncate(false).write(true).open(dir.join(hex(prekey)))
+        else {
+            return empty;
+        };
+        let started = std::time::Instant::now();
+        let mut pause = std::time::Duration::from_millis(10);
+        let mut waited = false;
+        loop {
+            match file.try_lock() {
+                Ok(()) => {
+                    // Touched, so the sweep of stale claims leaves a used one alone.
+                    let _ = file.set_modified(std::time::SystemTime::now());
+                    return Claim { _file: Some(file), waited };
+                }
+                Err(std::fs::TryLockError::WouldBlock) => {}
+                Err(std::fs::TryLockError::Error(_)) => return empty,
+            }
+            waited = true;
+            if started.elapsed() >= max_wait || cancel.load(std::sync::atomic::Ordering::Relaxed) {
+                return Claim { _file: None, waited };
+            }
+            std::thread::sleep(pause);
+            pause = (pause * 2).min(std::time::Duration::from_millis(200));
+        }
     }
 
     /// The same cache bounded to `limit` bytes (see [`DiskCache::enforce_limit`]).
@@ -410,6 +467,21 @@ impl DiskCache {
             self.write(Kind::Values, key, &lz4_flex::compress_prepend_size(&raw))?;
         }
         self.write(Kind::Meta, key, &postcard::to_stdvec(meta).map_err(std::io::Error::other)?)
+    }
+}
+
+/// The folder of claim files, beside the records.
+const CLAIMS: &str = "claims";
+
+/// Removes claim files not used for [`STALE_CLAIM_AGE`] (a removed one a process still holds
+/// costs at most a node computed twice: see [`Claim`]).
+fn sweep_stale_claims(dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for entry in entries.flatten() {
+        let old = entry.metadata().and_then(|m| m.modified()).ok().and_then(|t| t.elapsed().ok());
+        if old.is_some_and(|age| age > STALE_CLAIM_AGE) {
+            let _ = std::fs::remove_file(entry.path());
+        }
     }
 }
 

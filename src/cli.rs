@@ -1,6 +1,7 @@
-//! The command line: `run`, `watch`, `check`, `nodes`, `graph --dot`, `flicker`, `trust`.
+//! The command line: `run`, `watch`, `batch`, `check`, `nodes`, `graph --dot`, `flicker`, `trust`.
 //!
-//! Exit codes: 0 success; 1 a stage failed; 2 the graph or the command line is invalid;
+//! Exit codes: 0 success; 1 a stage failed (`batch`: a task failed; `batch --status`: not every
+//! task is done); 2 the graph, the jobs file or the command line is invalid;
 //! 130 interrupted (Ctrl-C during `run`). A plugin crate calls [`main_with`] with a registry
 //! holding the built-in stages and its own.
 
@@ -46,6 +47,10 @@ enum Command {
     Run(RunArgs),
     /// Evaluate, then re-evaluate whenever the graph file or a file a node read changes.
     Watch(WatchArgs),
+    /// Run a graph for many jobs (a jobs file): its tasks, or this shard's (--shard, a Slurm
+    /// array task, a Kubernetes indexed job), each reported in the reports folder; tasks already
+    /// done are not run again.
+    Batch(BatchArgs),
     /// Validate a graph without running anything; says which programs it would run.
     Check(CheckArgs),
     /// List every stage with its ports, parameters and defaults.
@@ -88,6 +93,56 @@ enum Command {
         /// Folders to trust.
         folders: Vec<PathBuf>,
     },
+}
+
+#[derive(Args, Clone)]
+struct BatchArgs {
+    /// The jobs file (RON): `(graph: "simplify.ron", jobs: [(name: "front", set: ["camera.azimuth=30"]), ...])`.
+    jobs: PathBuf,
+    /// Run tasks I, I+N, I+2N, ... of the file's (0-based) [default: from SLURM_ARRAY_TASK_ID and
+    /// SLURM_ARRAY_TASK_COUNT, or JOB_COMPLETION_INDEX with --shard-count; else every task].
+    #[arg(long, value_name = "I/N", value_parser = parse_shard)]
+    shard: Option<crate::batch::Shard>,
+    /// How many shards share the tasks, when the index comes from JOB_COMPLETION_INDEX
+    /// (a Kubernetes Indexed Job's completions).
+    #[arg(long, value_name = "N")]
+    shard_count: Option<usize>,
+    /// Tasks at once in this process.
+    #[arg(long = "jobs", short = 'j', default_value_t = 1, value_name = "N")]
+    jobs_at_once: usize,
+    /// Threads: nodes at once inside a task, and a stage's threads [default: the cores].
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Say which tasks are done, failed, running, stale or pending (and the slowest); runs nothing.
+    #[arg(long)]
+    status: bool,
+    /// With --status: as JSON.
+    #[arg(long, requires = "status")]
+    json: bool,
+    /// Run every task of the shard, done or not.
+    #[arg(long)]
+    force: bool,
+    /// Reports folder [default: the file's `reports`, else JOBS.reports beside it].
+    #[arg(long, value_name = "DIR")]
+    reports: Option<PathBuf>,
+    /// Disk cache folder, shared by every task and process [default: .regionink-cache beside the jobs file].
+    #[arg(long, value_name = "DIR")]
+    cache_dir: Option<PathBuf>,
+    /// Use no disk cache.
+    #[arg(long)]
+    no_cache: bool,
+    /// Size bound of the disk cache (e.g. 500MB, 2GB) [default: $REGIONINK_CACHE_MAX, else 4GB].
+    #[arg(long, value_name = "SIZE", value_parser = crate::cache::parse_size)]
+    cache_max: Option<u64>,
+    /// No progress bar and no per-task lines; failures still go to stderr.
+    #[arg(long, short)]
+    quiet: bool,
+    #[command(flatten)]
+    trust: TrustArgs,
+}
+
+fn parse_shard(text: &str) -> Result<crate::batch::Shard, String> {
+    crate::batch::Shard::parse(text)
 }
 
 #[derive(Args, Clone)]
@@ -176,6 +231,10 @@ struct GraphArgs {
     /// take {frame} and {frame:04}.
     #[arg(long, value_name = "A..B", value_parser = parse_frames)]
     frames: Option<FrameRange>,
+    /// The job name `{job}` in the graph's strings (and in --set) stands for, as `batch` fills
+    /// it in: to run one job of a jobs file by hand.
+    #[arg(long, value_name = "NAME")]
+    job: Option<String>,
 }
 
 fn parse_frames(text: &str) -> Result<FrameRange, String> {
@@ -252,6 +311,7 @@ pub fn main_with(registry: Registry) -> ExitCode {
             &WatchOptions { serve: args.serve.then_some(args.port), ..watch_options(&args.run) },
         ),
         Command::Check(args) => check(&registry, &args),
+        Command::Batch(args) => batch(&registry, &args),
         Command::Nodes { stage, json } => nodes(&registry, stage.as_deref(), json),
         Command::Trust { folders } => trust(&folders),
         Command::Flicker(args) => flicker(&args),
@@ -312,9 +372,20 @@ fn load_frames(registry: &Registry, args: &GraphArgs, permissions: &Permissions)
     // A malformed `--set` does not hide the graph's own problems: all are reported together.
     let (overrides, mut problems): (Vec<_>, Vec<_>) =
         args.set.iter().map(|s| Override::parse(s)).partition(Result::is_ok);
-    let overrides: Vec<Override> = overrides.into_iter().filter_map(Result::ok).collect();
+    let mut overrides: Vec<Override> = overrides.into_iter().filter_map(Result::ok).collect();
     let mut problems: Vec<_> = problems.drain(..).filter_map(Result::err).collect();
-    match graph::load_sequence(&args.graph, registry, &overrides, permissions, args.frames) {
+    for o in &mut overrides {
+        match &args.job {
+            Some(job) => o.value = o.value.replace(graph::frames::JOB_PATTERN, job),
+            None if o.value.contains(graph::frames::JOB_PATTERN) => problems.push(
+                crate::diagnostics::Diagnostic::new(format!("`{}` holds `{{job}}`, and this run has no job", o.arg))
+                    .at(Some(crate::diagnostics::Location::CommandLine(o.arg.clone())))
+                    .help("give `--job NAME`, or run the jobs file with `regionink batch`"),
+            ),
+            None => {}
+        }
+    }
+    match graph::sequence::load_job(&args.graph, registry, &overrides, permissions, args.frames, args.job.as_deref()) {
         Ok(g) if problems.is_empty() => Ok(g),
         Ok(_) => {
             print_diagnostics(&Diagnostics(problems));
@@ -507,6 +578,90 @@ fn run(registry: Registry, args: &RunArgs) -> u8 {
             eprintln!("error: {e}");
             EXIT_INVALID
         }
+    }
+}
+
+fn batch(registry: &Registry, args: &BatchArgs) -> u8 {
+    use crate::batch::{BatchOptions, JobsFile, Shard, reports};
+    let mut jobs = match JobsFile::load(&args.jobs) {
+        Ok(j) => j,
+        Err(problems) => {
+            print_diagnostics(&problems);
+            return EXIT_INVALID;
+        }
+    };
+    if let Some(dir) = &args.reports {
+        jobs.reports = std::path::absolute(dir).unwrap_or_else(|_| dir.clone());
+    }
+    if args.status {
+        let states: Vec<reports::TaskState> = jobs.tasks.iter().map(|t| reports::state(&jobs, t)).collect();
+        if args.json {
+            outln!("{}", serde_json::to_string_pretty(&reports::status_json(&jobs, &states)).unwrap_or_default());
+        } else {
+            emit(&reports::status_text(&jobs, &states));
+        }
+        return if states.iter().all(|s| *s == reports::TaskState::Done) { 0 } else { EXIT_STAGE_FAILED };
+    }
+    let shard = match args.shard.map(Ok).or_else(|| Shard::from_env(args.shard_count).transpose()) {
+        None => Shard::ALL,
+        Some(Ok(s)) => s,
+        Some(Err(e)) => {
+            eprintln!("error: {e}");
+            return EXIT_INVALID;
+        }
+    };
+    let key = match CacheKey::from_env() {
+        Ok(key) => key,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return EXIT_INVALID;
+        }
+    };
+    let cache_dir = (!args.no_cache).then(|| {
+        args.cache_dir.clone().unwrap_or_else(|| {
+            let dir = args.jobs.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+            dir.join(".regionink-cache")
+        })
+    });
+    let limit = args.cache_max.unwrap_or_else(|| {
+        std::env::var("REGIONINK_CACHE_MAX")
+            .ok()
+            .and_then(|v| crate::cache::parse_size(&v).ok())
+            .unwrap_or(crate::cache::DEFAULT_LIMIT)
+    });
+    limit_threads(args.threads);
+    let cores = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+    let workers = args.jobs_at_once.max(1);
+    let options = BatchOptions {
+        shard,
+        workers,
+        jobs_per_task: (cores / workers).max(1),
+        force: args.force,
+        quiet: args.quiet,
+        progress: Progress::for_terminal(args.quiet),
+        disk: open_cache(cache_dir.as_deref(), limit, key),
+        permissions: args.trust.permissions(),
+        cancel: interrupt_flag(),
+    };
+    let summary = crate::batch::run_batch(registry, &jobs, &options);
+    if !args.quiet {
+        outln!(
+            "{}: shard {shard}: {} tasks: {} ran, {} already done, {} failed{}; reports in {}",
+            args.jobs.display(),
+            summary.tasks,
+            summary.ran,
+            summary.already_done,
+            summary.failed.len(),
+            if summary.cancelled > 0 { format!(", {} not finished", summary.cancelled) } else { String::new() },
+            jobs.reports.display()
+        );
+    }
+    if summary.cancelled > 0 && options.cancel.load(std::sync::atomic::Ordering::SeqCst) {
+        crate::console::EXIT_INTERRUPTED
+    } else if !summary.failed.is_empty() {
+        EXIT_STAGE_FAILED
+    } else {
+        0
     }
 }
 

@@ -3,8 +3,9 @@
 //! A graph file (RON) names nodes, each a [`regionink_core::Stage`] with parameters and inputs.
 //! [`graph`] turns the file into a validated DAG, [`engine`] evaluates it lazily with
 //! content-keyed caching ([`cache`] on disk), [`watch`] re-runs it when its files change ([`preview`]
-//! shows it live in the browser), and [`cli`] is the command line. Stages live in the `nodes/` crates; [`builtin_registry`] collects them.
+//! shows it live in the browser), [`batch`] runs it for many jobs on farms and clusters, and [`cli`] is the command line. Stages live in the `nodes/` crates; [`builtin_registry`] collects them.
 
+pub mod batch;
 pub mod cache;
 pub mod cli;
 pub mod console;

@@ -59,6 +59,15 @@ impl Progress {
 impl Progress {
     /// A bar over the frames of a range (none for one frame): `frames [====>   ] 5/12`.
     pub fn frames(&self, total: usize) -> FramesBar {
+        self.counter("frames", total)
+    }
+
+    /// A bar over the tasks of a batch (none for one task): `tasks [====>   ] 5/12`.
+    pub fn tasks(&self, total: usize) -> FramesBar {
+        self.counter("tasks", total)
+    }
+
+    fn counter(&self, prefix: &'static str, total: usize) -> FramesBar {
         match self {
             Self::Bars(multi) if total > 1 => {
                 let bar = multi.add(ProgressBar::new(total as u64));
@@ -67,7 +76,7 @@ impl Progress {
                         .unwrap_or_else(|_| ProgressStyle::default_bar())
                         .progress_chars("=> "),
                 );
-                bar.set_prefix("frames");
+                bar.set_prefix(prefix);
                 FramesBar(Some(bar))
             }
             _ => FramesBar(None),
@@ -75,14 +84,19 @@ impl Progress {
     }
 }
 
-/// The bar of [`Progress::frames`]; cleared when dropped.
+/// The bar of [`Progress::frames`] and [`Progress::tasks`]; cleared when dropped.
 pub struct FramesBar(Option<ProgressBar>);
 
 impl FramesBar {
     /// Frame `frame` starts.
     pub fn start(&self, frame: i64) {
+        self.say(&format!("frame {frame}"));
+    }
+
+    /// Shows `message` beside the bar.
+    pub fn say(&self, message: &str) {
         if let Some(bar) = &self.0 {
-            bar.set_message(format!("frame {frame}"));
+            bar.set_message(message.to_string());
         }
     }
 

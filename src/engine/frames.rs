@@ -277,6 +277,7 @@ impl Engine {
             status: Status::Ran,
             warnings: Vec::new(),
             location: None,
+            writes: Vec::new(),
         };
         if let Some(why) = g.failure.take() {
             entry.status = Status::Failed(why);
@@ -301,6 +302,7 @@ impl Engine {
             Ok(Ok(())) => {
                 entry.summary.insert("frames".into(), json!(g.frames.len()));
                 entry.summary.insert("files".into(), json!(records.writes.len()));
+                entry.writes = records.writes;
             }
             Ok(Err(e)) => entry.status = Status::Failed(e.message),
             Err(_) => {

@@ -57,6 +57,8 @@ pub struct Produced {
     pub values: Arc<Outputs>,
     pub meta: EntryMeta,
     pub reads: Vec<FileRecord>,
+    /// Another process sharing the disk cache computed it first: this run loaded it.
+    pub from_cache: bool,
 }
 
 /// The text of a panic payload.
@@ -107,6 +109,18 @@ pub struct Job<'a> {
 /// Runs the node's stage and stores what it produced.
 pub fn run(job: Job) -> Ran {
     let node = job.node;
+    // Among processes sharing the disk cache, one computes a node and the others wait for it.
+    let _claim = job.store.claim(&job.prekey, &job.options.cancel);
+    if _claim.is_some()
+        && let Some((key, meta, values, reads)) = job.store.computed_elsewhere(&job.prekey, job.generation)
+    {
+        return Ran {
+            result: Ok(Produced { key, values, meta, reads, from_cache: true }),
+            cache_warnings: Vec::new(),
+            warnings: Vec::new(),
+            attempted: Vec::new(),
+        };
+    }
     let progress = job.options.progress.start(&node.name, node.stage.name());
     let ctx = Context::new(&node.name, job.base_dir, progress, job.options.cancel.clone())
         .with_run_inputs(job.run_inputs)
@@ -174,6 +188,6 @@ pub fn run(job: Job) -> Ran {
     if let Err(warning) = job.store.put(job.prekey, manifest, key, meta.clone(), values.clone(), job.generation) {
         ran.cache_warnings.push(warning);
     }
-    ran.result = Ok(Produced { key, values, meta, reads: records.reads });
+    ran.result = Ok(Produced { key, values, meta, reads: records.reads, from_cache: false });
     ran
 }

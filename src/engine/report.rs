@@ -59,6 +59,8 @@ pub struct NodeReport {
     /// Where in the graph its failure points (the parameter the stage blamed), when it failed
     /// and the stage named one.
     pub location: Option<Location>,
+    /// The files it wrote (a sink), when it ran or was cached, with their content hashes.
+    pub writes: Vec<FileRecord>,
 }
 
 /// The result of one run.
@@ -143,6 +145,14 @@ impl RunReport {
                 });
                 if let Some(e) = error {
                     o["error"] = json!(e);
+                }
+                if !n.writes.is_empty() {
+                    let writes: Vec<Json> = n
+                        .writes
+                        .iter()
+                        .map(|w| json!({ "path": w.path.display().to_string(), "hash": hex(&w.hash) }))
+                        .collect();
+                    o["writes"] = json!(writes);
                 }
                 o
             })

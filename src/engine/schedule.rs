@@ -390,6 +390,7 @@ impl<'a> RunState<'a> {
                         node.values = Some(produced.values);
                         node.entry = Some(produced.meta);
                         node.status = Some(match clash {
+                            None if produced.from_cache => Status::Cached,
                             None => Status::Ran,
                             Some((path, j)) => Status::Failed(format!(
                                 "writes {}, which node `{}` writes too: give each sink its own file",
@@ -434,6 +435,10 @@ impl<'a> RunState<'a> {
                 seconds: state.seconds,
                 summary: state.entry.as_ref().map(|m| m.summary.clone()).unwrap_or_default(),
                 location: state.failed_at.clone(),
+                writes: match status {
+                    Status::Ran | Status::Cached => state.entry.as_ref().map(|m| m.writes.clone()).unwrap_or_default(),
+                    _ => Vec::new(),
+                },
                 status,
                 warnings,
             });

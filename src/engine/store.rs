@@ -4,11 +4,13 @@
 //! damaged record into a warning and a miss (the record is discarded, the node recomputed).
 
 use std::collections::{HashMap, HashSet};
+use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex, MutexGuard};
 
-use regionink_core::{Hash, Outputs, hex};
+use regionink_core::context::read_regular_file;
+use regionink_core::{FileRecord, Hash, Outputs, hash_bytes, hex};
 
-use crate::cache::{Corrupt, DiskCache, EntryMeta, Manifest};
+use crate::cache::{CLAIM_WAIT, Claim, Corrupt, DiskCache, EntryMeta, Manifest};
 
 /// An entry held in memory.
 #[derive(Clone)]
@@ -141,6 +143,41 @@ impl Store {
         memory.manifests.insert(prekey, manifest);
         memory.entries.insert(key, MemEntry { meta, values: Some(values), last_used: generation });
         disk.unwrap_or(Ok(()))
+    }
+
+    /// Claims the computation of the node with pre-key `prekey` among the processes sharing the
+    /// disk cache (see [`crate::cache::Claim`]): waits while another one computes it. `None`
+    /// without a disk cache.
+    pub fn claim(&self, prekey: &Hash, cancel: &AtomicBool) -> Option<Claim> {
+        Some(self.disk.as_ref()?.claim(prekey, cancel, CLAIM_WAIT))
+    }
+
+    /// The entry another process stored for pre-key `prekey` since this run planned (found on
+    /// disk, every file it read still as it was, every file it wrote too): its key, meta,
+    /// values and reads, now in memory as well. `None` when there is none usable.
+    pub fn computed_elsewhere(
+        &self,
+        prekey: &Hash,
+        generation: u64,
+    ) -> Option<(Hash, EntryMeta, Arc<Outputs>, Vec<FileRecord>)> {
+        let disk = self.disk.as_ref()?;
+        let manifest = disk.manifest(prekey).ok()??;
+        let hash_of = |path: &std::path::Path| read_regular_file(path).ok().map(|b| hash_bytes(&b));
+        let reads = manifest
+            .reads
+            .iter()
+            .map(|r| Some(FileRecord { path: r.path.clone(), hash: hash_of(&r.path)? }))
+            .collect::<Option<Vec<_>>>()?;
+        let key = super::keys::full_key(prekey, &reads);
+        let meta = disk.meta(&key).ok()??;
+        if meta.writes.iter().any(|w| hash_of(&w.path) != Some(w.hash)) {
+            return None;
+        }
+        let values = if meta.has_values { Arc::new(disk.values(&key).ok()??) } else { Arc::new(Outputs::new()) };
+        let mut memory = self.memory();
+        memory.manifests.insert(*prekey, manifest);
+        memory.entries.insert(key, MemEntry { meta: meta.clone(), values: Some(values.clone()), last_used: generation });
+        Some((key, meta, values, reads))
     }
 
     /// How many runs an unused memory entry survives (a frame range keeps fewer: each frame is a

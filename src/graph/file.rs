@@ -47,6 +47,9 @@ pub enum ParamOrigin {
     File(usize),
     /// A `--set` argument (the whole argument).
     CommandLine(String),
+    /// A `set` entry of a jobs file (`regionink batch`), described for messages. Unlike a
+    /// `--set`, it is not the user's own word: its paths are held to the graph's folder.
+    Jobs(String),
 }
 
 /// One parameter as written: `name: value`.

@@ -12,6 +12,9 @@
 //! - inside any string, `{frame}` becomes the frame number and `{frame:0N}` the frame number
 //!   padded with zeros to N digits (`{frame:04}`: `0007`).
 //!
+//! - inside any string, `{job}` becomes the job's name when `regionink batch` runs the graph
+//!   (`run --job NAME` for one job by hand); elsewhere it is an error.
+//!
 //! A parameter whose text mentions `frame` or `time` (an expression reading either, or a
 //! `{frame}` in a string) *depends on the frame*; one that does not is the same text at every
 //! frame, so its node's cache key is the same and it runs once for the whole range.
@@ -190,6 +193,35 @@ fn string_literal(text: &str, i: usize) -> Option<usize> {
         }
     }
     None
+}
+
+/// The pattern `regionink batch` fills in with each job's name.
+pub const JOB_PATTERN: &str = "{job}";
+
+/// `text` (a parameter's RON text) with `{job}` filled in with `job` inside its string literals;
+/// with no job, `Err` with the byte offset of the first `{job}` (only `batch` has jobs).
+pub fn fill_job(text: &str, job: Option<&str>) -> Result<String, usize> {
+    if !text.contains(JOB_PATTERN) {
+        return Ok(text.to_string());
+    }
+    let mut out = String::with_capacity(text.len());
+    let mut i = 0;
+    while i < text.len() {
+        if let Some(end) = string_literal(text, i) {
+            let literal = &text[i..end];
+            match (literal.find(JOB_PATTERN), job) {
+                (None, _) => out.push_str(literal),
+                (Some(k), None) => return Err(i + k),
+                (Some(_), Some(job)) => out.push_str(&literal.replace(JOB_PATTERN, job)),
+            }
+            i = end;
+            continue;
+        }
+        let c = text[i..].chars().next().expect("inside the text");
+        out.push(c);
+        i += c.len_utf8();
+    }
+    Ok(out)
 }
 
 /// `pattern` with `{frame}` and `{frame:0N}` filled in for `frame` (a path pattern given on

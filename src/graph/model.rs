@@ -23,6 +23,9 @@ pub struct Override {
     pub value: String,
     /// The whole argument, for messages.
     pub arg: String,
+    /// Whether it came from a jobs file's `set` (its paths are then held to the graph's folder
+    /// like the file's own) rather than from the user's command line.
+    pub from_jobs_file: bool,
 }
 
 impl Override {
@@ -38,7 +41,13 @@ impl Override {
         if node.is_empty() || param.is_empty() {
             return Err(bad());
         }
-        Ok(Self { node: node.into(), param: param.into(), value: value.into(), arg: format!("--set {arg}") })
+        Ok(Self {
+            node: node.into(),
+            param: param.into(),
+            value: value.into(),
+            arg: format!("--set {arg}"),
+            from_jobs_file: false,
+        })
     }
 }
 

@@ -50,7 +50,7 @@ fn param_location(raw: &RawGraph, p: &RawParam) -> Location {
             let first_line = p.text.lines().next().unwrap_or("").len();
             raw.locate(*off, first_line.max(1))
         }
-        ParamOrigin::CommandLine(arg) => Location::CommandLine(arg.clone()),
+        ParamOrigin::CommandLine(arg) | ParamOrigin::Jobs(arg) => Location::CommandLine(arg.clone()),
     }
 }
 
@@ -172,7 +172,7 @@ fn bare_word_patterns(
     s: frames::Substituted,
     checks: &Checks,
 ) -> Result<frames::Substituted, frames::SubstituteError> {
-    if !matches!(p.origin, ParamOrigin::CommandLine(_)) || !s.text.contains("{frame") {
+    if !matches!(p.origin, ParamOrigin::CommandLine(_) | ParamOrigin::Jobs(_)) || !s.text.contains("{frame") {
         return Ok(s);
     }
     let text = frames::fill_frame(&s.text, checks.frame.frame).map_err(|message| frames::SubstituteError {
@@ -206,7 +206,7 @@ fn fill_in_frame(
             Err(e) => {
                 let location = match &p.origin {
                     ParamOrigin::File(off) => raw.locate(off + e.offset, e.len.max(1)),
-                    ParamOrigin::CommandLine(arg) => Location::CommandLine(arg.clone()),
+                    ParamOrigin::CommandLine(arg) | ParamOrigin::Jobs(arg) => Location::CommandLine(arg.clone()),
                 };
                 problems.push(
                     Diagnostic::new(format!("node `{name}`: parameter `{}`: {}", p.name, e.message))
@@ -245,7 +245,11 @@ fn node_params(
             name: o.param.clone(),
             name_offset: None,
             text,
-            origin: ParamOrigin::CommandLine(o.arg.clone()),
+            origin: if o.from_jobs_file {
+                ParamOrigin::Jobs(o.arg.clone())
+            } else {
+                ParamOrigin::CommandLine(o.arg.clone())
+            },
         };
         match params.iter_mut().find(|q| q.name == o.param) {
             Some(q) => *q = over,
@@ -284,7 +288,7 @@ fn parse_param(
     // Parse the field alone (the others keep their defaults) so each bad value is named.
     let alone = compose(&[(p.name.as_str(), p.text.as_str())]);
     let mut result = stage.parse_params(&alone);
-    if result.is_err() && matches!(p.origin, ParamOrigin::CommandLine(_)) {
+    if result.is_err() && matches!(p.origin, ParamOrigin::CommandLine(_) | ParamOrigin::Jobs(_)) {
         // A bare `--set model.path=dir/file.obj` means a string.
         let quoted = ron::to_string(&p.text).unwrap_or_default();
         if stage.parse_params(&compose(&[(p.name.as_str(), quoted.as_str())])).is_ok() {
@@ -303,7 +307,7 @@ fn parse_param(
             ParamOrigin::File(off) => {
                 raw.locate(off + at, (p.text.len() - at).min(p.text.lines().next().unwrap_or("").len().max(1)))
             }
-            ParamOrigin::CommandLine(arg) => Location::CommandLine(arg.clone()),
+            ParamOrigin::CommandLine(arg) | ParamOrigin::Jobs(arg) => Location::CommandLine(arg.clone()),
         };
         let default = defaults.iter().find(|(k, _)| k == &p.name).map(|(_, v)| v.as_str()).unwrap_or("?");
         let doc = docs.iter().find(|d| d.name == p.name).map_or("", |d| d.doc);
@@ -369,11 +373,16 @@ fn check_effects(
                     file.param, file.path
                 ))
                 .at(Some(location))
-                .help(format!(
-                    "a graph file writes only inside its own folder unless you allow it: pass --allow-outside, \
-                     or give the path yourself: --set {name}.{}={}",
-                    file.param, file.path
-                )),
+                .help(if given.is_some_and(|p| matches!(p.origin, ParamOrigin::Jobs(_))) {
+                    "a jobs file writes only inside the graph's folder unless you allow it: pass --allow-outside"
+                        .to_string()
+                } else {
+                    format!(
+                        "a graph file writes only inside its own folder unless you allow it: pass --allow-outside, \
+                         or give the path yourself: --set {name}.{}={}",
+                        file.param, file.path
+                    )
+                }),
             );
         }
     }

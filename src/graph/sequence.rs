@@ -45,8 +45,22 @@ pub fn load_sequence(
     permissions: &Permissions,
     range: Option<FrameRange>,
 ) -> Result<Sequence, Diagnostics> {
+    load_job(path, registry, overrides, permissions, range, None)
+}
+
+/// [`load_sequence`] for one job of a batch: `{job}` in the file's strings becomes `job` (with
+/// none, a `{job}` is an error). The overrides' own `{job}` are the caller's to fill.
+pub fn load_job(
+    path: &Path,
+    registry: &Registry,
+    overrides: &[Override],
+    permissions: &Permissions,
+    range: Option<FrameRange>,
+    job: Option<&str>,
+) -> Result<Sequence, Diagnostics> {
     let (source, base_dir) = read_graph_file(path)?;
-    let (raw, problems) = file::parse(source).map_err(Diagnostics)?;
+    let (mut raw, mut problems) = file::parse(source).map_err(Diagnostics)?;
+    fill_job(&mut raw, job, &mut problems);
     let range = range
         .or_else(|| raw.frames.as_ref().and_then(|f| FrameRange::parse(&f.value).ok()))
         .unwrap_or(FrameRange::single(0));
@@ -100,6 +114,30 @@ fn keyframes_outside(graphs: &[Graph], range: FrameRange) -> std::collections::B
         todo.extend(n.stage.keyframes(&n.params, frame).into_iter().map(|f| (i, f)));
     }
     found
+}
+
+/// `{job}` filled in for `job` in every parameter the file gives; with no job, each is a problem.
+fn fill_job(raw: &mut RawGraph, job: Option<&str>, problems: &mut Vec<Diagnostic>) {
+    let mut found = Vec::new();
+    for node in &mut raw.nodes {
+        for p in &mut node.params {
+            match frames::fill_job(&p.text, job) {
+                Ok(text) => p.text = text,
+                Err(at) => found.push((node.name.value.clone(), p.name.clone(), p.origin.clone(), at)),
+            }
+        }
+    }
+    for (node, param, origin, at) in found {
+        let location = match origin {
+            file::ParamOrigin::File(offset) => Some(raw.locate(offset + at, frames::JOB_PATTERN.len())),
+            _ => None,
+        };
+        problems.push(
+            Diagnostic::new(format!("node `{node}`: parameter `{param}` holds `{{job}}`, and this run has no job"))
+                .at(location)
+                .help("`regionink batch JOBS.ron` fills it in with each job's name; to run one job by hand, give `--job NAME`"),
+        );
+    }
 }
 
 fn mentions_frames(raw: &RawGraph, overrides: &[Override]) -> bool {

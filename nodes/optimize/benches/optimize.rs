@@ -8,6 +8,7 @@
 //!   cargo bench -p regionink-optimize --bench optimize
 //!   OPTIMIZE_BENCH=models cargo bench -p regionink-optimize --bench optimize   # only the models
 //!   OPTIMIZE_BENCH=growth cargo bench -p regionink-optimize --bench optimize   # only R's growth
+//!   OPTIMIZE_BENCH=car cargo bench -p regionink-optimize --bench optimize      # only the car-scale drawing
 //!
 //! The car-scale drawing is `regionink_planar::synthetic::busy_drawing`, the planar bench's
 //! (1920 x 1080, 2x buffers; ~1,000 curves and ~300 regions after prefilter), so the figures
@@ -309,6 +310,10 @@ fn main() {
     match std::env::var("OPTIMIZE_BENCH").as_deref() {
         Ok("models") => return models(),
         Ok("growth") => return growth(),
+        Ok("car") => {
+            let (lines, buffers) = regionink_planar::synthetic::busy_drawing();
+            return bench("car-scale synthetic drawing", &lines, &buffers);
+        }
         _ => {}
     }
     let (lines, buffers) = regionink_planar::synthetic::busy_drawing();
