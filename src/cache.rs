@@ -515,6 +515,33 @@ fn decode<T>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_held_claim_makes_the_next_wait_until_it_is_released() {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        use std::time::Duration;
+        let dir = tempfile::tempdir().unwrap();
+        let cache = DiskCache::open(dir.path()).unwrap();
+        let (key, cancel) = ([7u8; 32], AtomicBool::new(false));
+        let first = cache.claim(&key, &cancel, CLAIM_WAIT);
+        assert!(!first.waited && first._file.is_some());
+        let released = AtomicBool::new(false);
+        let second = std::thread::scope(|s| {
+            s.spawn(|| {
+                std::thread::sleep(Duration::from_millis(200));
+                released.store(true, Ordering::SeqCst);
+                drop(first);
+            });
+            cache.claim(&key, &cancel, CLAIM_WAIT)
+        });
+        assert!(second.waited && released.load(Ordering::SeqCst), "the second claim waited for the first");
+        // Another key is not held; a bounded wait gives up (and the caller computes anyway).
+        assert!(!cache.claim(&[8u8; 32], &cancel, CLAIM_WAIT).waited);
+        let third = cache.claim(&key, &cancel, Duration::from_millis(50));
+        assert!(third.waited && third._file.is_none());
+        cancel.store(true, Ordering::SeqCst);
+        assert!(cache.claim(&key, &cancel, CLAIM_WAIT)._file.is_none(), "a cancelled wait ends");
+    }
     use regionink_core::{Value, hash_bytes};
 
     #[test]

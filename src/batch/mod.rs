@@ -186,7 +186,8 @@ fn run_task(engine: &mut Engine, jobs: &JobsFile, task: &Task, options: &BatchOp
         Ok(s) => s,
         Err(problems) => {
             report.status = ReportStatus::Failed;
-            report.error = Some(format!("the graph is not valid for this job:\n{}", problems.render(false)));
+            let first = problems.0.first().map_or("", |d| d.message.as_str());
+            report.error = Some(format!("the graph is not valid for this job: {first}\n{}", problems.render(false)));
             return finish(report);
         }
     };
