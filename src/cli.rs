@@ -114,11 +114,21 @@ struct BatchArgs {
     #[arg(long)]
     threads: Option<usize>,
     /// Say which tasks are done, failed, running, stale or pending (and the slowest); runs nothing.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "check")]
     status: bool,
+    /// Validate the jobs file and the graph for every task; runs nothing (before a submission).
+    #[arg(long)]
+    check: bool,
     /// With --status: as JSON.
     #[arg(long, requires = "status")]
     json: bool,
+    /// With --status: serve a page on 127.0.0.1 that follows the batch (counts, every task,
+    /// the pictures done tasks wrote), until Ctrl-C.
+    #[arg(long, requires = "status")]
+    serve: bool,
+    /// The status page's port (0: any free one, printed on start).
+    #[arg(long, value_name = "PORT", default_value_t = DEFAULT_PREVIEW_PORT, requires = "serve")]
+    port: u16,
     /// Run every task of the shard, done or not.
     #[arg(long)]
     force: bool,
@@ -593,6 +603,22 @@ fn batch(registry: &Registry, args: &BatchArgs) -> u8 {
     if let Some(dir) = &args.reports {
         jobs.reports = std::path::absolute(dir).unwrap_or_else(|_| dir.clone());
     }
+    if args.check {
+        return check_jobs(registry, &jobs, &args.trust.permissions());
+    }
+    if args.status && args.serve {
+        let stop = interrupt_flag();
+        let served = crate::batch::serve::serve(&jobs, args.port, &stop, |url| {
+            outln!("following {} at {url} (Ctrl-C stops)", args.jobs.display());
+        });
+        return match served {
+            Ok(()) => 0,
+            Err(e) => {
+                eprintln!("error: {e}");
+                EXIT_INVALID
+            }
+        };
+    }
     if args.status {
         let states: Vec<reports::TaskState> = jobs.tasks.iter().map(|t| reports::state(&jobs, t)).collect();
         if args.json {
@@ -663,6 +689,39 @@ fn batch(registry: &Registry, args: &BatchArgs) -> u8 {
     } else {
         0
     }
+}
+
+/// `batch --check`: every task's graph validated with its job's overrides and frames.
+fn check_jobs(registry: &Registry, jobs: &crate::batch::JobsFile, permissions: &Permissions) -> u8 {
+    let mut bad = 0;
+    for task in &jobs.tasks {
+        let job = &jobs.jobs[task.job];
+        let loaded = graph::sequence::load_job(
+            &jobs.graph,
+            registry,
+            &jobs.overrides(task),
+            permissions,
+            task.frames,
+            Some(&job.name),
+        );
+        if let Err(problems) = loaded {
+            eprintln!("task {} ({}):", task.index, task.name);
+            print_diagnostics(&problems);
+            bad += 1;
+        }
+    }
+    if bad > 0 {
+        eprintln!("{}: {bad} of {} tasks are not valid", jobs.path.display(), jobs.tasks.len());
+        return EXIT_INVALID;
+    }
+    outln!(
+        "{}: ok, {} jobs, {} tasks, graph {}",
+        jobs.path.display(),
+        jobs.jobs.len(),
+        jobs.tasks.len(),
+        jobs.graph.display()
+    );
+    0
 }
 
 fn nodes(registry: &Registry, only: Option<&str>, json: bool) -> u8 {

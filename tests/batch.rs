@@ -81,6 +81,14 @@ fn a_batch_reports_every_task_and_a_rerun_does_only_what_is_not_done() {
     assert_eq!(bad["status"], "failed");
     assert!(bad["error"].as_str().unwrap().contains("fov"), "{bad}");
 
+    let check = batch(dir.path(), &["--check"]);
+    assert_eq!(check.status.code(), Some(2), "{}", text(&check));
+    assert!(
+        text(&check).contains("task 2 (bad):") && text(&check).contains("1 of 3 tasks are not valid"),
+        "{}",
+        text(&check)
+    );
+
     let status = batch(dir.path(), &["--status"]);
     assert_eq!(status.status.code(), Some(1), "not every task is done");
     assert!(text(&status).contains("3 tasks: 2 done, 1 failed, 0 running, 0 pending"), "{}", text(&status));
@@ -107,6 +115,7 @@ fn a_batch_reports_every_task_and_a_rerun_does_only_what_is_not_done() {
     // Once the job is fixed, everything is done.
     let fixed = THREE_JOBS.replace("camera.fov=-5", "camera.fov=30");
     std::fs::write(dir.path().join("jobs.ron"), fixed).unwrap();
+    assert_eq!(batch(dir.path(), &["--check"]).status.code(), Some(0));
     assert_eq!(batch(dir.path(), &["--quiet"]).status.code(), Some(0));
     assert_eq!(batch(dir.path(), &["--status"]).status.code(), Some(0));
 }
@@ -186,7 +195,8 @@ fn a_graph_with_a_job_pattern_needs_a_job() {
     assert_eq!(out.status.code(), Some(2));
     assert!(text(&out).contains("holds `{job}`, and this run has no job"), "{}", text(&out));
     assert!(text(&out).contains("g.ron:13:"), "located: {}", text(&out));
-    let out = regionink().current_dir(dir.path()).args(["run", "g.ron", "--quiet", "--job", "by-hand"]).output().unwrap();
+    let out =
+        regionink().current_dir(dir.path()).args(["run", "g.ron", "--quiet", "--job", "by-hand"]).output().unwrap();
     assert!(out.status.success(), "{}", text(&out));
     assert!(dir.path().join("out/by-hand.png").is_file());
 }

@@ -162,9 +162,11 @@ fn a_damaged_cache_folder_is_recovered_from() {
     let (out, _) = run(&graph, &[]);
     assert!(out.status.success());
     let good = std::fs::read(dir.path().join("out/depth.png")).unwrap();
-    // Every record damaged: flipped bytes, truncations, junk, a stray file.
-    for (i, p) in files_under(&cache).iter().enumerate() {
-        let mut bytes = std::fs::read(p).unwrap();
+    // Every record damaged: flipped bytes, truncations, junk, a stray file (the claim files
+    // beside the records hold nothing).
+    let records = files_under(&cache).into_iter().filter(|p| !p.parent().unwrap().ends_with("claims"));
+    for (i, p) in records.enumerate() {
+        let mut bytes = std::fs::read(&p).unwrap();
         match i % 3 {
             0 => {
                 let k = bytes.len() / 2;
@@ -173,7 +175,7 @@ fn a_damaged_cache_folder_is_recovered_from() {
             1 => bytes.truncate(bytes.len() / 3),
             _ => bytes = b"junk".to_vec(),
         }
-        std::fs::write(p, bytes).unwrap();
+        std::fs::write(&p, bytes).unwrap();
     }
     std::fs::write(cache.join("v1/values/not-a-record"), b"?").unwrap();
     let (out, report) = run(&graph, &[]);
@@ -405,8 +407,17 @@ fn every_shipped_graph_validates() {
     let mut checked = 0;
     for entry in std::fs::read_dir(&dir).unwrap() {
         let path = entry.unwrap().path();
+        if path.to_string_lossy().ends_with(".jobs.ron") {
+            // A jobs file: its graph checked for every job.
+            let out = exe().args(["batch", "--check"]).arg(&path).output().unwrap();
+            assert!(out.status.success(), "{}: {}", path.display(), text(&out.stderr));
+            checked += 1;
+            continue;
+        }
         if path.extension().is_some_and(|e| e == "ron") {
-            let out = exe().arg("check").arg(&path).output().unwrap();
+            let holds_job = std::fs::read_to_string(&path).unwrap().contains("{job}");
+            let job: &[&str] = if holds_job { &["--job", "check"] } else { &[] };
+            let out = exe().arg("check").arg(&path).args(job).output().unwrap();
             let runs_programs = std::fs::read_to_string(&path).unwrap().contains("stage: \"exec\"");
             if runs_programs {
                 // Refused until the user allows it, then validated, naming what it runs.

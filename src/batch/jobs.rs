@@ -118,7 +118,9 @@ impl JobsFile {
                 Some((a, b)) => match FrameRange::parse(&format!("{a}..{b}")) {
                     Ok(r) => Some(r),
                     Err(e) => {
-                        problems.push(Diagnostic::new(format!("job `{}`: frames ({a}, {b}): {e}", j.name)).at(here.clone()));
+                        problems.push(
+                            Diagnostic::new(format!("job `{}`: frames ({a}, {b}): {e}", j.name)).at(here.clone()),
+                        );
                         None
                     }
                 },
@@ -148,6 +150,13 @@ impl JobsFile {
             problems.push(Diagnostic::new(format!("{} has no jobs", path.display())).at(at("jobs")));
         }
         let graph = dir.join(&text.graph);
+        if !graph.is_file() {
+            problems.push(
+                Diagnostic::new(format!("the graph {} is not a file", graph.display()))
+                    .at(at(&format!("\"{}\"", text.graph)))
+                    .help("`graph` is relative to the jobs file's folder"),
+            );
+        }
         let reports = match &text.reports {
             Some(r) => dir.join(r),
             None => {
@@ -156,11 +165,8 @@ impl JobsFile {
             }
         };
         // A job that chunks the graph's own range needs that range.
-        let own_range = if jobs.iter().any(|j| j.chunk.is_some() && j.frames.is_none()) {
-            graph_frames(&graph)
-        } else {
-            None
-        };
+        let own_range =
+            if jobs.iter().any(|j| j.chunk.is_some() && j.frames.is_none()) { graph_frames(&graph) } else { None };
         let mut tasks = Vec::new();
         for (k, job) in jobs.iter().enumerate() {
             let range = job.frames.or(own_range);
@@ -170,7 +176,12 @@ impl JobsFile {
                     while start < range.end {
                         let end = (start + i64::from(chunk)).min(range.end);
                         let frames = FrameRange { start, end };
-                        tasks.push(Task { index: tasks.len(), job: k, name: format!("{}.{start}-{end}", job.name), frames: Some(frames) });
+                        tasks.push(Task {
+                            index: tasks.len(),
+                            job: k,
+                            name: format!("{}.{start}-{end}", job.name),
+                            frames: Some(frames),
+                        });
                         start = end;
                         if tasks.len() > MAX_TASKS {
                             break;
@@ -197,7 +208,12 @@ impl JobsFile {
             .iter()
             .filter_map(|s| Override::parse(s).ok())
             .map(|mut o| {
-                o.arg = format!("{}: job `{}`: set \"{}\"", self.path.display(), job.name, o.arg.trim_start_matches("--set "));
+                o.arg = format!(
+                    "{}: job `{}`: set \"{}\"",
+                    self.path.display(),
+                    job.name,
+                    o.arg.trim_start_matches("--set ")
+                );
                 o.from_jobs_file = true;
                 o
             })
@@ -233,7 +249,8 @@ impl Shard {
     /// Parses `I/N` (0 <= I < N).
     pub fn parse(text: &str) -> Result<Self, String> {
         let (i, n) = text.split_once('/').ok_or_else(|| format!("`{text}` is not a shard: write I/N, e.g. 0/4"))?;
-        let number = |s: &str| s.trim().parse::<usize>().map_err(|_| format!("`{s}` in `{text}` is not a whole number"));
+        let number =
+            |s: &str| s.trim().parse::<usize>().map_err(|_| format!("`{s}` in `{text}` is not a whole number"));
         Self::new(number(i)?, number(n)?).map_err(|e| format!("`{text}`: {e}"))
     }
 
@@ -258,9 +275,8 @@ impl Shard {
     /// [`Shard::from_env`] with the variables from `get`.
     pub fn from_vars(get: impl Fn(&str) -> Option<String>, shard_count: Option<usize>) -> Result<Option<Self>, String> {
         let var = |name: &str| get(name).filter(|v| !v.trim().is_empty());
-        let number = |name: &str, v: String| {
-            v.trim().parse::<usize>().map_err(|_| format!("{name}={v} is not a whole number"))
-        };
+        let number =
+            |name: &str, v: String| v.trim().parse::<usize>().map_err(|_| format!("{name}={v} is not a whole number"));
         if let Some(id) = var("SLURM_ARRAY_TASK_ID") {
             let id = number("SLURM_ARRAY_TASK_ID", id)?;
             let count = match (var("SLURM_ARRAY_TASK_COUNT"), shard_count) {
@@ -271,9 +287,14 @@ impl Shard {
                 }
             };
             let min = var("SLURM_ARRAY_TASK_MIN").map(|v| number("SLURM_ARRAY_TASK_MIN", v)).transpose()?.unwrap_or(0);
-            let step =
-                var("SLURM_ARRAY_TASK_STEP").map(|v| number("SLURM_ARRAY_TASK_STEP", v)).transpose()?.unwrap_or(1).max(1);
-            let index = id.checked_sub(min).ok_or_else(|| format!("SLURM_ARRAY_TASK_ID {id} is below SLURM_ARRAY_TASK_MIN {min}"))?
+            let step = var("SLURM_ARRAY_TASK_STEP")
+                .map(|v| number("SLURM_ARRAY_TASK_STEP", v))
+                .transpose()?
+                .unwrap_or(1)
+                .max(1);
+            let index = id
+                .checked_sub(min)
+                .ok_or_else(|| format!("SLURM_ARRAY_TASK_ID {id} is below SLURM_ARRAY_TASK_MIN {min}"))?
                 / step;
             return Self::new(index, count).map(Some).map_err(|e| format!("the Slurm array: {e}"));
         }
@@ -310,6 +331,7 @@ mod tests {
     #[test]
     fn jobs_become_tasks_in_file_order_and_chunks_in_frame_order() {
         let dir = tempfile::tempdir().unwrap();
+        write(dir.path(), "g.ron", "(version: 1, nodes: {})");
         let path = write(
             dir.path(),
             "jobs.ron",
@@ -333,7 +355,11 @@ mod tests {
     #[test]
     fn a_bad_jobs_file_is_reported_where_it_is_wrong() {
         let dir = tempfile::tempdir().unwrap();
-        let path = write(dir.path(), "jobs.ron", "(graph: \"g.ron\", jobs: [\n  (name: \"a\", chunk: 0),\n  (name: \"a b\", set: [\"nodot\"]),\n  (name: \"a\"),\n])");
+        let path = write(
+            dir.path(),
+            "jobs.ron",
+            "(graph: \"none.ron\", jobs: [\n  (name: \"a\", chunk: 0),\n  (name: \"a b\", set: [\"nodot\"]),\n  (name: \"a\"),\n])",
+        );
         let Diagnostics(problems) = JobsFile::load(&path).unwrap_err();
         let text: Vec<String> = problems.iter().map(|d| d.render(false)).collect();
         let all = text.join("\n");
@@ -342,6 +368,7 @@ mod tests {
         assert!(all.contains("`nodot` is not of the form"), "{all}");
         assert!(all.contains("two jobs are named `a`"), "{all}");
         assert!(all.contains("jobs.ron:3:"), "located on its line: {all}");
+        assert!(all.contains("none.ron is not a file") && all.contains("jobs.ron:1:"), "{all}");
         let path = write(dir.path(), "bad.ron", "(graph: \"g.ron\",\n jobs: [(nam: \"a\")])");
         let all = JobsFile::load(&path).unwrap_err().render(false);
         assert!(all.contains("bad.ron:2:") && all.contains("nam"), "{all}");
@@ -356,7 +383,12 @@ mod tests {
         let env = |vars: &'static [(&'static str, &'static str)]| {
             move |name: &str| vars.iter().find(|(k, _)| *k == name).map(|(_, v)| v.to_string())
         };
-        let slurm = env(&[("SLURM_ARRAY_TASK_ID", "6"), ("SLURM_ARRAY_TASK_COUNT", "4"), ("SLURM_ARRAY_TASK_MIN", "2"), ("SLURM_ARRAY_TASK_STEP", "2")]);
+        let slurm = env(&[
+            ("SLURM_ARRAY_TASK_ID", "6"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+            ("SLURM_ARRAY_TASK_MIN", "2"),
+            ("SLURM_ARRAY_TASK_STEP", "2"),
+        ]);
         assert_eq!(Shard::from_vars(slurm, None).unwrap(), Some(Shard { index: 2, count: 4 }));
         let k8s = env(&[("JOB_COMPLETION_INDEX", "3")]);
         assert_eq!(Shard::from_vars(k8s, Some(5)).unwrap(), Some(Shard { index: 3, count: 5 }));

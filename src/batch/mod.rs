@@ -7,6 +7,7 @@
 //! - [`reports`]: each task's report in the reports folder, written when it starts
 //!   (`running`) and when it ends (`done`, `failed`); what the reports say together
 //!   (`--status`), and whether a task is done (re-running the command does only the rest).
+//! - [`serve`]: `--status --serve`, a page on 127.0.0.1 following the reports folder.
 //! - here: running a shard's tasks, `-j` at a time in this process, each with its own engine
 //!   over the one disk cache. Processes share work only through that cache: a node one of them
 //!   computed is a cache hit for every other, and a node two of them need at once is computed
@@ -16,6 +17,7 @@
 
 pub mod jobs;
 pub mod reports;
+pub mod serve;
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, Ordering};

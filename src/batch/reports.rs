@@ -159,7 +159,13 @@ fn file_hash(path: &Path) -> Option<String> {
 
 /// Where `task` stands.
 pub fn state(jobs: &JobsFile, task: &Task) -> TaskState {
-    let Some(report) = read_report(&report_path(jobs, task)) else { return TaskState::Pending };
+    state_of(jobs, task, read_report(&report_path(jobs, task)), true)
+}
+
+/// Where `task` stands by its `report`; without `check_files`, a done task is taken at its word
+/// (the files it read and wrote are not hashed again: the live status page polls this).
+pub fn state_of(jobs: &JobsFile, task: &Task, report: Option<TaskReport>, check_files: bool) -> TaskState {
+    let Some(report) = report else { return TaskState::Pending };
     let same_definition = report.fingerprint == fingerprint(jobs, task);
     match report.status {
         ReportStatus::Running => {
@@ -168,8 +174,10 @@ pub fn state(jobs: &JobsFile, task: &Task) -> TaskState {
         }
         _ if !same_definition => TaskState::Stale("the graph, the job or regionink changed since it ran".into()),
         ReportStatus::Failed => TaskState::Failed(report.error.unwrap_or_else(|| "failed".into())),
+        ReportStatus::Done if !check_files => TaskState::Done,
         ReportStatus::Done => {
-            let changed = report.reads.iter().chain(&report.writes).find(|f| file_hash(&f.path).as_ref() != Some(&f.hash));
+            let changed =
+                report.reads.iter().chain(&report.writes).find(|f| file_hash(&f.path).as_ref() != Some(&f.hash));
             match changed {
                 Some(f) => TaskState::Stale(format!("{} changed since it ran", f.path.display())),
                 None => TaskState::Done,

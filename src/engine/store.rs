@@ -176,7 +176,9 @@ impl Store {
         let values = if meta.has_values { Arc::new(disk.values(&key).ok()??) } else { Arc::new(Outputs::new()) };
         let mut memory = self.memory();
         memory.manifests.insert(*prekey, manifest);
-        memory.entries.insert(key, MemEntry { meta: meta.clone(), values: Some(values.clone()), last_used: generation });
+        memory
+            .entries
+            .insert(key, MemEntry { meta: meta.clone(), values: Some(values.clone()), last_used: generation });
         Some((key, meta, values, reads))
     }
 

@@ -117,23 +117,23 @@ fn accept(server: &Server, preview: &Preview, port: u16) {
     }
 }
 
-fn respond(request: Request, response: Response<std::io::Cursor<Vec<u8>>>) {
+pub(crate) fn respond(request: Request, response: Response<std::io::Cursor<Vec<u8>>>) {
     // A client that went away is not an error of the preview.
     let _ = request.respond(response);
 }
 
 /// Whether the `Host` header names this server: anything else may be a rebinding attack.
-fn host_allowed(request: &Request, port: u16) -> bool {
+pub(crate) fn host_allowed(request: &Request, port: u16) -> bool {
     let Some(host) = request.headers().iter().find(|h| h.field.equiv("Host")) else { return false };
     let host = host.value.as_str().to_ascii_lowercase();
     [format!("127.0.0.1:{port}"), format!("localhost:{port}"), format!("[::1]:{port}")].contains(&host)
 }
 
-fn header(name: &str, value: &str) -> Header {
+pub(crate) fn header(name: &str, value: &str) -> Header {
     Header::from_bytes(name.as_bytes(), value.as_bytes()).expect("static header names and values are valid")
 }
 
-fn with_common_headers(response: Response<std::io::Cursor<Vec<u8>>>) -> Response<std::io::Cursor<Vec<u8>>> {
+pub(crate) fn with_common_headers(response: Response<std::io::Cursor<Vec<u8>>>) -> Response<std::io::Cursor<Vec<u8>>> {
     response
         .with_header(header("X-Content-Type-Options", "nosniff"))
         .with_header(header("Cache-Control", "no-cache"))
@@ -143,7 +143,7 @@ fn with_common_headers(response: Response<std::io::Cursor<Vec<u8>>>) -> Response
         ))
 }
 
-fn text(status: u16, body: &str) -> Response<std::io::Cursor<Vec<u8>>> {
+pub(crate) fn text(status: u16, body: &str) -> Response<std::io::Cursor<Vec<u8>>> {
     with_common_headers(
         Response::from_string(body)
             .with_status_code(status)
