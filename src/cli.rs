@@ -55,11 +55,14 @@ enum Command {
     Check(CheckArgs),
     /// List every stage with its ports, parameters and defaults.
     Nodes {
-        /// Only this stage.
+        /// Only this stage (or group).
         stage: Option<String>,
         /// As JSON: one object per stage (name, version, doc, inputs, outputs, parameters).
         #[arg(long)]
         json: bool,
+        /// Also the node groups this graph or group file defines or loads.
+        #[arg(long, value_name = "FILE")]
+        groups: Option<PathBuf>,
     },
     /// Print the graph: its nodes and their connections.
     Graph {
@@ -322,7 +325,7 @@ pub fn main_with(registry: Registry) -> ExitCode {
         ),
         Command::Check(args) => check(&registry, &args),
         Command::Batch(args) => batch(&registry, &args),
-        Command::Nodes { stage, json } => nodes(&registry, stage.as_deref(), json),
+        Command::Nodes { stage, json, groups } => nodes(&registry, stage.as_deref(), json, groups.as_deref()),
         Command::Trust { folders } => trust(&folders),
         Command::Flicker(args) => flicker(&args),
         // Printing the DAG runs nothing and writes nothing.
@@ -724,9 +727,18 @@ fn check_jobs(registry: &Registry, jobs: &crate::batch::JobsFile, permissions: &
     0
 }
 
-fn nodes(registry: &Registry, only: Option<&str>, json: bool) -> u8 {
+fn nodes(registry: &Registry, only: Option<&str>, json: bool, groups: Option<&Path>) -> u8 {
+    let library = match groups.map(graph::groups::library).transpose() {
+        Ok(l) => l.unwrap_or_default(),
+        Err(problems) => {
+            print_diagnostics(&problems);
+            return EXIT_INVALID;
+        }
+    };
+    let library: Vec<_> = library.into_iter().filter(|g| only.is_none_or(|o| o == g.name.value)).collect();
     let stages: Vec<_> = registry.iter().filter(|s| only.is_none_or(|o| o == s.name())).collect();
     if stages.is_empty()
+        && library.is_empty()
         && let Some(o) = only
     {
         let hint = crate::diagnostics::nearest(o, registry.names())
@@ -736,11 +748,15 @@ fn nodes(registry: &Registry, only: Option<&str>, json: bool) -> u8 {
         return EXIT_INVALID;
     }
     if json {
-        let all: Vec<serde_json::Value> = stages.iter().map(|s| stage_json(s.as_ref())).collect();
+        let mut all: Vec<serde_json::Value> = stages.iter().map(|s| stage_json(s.as_ref())).collect();
+        all.extend(library.iter().map(graph::groups::to_json));
         outln!("{}", serde_json::to_string_pretty(&all).unwrap_or_default());
     } else {
         for stage in stages {
             emit(&describe_stage(stage.as_ref()));
+        }
+        for g in &library {
+            emit(&graph::groups::describe(g));
         }
     }
     0

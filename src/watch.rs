@@ -235,7 +235,9 @@ fn run_once(
                     step.preview.run_refused(run, e.to_string());
                     status!(options.quiet, "[watch] run {run}: cannot run; waiting for a fix");
                 }
-                Ok(report) => {
+                Ok(mut report) => {
+                    // A group file's edit is a change of the graph.
+                    report.watched.extend(g.group_files.iter().cloned());
                     // Before the terminal's report, so the page is current once it is printed.
                     step.preview.run_finished(&report, engine);
                     let code = finish_run(&report, options.report.as_deref(), options.quiet);

@@ -154,22 +154,30 @@ fn keyframe_readers<'a>(graph: &'a Graph, needed: &'a [usize]) -> impl Iterator<
 /// The nodes a run evaluates: `--target` nodes, else the sinks.
 fn target_indices(graph: &Graph, options: &RunOptions) -> Result<Vec<usize>, EvalError> {
     {
-        let targets: Vec<usize> = if options.targets.is_empty() {
-            graph.sinks()
-        } else {
-            options
-                .targets
-                .iter()
-                .map(|t| {
-                    graph.index_of(t).ok_or_else(|| {
-                        let hint = crate::diagnostics::nearest(t, graph.nodes.iter().map(|n| n.name.as_str()))
-                            .map(|n| format!("; did you mean `{n}`?"))
-                            .unwrap_or_default();
-                        EvalError::UnknownTarget(t.clone(), hint)
-                    })
-                })
-                .collect::<Result<_, _>>()?
-        };
+        if options.targets.is_empty() {
+            return Ok(graph.sinks());
+        }
+        let mut targets = Vec::new();
+        for t in &options.targets {
+            if let Some(i) = graph.index_of(t) {
+                targets.push(i);
+                continue;
+            }
+            // A node that uses a group: its sinks (else all its nodes).
+            let inside = format!("{t}/");
+            let mut sinks: Vec<usize> =
+                graph.sinks().into_iter().filter(|&i| graph.nodes[i].name.starts_with(&inside)).collect();
+            if sinks.is_empty() {
+                sinks = (0..graph.nodes.len()).filter(|&i| graph.nodes[i].name.starts_with(&inside)).collect();
+            }
+            if sinks.is_empty() {
+                let hint = crate::diagnostics::nearest(t, graph.nodes.iter().map(|n| n.name.as_str()))
+                    .map(|n| format!("; did you mean `{n}`?"))
+                    .unwrap_or_default();
+                return Err(EvalError::UnknownTarget(t.clone(), hint));
+            }
+            targets.extend(sinks);
+        }
         Ok(targets)
     }
 }

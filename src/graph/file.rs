@@ -14,6 +14,9 @@
 //! )
 //! ```
 //!
+//! and `groups: ["FILE", ...]` and `define: { "NAME": (...) }` for node groups
+//! ([`super::groups`]; a file of groups only may leave out `nodes`).
+//!
 //! Each node is parsed on its own, so one broken node does not hide the problems of the others.
 //! Parameters stay as raw RON text with their byte offsets until the stage parses them: that
 //! keeps enum variants intact and lets every error point into the file.
@@ -87,6 +90,9 @@ pub struct RawNode {
     pub params: Vec<RawParam>,
     /// Byte offset of the node's declaration `( ... )`.
     pub decl_offset: usize,
+    /// The node use it was expanded from, for a node inside a group (its name is then
+    /// `USE/INNER`, its offsets in the group's file).
+    pub group: Option<String>,
 }
 
 /// A parsed graph file: structure checked, stages and types not yet.
@@ -100,13 +106,50 @@ pub struct RawGraph {
     pub fps: Option<Located<f64>>,
     /// `frames: "0..12"`: the frames `run` draws when the command line does not say.
     pub frames: Option<Located<String>>,
+    /// `groups: ["looks/sketchy.ron"]`: files whose groups this file uses (relative to it).
+    pub group_files: Vec<Located<String>>,
+    /// `define: { "name": (...) }`: the groups this file defines.
+    pub definitions: Vec<RawGroup>,
+    /// The other files whose text spans are located here (the group files loaded), each at its
+    /// base: an offset at or past a base (and below the next) is that file's, shifted.
+    pub extra: Vec<(usize, SourceFile)>,
+    /// The group files read for it (what watch mode watches besides the graph).
+    pub loaded: Vec<std::path::PathBuf>,
 }
 
 impl RawGraph {
-    /// The location of a byte span of the file.
+    /// The location of a byte span of the file, or of a group file loaded with it.
     pub fn locate(&self, offset: usize, len: usize) -> Location {
-        self.source.locate(offset, len)
+        match self.extra.iter().rev().find(|(base, _)| offset >= *base) {
+            Some((base, source)) => source.locate(offset - base, len),
+            None => self.source.locate(offset, len),
+        }
     }
+
+    /// The offset past every text this graph locates into (where the next file loaded goes).
+    pub fn located_end(&self) -> usize {
+        self.extra.last().map_or(self.source.text.len(), |(base, s)| base + s.text.len()) + 1
+    }
+}
+
+/// A group as its file defines it: a sub-graph with named inputs, outputs and exposed
+/// parameters (see [`super::groups`]).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RawGroup {
+    /// Its name, the stage name nodes use it by.
+    pub name: Located<String>,
+    /// What it does (`doc: "..."`), for `regionink nodes --groups`.
+    pub doc: String,
+    /// Its input ports, which its nodes read as `input.NAME`.
+    pub inputs: Vec<Located<String>>,
+    /// Its outputs: name and the inner `node.port` it is.
+    pub outputs: Vec<(Located<String>, Located<String>)>,
+    /// Its exposed parameters with their default values (its nodes read them as `Param("NAME")`).
+    pub params: Vec<RawParam>,
+    /// Its nodes.
+    pub nodes: Vec<RawNode>,
+    /// The file it is defined in.
+    pub file: std::path::PathBuf,
 }
 
 #[derive(Deserialize)]
@@ -120,6 +163,25 @@ struct TopLevel<'a> {
     fps: Option<&'a RawValue>,
     #[serde(borrow, default)]
     frames: Option<&'a RawValue>,
+    #[serde(borrow, default)]
+    groups: Option<&'a RawValue>,
+    #[serde(borrow, default)]
+    define: Option<Entries<'a>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields, rename = "Group")]
+struct GroupDecl<'a> {
+    #[serde(borrow, default)]
+    doc: Option<&'a RawValue>,
+    #[serde(borrow, default)]
+    inputs: Option<&'a RawValue>,
+    #[serde(borrow, default)]
+    outputs: Option<&'a RawValue>,
+    #[serde(borrow, default)]
+    params: Option<&'a RawValue>,
+    #[serde(borrow, default)]
+    nodes: Option<&'a RawValue>,
 }
 
 #[derive(Deserialize)]
@@ -243,11 +305,15 @@ pub fn parse(mut source: SourceFile) -> Result<(RawGraph, Vec<Diagnostic>), Vec<
         }
         Some(_) => {}
     }
-    let Some(entries) = top.nodes else {
-        problems.push(Diagnostic::new("the graph file has no `nodes`").at(Some(source.locate(0, 1))));
-        return Err(problems);
+    let entries = match top.nodes {
+        Some(entries) => entries,
+        // A file of groups only.
+        None if top.define.is_some() => Entries(Vec::new()),
+        None => {
+            problems.push(Diagnostic::new("the graph file has no `nodes`").at(Some(source.locate(0, 1))));
+            return Err(problems);
+        }
     };
-
     let mut fps = None;
     if let Some(raw) = top.fps {
         let (t, off) = located_text(text, raw);
@@ -276,6 +342,165 @@ pub fn parse(mut source: SourceFile) -> Result<(RawGraph, Vec<Diagnostic>), Vec<
         }
     }
 
+    let mut group_files = Vec::new();
+    if let Some(raw) = top.groups {
+        let (t, off) = located_text(text, raw);
+        match ron::from_str::<Vec<&RawValue>>(raw.get_ron()) {
+            Ok(list) => {
+                for r in list {
+                    let (t, off) = located_text(text, r);
+                    match r.into_rust::<String>() {
+                        Ok(path) => group_files.push(Located { value: path, offset: off, len: t.len() }),
+                        Err(_) => problems.push(
+                            Diagnostic::new(format!("`groups` lists files: `{t}` is not a path in quotes"))
+                                .at(Some(source.locate(off, t.len().max(1)))),
+                        ),
+                    }
+                }
+            }
+            Err(_) => problems.push(
+                Diagnostic::new(format!("`groups` must be a list of files, not `{t}`"))
+                    .at(Some(source.locate(off, t.len().max(1))))
+                    .help("e.g. `groups: [\"looks/sketchy.ron\"],` (relative to this file)"),
+            ),
+        }
+    }
+    let definitions = match top.define {
+        Some(defs) => parse_groups(&source, defs, &mut problems),
+        None => Vec::new(),
+    };
+    let nodes = parse_nodes(&source, entries, &mut problems);
+    Ok((
+        RawGraph { source, nodes, fps, frames, group_files, definitions, extra: Vec::new(), loaded: Vec::new() },
+        problems,
+    ))
+}
+
+/// The groups of a `define` map.
+fn parse_groups(source: &SourceFile, defs: Entries, problems: &mut Vec<Diagnostic>) -> Vec<RawGroup> {
+    let text = source.text.as_str();
+    let mut out = Vec::new();
+    for (name, raw) in defs.0 {
+        let (_, decl_offset) = located_text(text, raw);
+        let quoted = format!("\"{name}\"");
+        let name_offset = text[..decl_offset].rfind(&quoted).unwrap_or(decl_offset);
+        let name_loc = Located { value: name.clone(), offset: name_offset, len: quoted.len() };
+        let decl: GroupDecl = match ron_options().from_str(raw.get_ron()) {
+            Ok(d) => d,
+            Err(e) => {
+                let raw_off = offset_in(text, raw.get_ron());
+                problems.push(ron_error_in(source, raw_off, raw.get_ron(), &e, &format!("group `{name}`")));
+                continue;
+            }
+        };
+        let mut group = RawGroup {
+            name: name_loc,
+            doc: String::new(),
+            inputs: Vec::new(),
+            outputs: Vec::new(),
+            params: Vec::new(),
+            nodes: Vec::new(),
+            file: source.path.clone(),
+        };
+        let strings = |raw: &RawValue, what: &str, problems: &mut Vec<Diagnostic>| -> Vec<Located<String>> {
+            let (t, off) = located_text(text, raw);
+            match ron::from_str::<Vec<&RawValue>>(raw.get_ron()) {
+                Ok(list) => list
+                    .into_iter()
+                    .filter_map(|r| {
+                        let (t, off) = located_text(text, r);
+                        r.into_rust::<String>().ok().map(|v| Located { value: v, offset: off, len: t.len() })
+                    })
+                    .collect(),
+                Err(_) => {
+                    problems.push(
+                        Diagnostic::new(format!("group `{name}`: `{what}` must be a list of names, not `{t}`"))
+                            .at(Some(source.locate(off, t.len().max(1)))),
+                    );
+                    Vec::new()
+                }
+            }
+        };
+        if let Some(raw) = decl.doc {
+            group.doc = raw.into_rust::<String>().unwrap_or_default();
+        }
+        if let Some(raw) = decl.inputs {
+            group.inputs = strings(raw, "inputs", problems);
+        }
+        if let Some(raw) = decl.outputs {
+            match ron::from_str::<Entries>(raw.get_ron()) {
+                Ok(entries) => {
+                    for (port, r) in entries.0 {
+                        let (t, off) = located_text(text, r);
+                        let port_off = text[..off].rfind(port.as_str()).unwrap_or(off);
+                        match r.into_rust::<String>() {
+                            Ok(v) => group.outputs.push((
+                                Located { value: port.clone(), offset: port_off, len: port.len() },
+                                Located { value: v, offset: off, len: t.len() },
+                            )),
+                            Err(_) => problems.push(
+                                Diagnostic::new(format!(
+                                    "group `{name}`: output `{port}` must name one of its nodes' outputs, \"node.port\""
+                                ))
+                                .at(Some(source.locate(off, t.len()))),
+                            ),
+                        }
+                    }
+                }
+                Err(e) => {
+                    let raw_off = offset_in(text, raw.get_ron());
+                    problems.push(ron_error_in(
+                        source,
+                        raw_off,
+                        raw.get_ron(),
+                        &e,
+                        &format!("group `{name}`: outputs"),
+                    ));
+                }
+            }
+        }
+        if let Some(raw) = decl.params {
+            group.params = parse_params(source, raw, &format!("group `{name}`"), problems);
+        }
+        match decl.nodes.map(|raw| ron::from_str::<Entries>(raw.get_ron()).map_err(|e| (raw, e))) {
+            Some(Ok(entries)) => group.nodes = parse_nodes(source, entries, problems),
+            Some(Err((raw, e))) => {
+                let raw_off = offset_in(text, raw.get_ron());
+                problems.push(ron_error_in(source, raw_off, raw.get_ron(), &e, &format!("group `{name}`: nodes")));
+            }
+            None => problems.push(
+                Diagnostic::new(format!("group `{name}` has no `nodes`")).at(Some(source.locate(decl_offset, 1))),
+            ),
+        }
+        out.push(group);
+    }
+    out
+}
+
+/// `(name: value, ...)` as located parameters.
+fn parse_params(source: &SourceFile, raw: &RawValue, what: &str, problems: &mut Vec<Diagnostic>) -> Vec<RawParam> {
+    let text = source.text.as_str();
+    match ron::from_str::<Entries>(raw.get_ron()) {
+        Ok(entries) => entries
+            .0
+            .into_iter()
+            .map(|(param, r)| {
+                let (t, off) = located_text(text, r);
+                let name_offset = text[..off].rfind(param.as_str());
+                RawParam { name: param, name_offset, text: t, origin: ParamOrigin::File(off) }
+            })
+            .collect(),
+        Err(e) => {
+            let raw_off = offset_in(text, raw.get_ron());
+            problems.push(ron_error_in(source, raw_off, raw.get_ron(), &e, &format!("{what}: params")));
+            Vec::new()
+        }
+    }
+}
+
+/// The nodes of a `nodes` map, each parsed on its own.
+fn parse_nodes(source: &SourceFile, entries: Entries, problems: &mut Vec<Diagnostic>) -> Vec<RawNode> {
+    let text = source.text.as_str();
     let mut nodes = Vec::new();
     for (name, raw) in entries.0 {
         let (decl_text, decl_offset) = located_text(text, raw);
@@ -287,7 +512,7 @@ pub fn parse(mut source: SourceFile) -> Result<(RawGraph, Vec<Diagnostic>), Vec<
             Ok(d) => d,
             Err(e) => {
                 let raw_off = offset_in(text, raw.get_ron());
-                problems.push(ron_error_in(&source, raw_off, raw.get_ron(), &e, &format!("node `{name}`")));
+                problems.push(ron_error_in(source, raw_off, raw.get_ron(), &e, &format!("node `{name}`")));
                 // Kept without a stage, so inputs naming it are not reported as missing nodes.
                 nodes.push(RawNode {
                     name: name_loc,
@@ -295,12 +520,14 @@ pub fn parse(mut source: SourceFile) -> Result<(RawGraph, Vec<Diagnostic>), Vec<
                     inputs: Vec::new(),
                     params: Vec::new(),
                     decl_offset,
+                    group: None,
                 });
                 continue;
             }
         };
         let _ = decl_text;
-        let mut node = RawNode { name: name_loc, stage: None, inputs: Vec::new(), params: Vec::new(), decl_offset };
+        let mut node =
+            RawNode { name: name_loc, stage: None, inputs: Vec::new(), params: Vec::new(), decl_offset, group: None };
         match decl.stage {
             None => problems.push(
                 Diagnostic::new(format!("node `{name}` has no `stage`"))
@@ -340,33 +567,16 @@ pub fn parse(mut source: SourceFile) -> Result<(RawGraph, Vec<Diagnostic>), Vec<
                 }
                 Err(e) => {
                     let raw_off = offset_in(text, raw.get_ron());
-                    problems.push(ron_error_in(&source, raw_off, raw.get_ron(), &e, &format!("node `{name}`: inputs")));
+                    problems.push(ron_error_in(source, raw_off, raw.get_ron(), &e, &format!("node `{name}`: inputs")));
                 }
             }
         }
         if let Some(raw) = decl.params {
-            match ron::from_str::<Entries>(raw.get_ron()) {
-                Ok(entries) => {
-                    for (param, r) in entries.0 {
-                        let (t, off) = located_text(text, r);
-                        let name_offset = text[..off].rfind(param.as_str());
-                        node.params.push(RawParam {
-                            name: param,
-                            name_offset,
-                            text: t,
-                            origin: ParamOrigin::File(off),
-                        });
-                    }
-                }
-                Err(e) => {
-                    let raw_off = offset_in(text, raw.get_ron());
-                    problems.push(ron_error_in(&source, raw_off, raw.get_ron(), &e, &format!("node `{name}`: params")));
-                }
-            }
+            node.params = parse_params(source, raw, &format!("node `{name}`"), problems);
         }
         nodes.push(node);
     }
-    Ok((RawGraph { source, nodes, fps, frames }, problems))
+    nodes
 }
 
 /// Parses `(k: v, ...)` or `{ "k": v }` into `(key, value text)` pairs, in order.

@@ -6,6 +6,7 @@
 
 pub mod file;
 pub mod frames;
+pub mod groups;
 pub mod model;
 mod node_check;
 pub mod sequence;

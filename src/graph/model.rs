@@ -114,6 +114,8 @@ pub struct Graph {
     pub frame: FrameTime,
     /// The frames the file asks for (`frames: "0..12"`), when it does.
     pub frames: Option<FrameRange>,
+    /// The group files its nodes come from besides the graph file (watch mode watches them).
+    pub group_files: Vec<PathBuf>,
 }
 
 impl Graph {

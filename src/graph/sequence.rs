@@ -60,6 +60,9 @@ pub fn load_job(
 ) -> Result<Sequence, Diagnostics> {
     let (source, base_dir) = read_graph_file(path)?;
     let (mut raw, mut problems) = file::parse(source).map_err(Diagnostics)?;
+    let mut overrides = overrides.to_vec();
+    super::groups::expand(&mut raw, &registry.names(), &mut overrides, &mut problems);
+    let overrides = overrides.as_slice();
     fill_job(&mut raw, job, &mut problems);
     let range = range
         .or_else(|| raw.frames.as_ref().and_then(|f| FrameRange::parse(&f.value).ok()))

@@ -55,7 +55,10 @@ pub fn load_text(
     overrides: &[Override],
     permissions: &Permissions,
 ) -> Result<Graph, Diagnostics> {
-    let (raw, problems) = file::parse(source).map_err(Diagnostics)?;
+    let (mut raw, mut problems) = file::parse(source).map_err(Diagnostics)?;
+    let mut overrides = overrides.to_vec();
+    super::groups::expand(&mut raw, &registry.names(), &mut overrides, &mut problems);
+    let overrides = overrides.as_slice();
     let frame = raw.frames.as_ref().and_then(|f| FrameRange::parse(&f.value).ok()).map_or(0, |r| r.start);
     graph_at(&raw, problems, base_dir, registry, overrides, permissions, frame)
 }
@@ -81,6 +84,7 @@ pub(super) fn graph_at(
                 base_dir: base_dir.to_path_buf(),
                 nodes,
                 exec_allowed,
+                group_files: raw.loaded.clone(),
                 frame: at,
                 frames: raw.frames.as_ref().and_then(|f| FrameRange::parse(&f.value).ok()),
             })
@@ -172,11 +176,15 @@ fn check_names<'r>(raw: &'r RawGraph, problems: &mut Vec<Diagnostic>) -> HashMap
     let mut first_seen: HashMap<&str, usize> = HashMap::new();
     for (i, node) in raw.nodes.iter().enumerate() {
         let name = node.name.value.as_str();
-        if name.is_empty() || name.contains(['.', '"']) || name.chars().any(char::is_whitespace) {
+        let reserved = node.group.is_none() && name.contains('/');
+        if name.is_empty() || name.contains(['.', '"']) || name.chars().any(char::is_whitespace) || reserved {
             problems.push(
                 Diagnostic::new(format!("node name `{name}` is not allowed"))
                     .at(Some(raw.locate(node.name.offset, node.name.len)))
-                    .help("use letters, digits, `_` and `-` (a `.` separates node and port in inputs)"),
+                    .help(
+                        "use letters, digits, `_` and `-` (a `.` separates node and port in inputs, a `/` a group's \
+                         node from its nodes)",
+                    ),
             );
         }
         if let Some(&j) = first_seen.get(name) {
