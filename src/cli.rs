@@ -51,6 +51,14 @@ enum Command {
     /// array task, a Kubernetes indexed job), each reported in the reports folder; tasks already
     /// done are not run again.
     Batch(BatchArgs),
+    /// Run graphs and compare their nodes' outputs with the snapshots kept beside them
+    /// (snapshots/GRAPH/NODE.snap): summaries exactly, pictures within a tolerance.
+    Test(TestArgs),
+    /// Start a studio folder: a shot graph, a look as a node group, and how to test them.
+    Init {
+        /// The folder (created; it must be empty or absent).
+        folder: PathBuf,
+    },
     /// Validate a graph without running anything; says which programs it would run.
     Check(CheckArgs),
     /// List every stage with its ports, parameters and defaults.
@@ -96,6 +104,45 @@ enum Command {
         /// Folders to trust.
         folders: Vec<PathBuf>,
     },
+}
+
+#[derive(Args, Clone)]
+struct TestArgs {
+    /// Graph files, or folders of them (every graph inside, not snapshots/ or out/) [default: .].
+    paths: Vec<PathBuf>,
+    /// Snapshot only these nodes (repeatable; a group's use: its sinks) [default: the graph's
+    /// `test: (nodes: [...])`, else every sink].
+    #[arg(long, value_name = "NODE")]
+    node: Vec<String>,
+    /// Write what differs or is missing as .new files beside the snapshots (to review).
+    #[arg(long)]
+    update: bool,
+    /// Take the pending .new files as the snapshots, then compare.
+    #[arg(long)]
+    accept: bool,
+    /// Frames, as for run: each node's snapshot per frame (NODE@F.snap).
+    #[arg(long, value_name = "A..B", value_parser = parse_frames)]
+    frames: Option<FrameRange>,
+    /// Largest mean difference of a picture's channels, 0-255 [default: the graph's, else 0.5].
+    #[arg(long, value_name = "X")]
+    mean: Option<f64>,
+    /// Largest difference of any pixel's channel, 0-255 [default: the graph's, else 64].
+    #[arg(long, value_name = "X")]
+    max: Option<f64>,
+    /// Largest difference of an SVG number, px [default: the graph's, else 0.05].
+    #[arg(long, value_name = "PX")]
+    svg: Option<f64>,
+    /// Also write a JUnit XML report (CI systems read it).
+    #[arg(long, value_name = "FILE")]
+    junit: Option<PathBuf>,
+    /// Use no disk cache.
+    #[arg(long)]
+    no_cache: bool,
+    /// Only the failures and the last line.
+    #[arg(long, short)]
+    quiet: bool,
+    #[command(flatten)]
+    trust: TrustArgs,
 }
 
 #[derive(Args, Clone)]
@@ -325,6 +372,8 @@ pub fn main_with(registry: Registry) -> ExitCode {
         ),
         Command::Check(args) => check(&registry, &args),
         Command::Batch(args) => batch(&registry, &args),
+        Command::Test(args) => test(&registry, &args),
+        Command::Init { folder } => init(&folder),
         Command::Nodes { stage, json, groups } => nodes(&registry, stage.as_deref(), json, groups.as_deref()),
         Command::Trust { folders } => trust(&folders),
         Command::Flicker(args) => flicker(&args),
@@ -692,6 +741,94 @@ fn batch(registry: &Registry, args: &BatchArgs) -> u8 {
     } else {
         0
     }
+}
+
+fn test(registry: &Registry, args: &TestArgs) -> u8 {
+    use crate::snapshots::{Outcome, TestOptions, graphs_under, junit, run_tests, table};
+    for (name, v) in [("--mean", args.mean), ("--max", args.max), ("--svg", args.svg)] {
+        if v.is_some_and(|v| !(v.is_finite() && v >= 0.0)) {
+            eprintln!("error: {name}: give a tolerance of 0 or more");
+            return EXIT_INVALID;
+        }
+    }
+    let paths = if args.paths.is_empty() { vec![PathBuf::from(".")] } else { args.paths.clone() };
+    if let Some(missing) = paths.iter().find(|p| !p.exists()) {
+        eprintln!("error: {} does not exist", missing.display());
+        return EXIT_INVALID;
+    }
+    let graphs = graphs_under(&paths);
+    if graphs.is_empty() {
+        eprintln!(
+            "error: no graph to test under {}",
+            paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+        );
+        return EXIT_INVALID;
+    }
+    let options = TestOptions {
+        nodes: args.node.clone(),
+        update: args.update,
+        accept: args.accept,
+        frames: args.frames,
+        mean: args.mean,
+        max: args.max,
+        svg: args.svg,
+        permissions: args.trust.permissions(),
+        no_cache: args.no_cache,
+    };
+    let cases = run_tests(registry, &graphs, &options);
+    let text = table(&cases);
+    if args.quiet {
+        let failed: Vec<_> = cases.iter().filter(|c| c.outcome.failed()).cloned().collect();
+        if !failed.is_empty() {
+            eprint!("{}", table(&failed));
+        }
+        outln!("{}", text.lines().last().unwrap_or(""));
+    } else {
+        emit(&text);
+    }
+    if let Some(path) = &args.junit
+        && let Err(e) = regionink_core::context::write_atomic(path, junit(&cases).as_bytes())
+    {
+        eprintln!("error: cannot write {}: {e}", path.display());
+        return EXIT_STAGE_FAILED;
+    }
+    let diffs: Vec<String> = cases
+        .iter()
+        .filter_map(|c| if let Outcome::Mismatch { diffs, .. } = &c.outcome { Some(diffs) } else { None })
+        .flatten()
+        .map(|d| d.display().to_string())
+        .collect();
+    if !diffs.is_empty() {
+        eprintln!("diff pictures:\n  {}", diffs.join("\n  "));
+    }
+    if cases.iter().any(|c| c.outcome.failed()) { EXIT_STAGE_FAILED } else { 0 }
+}
+
+/// The studio `init` writes: examples/studio without its snapshots.
+const STUDIO: [(&str, &str); 4] = [
+    ("shot.ron", include_str!("../examples/studio/shot.ron")),
+    ("turntable.ron", include_str!("../examples/studio/turntable.ron")),
+    ("looks/ink.ron", include_str!("../examples/studio/looks/ink.ron")),
+    (".gitignore", include_str!("../examples/studio/.gitignore")),
+];
+
+fn init(folder: &Path) -> u8 {
+    if folder.exists() && std::fs::read_dir(folder).map_or(true, |mut d| d.next().is_some()) {
+        eprintln!("error: {} exists and is not an empty folder", folder.display());
+        return EXIT_INVALID;
+    }
+    for (name, text) in STUDIO {
+        if let Err(e) = regionink_core::context::write_atomic(&folder.join(name), text.as_bytes()) {
+            eprintln!("error: cannot write {}: {e}", folder.join(name).display());
+            return EXIT_STAGE_FAILED;
+        }
+    }
+    outln!("started a studio in {}: shot.ron and turntable.ron use the look in looks/ink.ron", folder.display());
+    outln!(
+        "next: cd {} && regionink run shot.ron && regionink test --update && regionink test --accept",
+        folder.display()
+    );
+    0
 }
 
 /// `batch --check`: every task's graph validated with its job's overrides and frames.

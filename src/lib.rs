@@ -15,6 +15,7 @@ pub mod flicker;
 pub mod graph;
 pub mod preview;
 pub mod progress;
+pub mod snapshots;
 pub mod trust;
 pub mod watch;
 

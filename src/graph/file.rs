@@ -15,7 +15,8 @@
 //! ```
 //!
 //! and `groups: ["FILE", ...]` and `define: { "NAME": (...) }` for node groups
-//! ([`super::groups`]; a file of groups only may leave out `nodes`).
+//! ([`super::groups`]; a file of groups only may leave out `nodes`), `test: (...)` for
+//! `regionink test` ([`crate::snapshots`]).
 //!
 //! Each node is parsed on its own, so one broken node does not hide the problems of the others.
 //! Parameters stay as raw RON text with their byte offsets until the stage parses them: that
@@ -115,6 +116,8 @@ pub struct RawGraph {
     pub extra: Vec<(usize, SourceFile)>,
     /// The group files read for it (what watch mode watches besides the graph).
     pub loaded: Vec<std::path::PathBuf>,
+    /// `test: (nodes: [...], ...)`: what `regionink test` snapshots, as written.
+    pub test: Option<Located<String>>,
 }
 
 impl RawGraph {
@@ -167,6 +170,8 @@ struct TopLevel<'a> {
     groups: Option<&'a RawValue>,
     #[serde(borrow, default)]
     define: Option<Entries<'a>>,
+    #[serde(borrow, default)]
+    test: Option<&'a RawValue>,
 }
 
 #[derive(Deserialize)]
@@ -369,11 +374,13 @@ pub fn parse(mut source: SourceFile) -> Result<(RawGraph, Vec<Diagnostic>), Vec<
         Some(defs) => parse_groups(&source, defs, &mut problems),
         None => Vec::new(),
     };
+    let test = top.test.map(|raw| {
+        let (t, off) = located_text(text, raw);
+        Located { len: t.len(), value: t, offset: off }
+    });
     let nodes = parse_nodes(&source, entries, &mut problems);
-    Ok((
-        RawGraph { source, nodes, fps, frames, group_files, definitions, extra: Vec::new(), loaded: Vec::new() },
-        problems,
-    ))
+    let extra = Vec::new();
+    Ok((RawGraph { source, nodes, fps, frames, group_files, definitions, extra, loaded: Vec::new(), test }, problems))
 }
 
 /// The groups of a `define` map.
