@@ -605,7 +605,12 @@ fn watch_options(args: &RunArgs) -> WatchOptions {
 /// The cache bound: `--cache-max`, else `$REGIONINK_CACHE_MAX` (warning when it does not
 /// parse), else [`crate::cache::DEFAULT_LIMIT`].
 fn cache_max(args: &RunArgs) -> u64 {
-    args.cache_max.unwrap_or_else(|| match std::env::var("REGIONINK_CACHE_MAX") {
+    cache_limit(args.cache_max)
+}
+
+/// `--cache-max` when given, else `$REGIONINK_CACHE_MAX`, else the default.
+fn cache_limit(flag: Option<u64>) -> u64 {
+    flag.unwrap_or_else(|| match std::env::var("REGIONINK_CACHE_MAX") {
         Ok(v) => crate::cache::parse_size(&v).unwrap_or_else(|e| {
             eprintln!("warning: REGIONINK_CACHE_MAX: {e}; using the default bound");
             crate::cache::DEFAULT_LIMIT
@@ -701,12 +706,7 @@ fn batch(registry: &Registry, args: &BatchArgs) -> u8 {
             dir.join(".regionink-cache")
         })
     });
-    let limit = args.cache_max.unwrap_or_else(|| {
-        std::env::var("REGIONINK_CACHE_MAX")
-            .ok()
-            .and_then(|v| crate::cache::parse_size(&v).ok())
-            .unwrap_or(crate::cache::DEFAULT_LIMIT)
-    });
+    let limit = cache_limit(args.cache_max);
     limit_threads(args.threads);
     let cores = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
     let workers = args.jobs_at_once.max(1);
