@@ -159,6 +159,9 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
             deps = report.watched.iter().map(|p| normalize(p)).collect();
             deps.insert(graph_file.clone());
             last_report = Some(report);
+        } else {
+            // The graph did not load: what may need fixing includes its group files.
+            deps.extend(graph::groups::listed_files(graph_path).iter().map(|p| normalize(p)));
         }
         if interrupted.load(Ordering::SeqCst) {
             break;

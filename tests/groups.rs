@@ -205,3 +205,18 @@ fn watch_mode_reruns_the_users_of_an_edited_group() {
     assert!(second.contains("recomputed 1 node(s): [cam/json]"), "{second}");
     assert!(dir.path().join("out/cam2.json").is_file());
 }
+
+#[test]
+fn watch_mode_waits_for_a_fix_of_a_broken_group_file() {
+    // The first load fails inside a group file: fixing that file is the change watch waits for.
+    let (dir, graph) = folder();
+    let pictures = dir.path().join("looks/pictures.ron");
+    std::fs::write(&pictures, PICTURES.replace("scale: 0.5", "scale: -1.0")).unwrap();
+    let mut w = Watch::start(&graph);
+    w.expect("[watch] run 1: the graph is invalid");
+    w.expect("[watch] watching");
+    w.mark();
+    save(&pictures, PICTURES);
+    let second = w.expect("[watch] run 2:");
+    assert!(second.contains("ok"), "{second}");
+}

@@ -92,6 +92,25 @@ pub fn library(path: &Path) -> Result<Vec<RawGroup>, crate::diagnostics::Diagnos
     if problems.is_empty() { Ok(defs) } else { Err(Diagnostics(problems)) }
 }
 
+/// The group files `path` lists, and those they list, as far as they can be read: what watch
+/// mode watches when the graph does not load (a group file may be what is broken).
+pub fn listed_files(path: &Path) -> Vec<PathBuf> {
+    let mut out: Vec<PathBuf> = Vec::new();
+    let mut todo = vec![path.to_path_buf()];
+    while let Some(file) = todo.pop() {
+        let Ok(source) = SourceFile::read(&file) else { continue };
+        let Ok((raw, _)) = file::parse(source) else { continue };
+        for g in &raw.group_files {
+            let listed = folder_of(&file).join(&g.value);
+            if !out.contains(&listed) && listed != path {
+                out.push(listed.clone());
+                todo.push(listed);
+            }
+        }
+    }
+    out
+}
+
 /// A group as `regionink nodes --groups` prints it.
 pub fn describe(g: &RawGroup) -> String {
     let mut out = format!("{} (group, {})\n", g.name.value, g.file.display());
