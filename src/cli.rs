@@ -1,4 +1,5 @@
-//! The command line: `run`, `watch`, `batch`, `check`, `nodes`, `graph --dot`, `flicker`, `trust`.
+//! The command line: `run`, `watch`, `batch`, `test`, `init`, `check`, `nodes`, `graph --dot`,
+//! `flicker`, `trust`.
 //!
 //! Exit codes: 0 success; 1 a stage failed (`batch`: a task failed; `batch --status`: not every
 //! task is done); 2 the graph, the jobs file or the command line is invalid;
