@@ -214,13 +214,15 @@ pub fn run_tests(registry: &regionink_core::Registry, graphs: &[PathBuf], opts: 
             }
         };
         let first = &sequence.graphs[0];
+        let sinks: std::collections::HashSet<&str> =
+            first.sinks().into_iter().map(|i| first.nodes[i].name.as_str()).collect();
         let wanted = |n: &NodeReport| {
+            let sink = sinks.contains(n.name.as_str());
             if targets.is_empty() {
-                first.index_of(&n.name).is_some_and(|i| first.sinks().contains(&i))
+                sink
             } else {
                 targets.iter().any(|t| n.name == *t || n.name.starts_with(&format!("{t}/")))
-                    && (first.index_of(&n.name).is_some_and(|i| first.sinks().contains(&i))
-                        || targets.contains(&n.name))
+                    && (sink || targets.contains(&n.name))
             }
         };
         let tol = Tolerance {
@@ -322,12 +324,11 @@ fn compare(graph: &Path, n: &NodeReport, snap: &Path, tol: &Tolerance, update: b
         let verdict = match kind.as_str() {
             "png" => compare_png(&old, &new, tol, &add_suffix(snap, &format!(".{}.diff.png", k + 1))),
             "svg" => compare_svg(&old, &new, tol.svg),
-            _ if old == new => Ok(None),
+            _ if old == new => Ok(()),
             _ => Err(format!("{} differs byte for byte", path.display())),
         };
         match verdict {
-            Ok(None) => {}
-            Ok(Some(_)) => {}
+            Ok(()) => {}
             Err(e) => {
                 let diff = add_suffix(snap, &format!(".{}.diff.png", k + 1));
                 if diff.is_file() {
@@ -375,7 +376,7 @@ fn json_diff(old: &Json, new: &Json) -> String {
 }
 
 /// Pictures within tolerance: `Ok`; else why, with a diff picture written to `diff_path`.
-fn compare_png(old: &[u8], new: &[u8], tol: &Tolerance, diff_path: &Path) -> Result<Option<()>, String> {
+fn compare_png(old: &[u8], new: &[u8], tol: &Tolerance, diff_path: &Path) -> Result<(), String> {
     let decode = |b: &[u8]| image::load_from_memory(b).map(|i| i.to_rgba8()).map_err(|e| e.to_string());
     let (a, b) = (decode(old)?, decode(new)?);
     if a.dimensions() != b.dimensions() {
@@ -394,7 +395,7 @@ fn compare_png(old: &[u8], new: &[u8], tol: &Tolerance, diff_path: &Path) -> Res
     }
     let mean = sum as f64 / (4.0 * f64::from(a.width()) * f64::from(a.height())).max(1.0);
     if mean <= tol.mean && f64::from(max) <= tol.max {
-        return Ok(None);
+        return Ok(());
     }
     let mut png = Vec::new();
     if image::DynamicImage::ImageRgba8(diff)
@@ -412,13 +413,11 @@ fn compare_png(old: &[u8], new: &[u8], tol: &Tolerance, diff_path: &Path) -> Res
 }
 
 /// SVGs with the same elements and attributes, numbers within `tol`.
-fn compare_svg(old: &[u8], new: &[u8], tol: f64) -> Result<Option<()>, String> {
+fn compare_svg(old: &[u8], new: &[u8], tol: f64) -> Result<(), String> {
     let text = |b: &[u8]| String::from_utf8(b.to_vec()).map_err(|_| "not UTF-8".to_string());
     let (a, b) = (text(old)?, text(new)?);
-    let parse = |t: &str| roxmltree::Document::parse(t).map(|_| ()).map_err(|e| format!("not an SVG: {e}"));
-    parse(&a)?;
-    parse(&b)?;
-    let (da, db) = (roxmltree::Document::parse(&a).expect("parsed"), roxmltree::Document::parse(&b).expect("parsed"));
+    let parse = |t| roxmltree::Document::parse(t).map_err(|e| format!("not an SVG: {e}"));
+    let (da, db) = (parse(&a)?, parse(&b)?);
     let ea: Vec<_> = da.descendants().filter(|n| n.is_element()).collect();
     let eb: Vec<_> = db.descendants().filter(|n| n.is_element()).collect();
     if ea.len() != eb.len() {
@@ -445,7 +444,7 @@ fn compare_svg(old: &[u8], new: &[u8], tol: f64) -> Result<Option<()>, String> {
             }
         }
     }
-    Ok(None)
+    Ok(())
 }
 
 /// Where two attribute values differ beyond `tol` (numbers) or at all (the rest).
