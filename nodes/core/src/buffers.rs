@@ -1,4 +1,4 @@
-//! `Buffers`: the depth, normal and object-id rasters of a scene seen by a camera.
+//! `Buffers`: the depth, normal, object-id, albedo and material-id rasters of a scene seen by a camera.
 //!
 //! Rendered at `scale` times the image size (SPEC 1: `depth_scale`, default 2). Pixel `(x, y)`
 //! of a buffer covers image-space `[x / scale, (x + 1) / scale) x [y / scale, (y + 1) / scale)`.
@@ -6,7 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Rasters at buffer resolution, row-major from the top-left.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Buffers {
     /// Buffer width in pixels (`round(image width x scale)`).
     pub width: u32,
@@ -23,12 +23,36 @@ pub struct Buffers {
     pub normal: Vec<[f32; 3]>,
     /// Object index + 1 of the visible triangle per pixel; 0 on background.
     pub object: Vec<u32>,
+    /// Linear RGB base colour (material factor times texture) of the visible surface per pixel;
+    /// zero on background. Empty when the scene has no materials: every surface is then the
+    /// default material's white ([`Buffers::albedo_at`]).
+    #[serde(default)]
+    pub albedo: Vec<[f32; 3]>,
+    /// Material index + 1 of the visible triangle per pixel; 0 on background and where the
+    /// triangle has the default material. Empty when the scene has no materials.
+    #[serde(default)]
+    pub material: Vec<u32>,
 }
 
 impl Buffers {
     /// Whether buffer pixel `i` shows no object.
     pub fn is_background(&self, i: usize) -> bool {
         self.object[i] == 0
+    }
+
+    /// Buffer pixel `i`'s linear RGB base colour: the albedo buffer's, or white on an object
+    /// (black on background) when the scene had no materials.
+    pub fn albedo_at(&self, i: usize) -> [f32; 3] {
+        match self.albedo.get(i) {
+            Some(a) => *a,
+            None if self.is_background(i) => [0.0; 3],
+            None => [1.0; 3],
+        }
+    }
+
+    /// Buffer pixel `i`'s material index + 1 (0: background or the default material).
+    pub fn material_at(&self, i: usize) -> u32 {
+        self.material.get(i).copied().unwrap_or(0)
     }
 
     /// Camera-space distance of normalized depth `d`.

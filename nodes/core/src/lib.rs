@@ -24,6 +24,7 @@ pub mod error;
 pub mod frame;
 pub mod image;
 pub mod lines;
+pub mod material;
 pub mod planar;
 pub mod registry;
 pub mod rng;
@@ -43,6 +44,7 @@ pub use context::{Context, FileRecord, ProgressSink, Records, RunInputs, WriteSc
 pub use error::StageError;
 pub use image::{Image, ImageData};
 pub use lines::{LineKind, LineVertex, Lines, MeshEdge, Polyline};
+pub use material::{Filter, Material, Sampler, Texture, TextureRef, UvTransform, Wrap};
 pub use planar::PlanarMap;
 pub use regionink_derive::Params;
 pub use registry::Registry;
@@ -56,7 +58,7 @@ pub use value::{Value, ValueKind};
 /// The version of the value types' serialized layout. It is part of every cache key, so a
 /// build whose `Value` layout changed never decodes an older build's cache records: bump it
 /// whenever a value type in this crate changes shape.
-pub const VALUE_SCHEMA: u32 = 8;
+pub const VALUE_SCHEMA: u32 = 9;
 
 /// A 32-byte content hash (blake3), used for cache keys and file contents.
 pub type Hash = [u8; 32];

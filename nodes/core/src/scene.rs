@@ -1,6 +1,8 @@
 //! `Scene`: triangle meshes in world space, and the cameras a file carried.
 
-use glam::{DVec3, Vec3};
+use glam::{DVec3, Vec2, Vec3};
+
+use crate::material::{Material, Texture};
 use serde::{Deserialize, Serialize};
 
 /// One object: a triangle mesh in world space (node transforms already applied).
@@ -20,9 +22,27 @@ pub struct MeshObject {
     /// follows these, so it moves with the object however the animation deforms it.
     #[serde(default)]
     pub rest: Vec<Vec3>,
+    /// Per vertex, the texture coordinates its material's base colour texture reads (the UV set
+    /// that texture names); empty when the object has none.
+    #[serde(default)]
+    pub uvs: Vec<Vec2>,
+    /// Per triangle, its material as an index into [`Scene::materials`]; empty when the object
+    /// has no material (each triangle then has glTF's default material, white).
+    #[serde(default)]
+    pub triangle_materials: Vec<u32>,
 }
 
 impl MeshObject {
+    /// Triangle `t`'s material index into [`Scene::materials`], `None` for the default material.
+    pub fn material_of(&self, t: usize) -> Option<u32> {
+        self.triangle_materials.get(t).copied()
+    }
+
+    /// Vertex `i`'s texture coordinates (zero when the object has none).
+    pub fn uv(&self, i: u32) -> Vec2 {
+        self.uvs.get(i as usize).copied().unwrap_or(Vec2::ZERO)
+    }
+
     /// Vertex `i`'s rest-pose position (its position when the object is not animated).
     pub fn rest_position(&self, i: u32) -> Option<Vec3> {
         let i = i as usize;
@@ -52,9 +72,29 @@ pub struct Scene {
     pub objects: Vec<MeshObject>,
     /// Cameras found in the file, in file order.
     pub cameras: Vec<SceneCamera>,
+    /// The materials the objects' triangles name ([`MeshObject::triangle_materials`]).
+    #[serde(default)]
+    pub materials: Vec<Material>,
+    /// The texture images the materials sample.
+    #[serde(default)]
+    pub textures: Vec<Texture>,
 }
 
 impl Scene {
+    /// Whether any triangle has a material of its own (else every surface is the default white).
+    pub fn has_materials(&self) -> bool {
+        !self.materials.is_empty() && self.objects.iter().any(|o| !o.triangle_materials.is_empty())
+    }
+
+    /// The linear RGBA base colour of `object`'s triangle `t` at texture coordinates `uv`
+    /// ([`Material::base_colour_at`]); the default material's white when it has none.
+    pub fn base_colour(&self, object: &MeshObject, t: usize, uv: Vec2, minifying: bool) -> [f32; 4] {
+        match object.material_of(t).and_then(|m| self.materials.get(m as usize)) {
+            Some(m) => m.base_colour_at(&self.textures, uv, minifying),
+            None => Material::default().base_colour,
+        }
+    }
+
     /// Total triangle count over all objects.
     pub fn triangle_count(&self) -> usize {
         self.objects.iter().map(|o| o.triangles.len()).sum()

@@ -49,6 +49,14 @@ pub(crate) fn check_buffers(b: &Buffers) -> Result<(), String> {
             return Err(format!("buffers `{name}` has {len} pixels, expected {pixels} ({} x {})", b.width, b.height));
         }
     }
+    for (name, len) in [("albedo", b.albedo.len()), ("material", b.material.len())] {
+        if len != 0 && len != pixels {
+            return Err(format!(
+                "buffers `{name}` has {len} pixels, expected {pixels} ({} x {}) or none",
+                b.width, b.height
+            ));
+        }
+    }
     Ok(())
 }
 
@@ -174,6 +182,10 @@ struct BuffersJson {
     depth_range: [f32; 2],
     normal: Vec<[f32; 3]>,
     object: Vec<u32>,
+    #[serde(default)]
+    albedo: Vec<[f32; 3]>,
+    #[serde(default)]
+    material: Vec<u32>,
 }
 
 /// The payload of a value (the struct inside the `Value`) as JSON. Non-finite floats become
@@ -239,6 +251,8 @@ pub(crate) fn value_from_json(kind: ValueKind, bytes: &[u8]) -> Result<Value, St
                 depth_range: b.depth_range,
                 normal: b.normal,
                 object: b.object,
+                albedo: b.albedo,
+                material: b.material,
             };
             check_buffers(&buffers)?;
             Value::Buffers(buffers.into())
@@ -271,6 +285,7 @@ mod tests {
             depth_range: [1.0, 3.0],
             normal: vec![[0.0, 0.0, 1.0], [0.0; 3]],
             object: vec![1, 0],
+            ..Default::default()
         }
     }
 

@@ -151,6 +151,7 @@ fn the_manifest_describes_every_port_and_structured_values_round_trip() {
         depth_range: [1.5, 9.0],
         normal: vec![[0.0, 0.6, 0.8], [0.0; 3]],
         object: vec![4, 0],
+        ..Default::default()
     };
     let data = serde_json::json!({"weights": [0.1, 0.2], "name": "x"});
     let script = fixture("passthrough.py");

@@ -23,6 +23,7 @@ fn buffers() -> Buffers {
         depth_range: [2.0, 6.5],
         normal: vec![[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0; 3], [0.0, -1.0, 0.0], [0.5, -0.5, 0.0], [0.0; 3]],
         object: vec![1, 2, 0, 1, 3, 0],
+        ..Default::default()
     }
 }
 
@@ -100,6 +101,7 @@ fn half_scale_box_filters_double_resolution_buffers_to_image_size() {
         depth_range: [1.0, 2.0],
         normal: vec![[0.0, 0.0, 1.0]; 8],
         object: vec![1, 1, 2, 0, 1, 1, 2, 0],
+        ..Default::default()
     };
     let dir = tempfile::tempdir().unwrap();
     let v = Value::Buffers(Arc::new(b));

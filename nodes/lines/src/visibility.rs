@@ -247,6 +247,7 @@ mod tests {
             depth_range: [1.0, 2.0],
             normal: vec![[0.0; 3]; w * h],
             object,
+            ..Default::default()
         }
     }
 

@@ -81,6 +81,7 @@ pub fn busy_drawing_with(rows: usize, cols: usize, strokes: usize) -> (Lines, Bu
         depth_range: [1.0, 2.0],
         normal: vec![[0.0, 0.0, 1.0]; n],
         object,
+        ..Default::default()
     };
     (lines, buffers)
 }
@@ -105,7 +106,7 @@ pub fn fake_buffers(width: u32, height: u32) -> Buffers {
             }
         }
     }
-    Buffers { width, height, scale: 1.0, depth, depth_range: [1.0, 2.0], normal, object }
+    Buffers { width, height, scale: 1.0, depth, depth_range: [1.0, 2.0], normal, object, ..Default::default() }
 }
 
 /// Segments of a random drawing: an ellipse outline, `lines` random chords (some in

@@ -181,7 +181,16 @@ fn buffers(width: u32, height: u32, scale: f32) -> Buffers {
             }
         }
     }
-    Buffers { width: bw, height: bh, scale, depth, depth_range: [1.0, 2.0], normal: vec![[0.0, 0.0, 1.0]; n], object }
+    Buffers {
+        width: bw,
+        height: bh,
+        scale,
+        depth,
+        depth_range: [1.0, 2.0],
+        normal: vec![[0.0, 0.0, 1.0]; n],
+        object,
+        ..Default::default()
+    }
 }
 
 #[derive(Debug, Clone)]

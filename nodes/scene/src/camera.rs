@@ -323,8 +323,10 @@ mod tests {
                 positions: vec![Vec3::splat(-0.5), Vec3::splat(0.5), Vec3::new(0.5, -0.5, -0.5)],
                 triangles: vec![[0, 1, 2]],
                 rest: Vec::new(),
+                ..Default::default()
             }],
             cameras: vec![],
+            ..Default::default()
         }
     }
 
@@ -387,12 +389,14 @@ mod tests {
             positions: (0..8).map(corner).collect(),
             triangles: quads.iter().flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]).collect(),
             rest: Vec::new(),
+            ..Default::default()
         };
         let floor = MeshObject {
             name: "floor".into(),
             positions: vec![v(-5., -2., -5.), v(5., -2., -5.), v(5., -2., 5.), v(-5., -2., 5.)],
             triangles: vec![[0, 1, 2], [0, 2, 3]],
             rest: Vec::new(),
+            ..Default::default()
         };
         let scene = Scene { objects: vec![cube, floor], ..Default::default() };
         let cam = |eye: [f64; 3], target: [f64; 3]| {

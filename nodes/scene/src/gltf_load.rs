@@ -178,7 +178,7 @@ fn load_gltf_within(
             walker.skipped_modes
         ));
     }
-    Ok(Scene { objects: walker.objects, cameras: walker.cameras })
+    Ok(Scene { objects: walker.objects, cameras: walker.cameras, ..Default::default() })
 }
 
 /// Checks a GLB header before gltf parses it (its own check underflows on a length below 12).

@@ -50,20 +50,35 @@ pub fn sanitize(objects: &mut Vec<MeshObject>) -> Dropped {
     for object in objects.iter_mut() {
         let n = object.positions.len();
         let finite: Vec<bool> = object.positions.iter().map(|p| p.is_finite()).collect();
-        object.triangles.retain(|t| {
-            if t.iter().any(|&i| i as usize >= n) {
-                dropped.out_of_range += 1;
-                false
-            } else if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
-                dropped.repeated += 1;
-                false
-            } else if !t.iter().all(|&i| finite[i as usize]) {
-                dropped.non_finite += 1;
-                false
-            } else {
-                true
-            }
-        });
+        let keep: Vec<bool> = object
+            .triangles
+            .iter()
+            .map(|t| {
+                if t.iter().any(|&i| i as usize >= n) {
+                    dropped.out_of_range += 1;
+                    false
+                } else if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
+                    dropped.repeated += 1;
+                    false
+                } else if !t.iter().all(|&i| finite[i as usize]) {
+                    dropped.non_finite += 1;
+                    false
+                } else {
+                    true
+                }
+            })
+            .collect();
+        let mut kept = keep.iter();
+        object.triangles.retain(|_| kept.next().copied().unwrap_or(false));
+        if object.triangle_materials.len() == keep.len() {
+            let mut kept = keep.iter();
+            object.triangle_materials.retain(|_| kept.next().copied().unwrap_or(false));
+        } else {
+            object.triangle_materials.clear();
+        }
+        if object.uvs.len() != n {
+            object.uvs.clear();
+        }
     }
     let before = objects.len();
     objects.retain(|o| !o.triangles.is_empty());
@@ -121,12 +136,16 @@ pub fn check_mesh(object: &MeshObject) -> MeshCheck {
 pub fn subdivide(o: &MeshObject) -> MeshObject {
     let mut positions = o.positions.clone();
     let mut rest = o.rest.clone();
+    let mut uvs = o.uvs.clone();
     let mut mids: std::collections::HashMap<(u32, u32), u32> = std::collections::HashMap::new();
     let mut mid = |a: u32, b: u32, positions: &mut Vec<glam::Vec3>| {
         *mids.entry((a.min(b), a.max(b))).or_insert_with(|| {
             positions.push((positions[a as usize] + positions[b as usize]) * 0.5);
             if !rest.is_empty() {
                 rest.push((rest[a as usize] + rest[b as usize]) * 0.5);
+            }
+            if !uvs.is_empty() {
+                uvs.push((uvs[a as usize] + uvs[b as usize]) * 0.5);
             }
             (positions.len() - 1) as u32
         })
@@ -136,7 +155,8 @@ pub fn subdivide(o: &MeshObject) -> MeshObject {
         let (ab, bc, ca) = (mid(a, b, &mut positions), mid(b, c, &mut positions), mid(c, a, &mut positions));
         triangles.extend([[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
     }
-    MeshObject { name: o.name.clone(), positions, triangles, rest }
+    let triangle_materials = o.triangle_materials.iter().flat_map(|&m| [m; 4]).collect();
+    MeshObject { name: o.name.clone(), positions, triangles, rest, uvs, triangle_materials }
 }
 
 #[cfg(test)]
@@ -151,8 +171,15 @@ mod tests {
                 positions: vec![Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::new(f32::NAN, 0.0, 0.0)],
                 triangles: vec![[0, 1, 2], [0, 1, 3], [0, 1, 9], [1, 1, 2], [2, 1, 0]],
                 rest: Vec::new(),
+                ..Default::default()
             },
-            MeshObject { name: "b".into(), positions: vec![Vec3::ZERO], triangles: vec![[0, 0, 0]], rest: Vec::new() },
+            MeshObject {
+                name: "b".into(),
+                positions: vec![Vec3::ZERO],
+                triangles: vec![[0, 0, 0]],
+                rest: Vec::new(),
+                ..Default::default()
+            },
         ];
         let d = sanitize(&mut objects);
         assert_eq!(d, Dropped { non_finite: 1, out_of_range: 1, repeated: 2, empty_objects: 1 });
@@ -178,6 +205,7 @@ mod tests {
             positions: vec![Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::Z],
             triangles: vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
             rest: Vec::new(),
+            ..Default::default()
         };
         let c = check_mesh(&o);
         assert!(c.closed_oriented && c.volume > 0.0 && !c.duplicate_positions, "{c:?}");

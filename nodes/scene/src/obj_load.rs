@@ -39,9 +39,9 @@ pub(crate) fn load_obj(ctx: &Context, path: &Path, bytes: &[u8]) -> Result<Scene
         let triangles: Vec<[u32; 3]> = mesh.indices.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
         let name =
             if model.name.is_empty() || model.name == "unnamed_object" { format!("object{i}") } else { model.name };
-        objects.push(MeshObject { name, positions, triangles, rest: Vec::new() });
+        objects.push(MeshObject { name, positions, triangles, rest: Vec::new(), ..Default::default() });
     }
-    Ok(Scene { objects, cameras: Vec::new() })
+    Ok(Scene { objects, cameras: Vec::new(), ..Default::default() })
 }
 
 /// tobj on the reduced text, with the options loading uses (and the property test checks).

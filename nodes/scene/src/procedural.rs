@@ -180,6 +180,7 @@ impl Builder {
             positions: self.positions.iter().map(|p| Vec3::new(p.x as f32, p.y as f32, p.z as f32)).collect(),
             triangles: self.triangles,
             rest: Vec::new(),
+            ..Default::default()
         }
     }
 }
@@ -376,7 +377,7 @@ pub fn build(p: &ProceduralParams) -> Scene {
         let turn = rng.next_f64() * PI / 3.0;
         objects.push(bolt(&format!("bolt_{k}"), hx, hz, turn, d));
     }
-    Scene { objects, cameras: Vec::new() }
+    Scene { objects, cameras: Vec::new(), ..Default::default() }
 }
 
 #[cfg(test)]

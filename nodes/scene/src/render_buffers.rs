@@ -560,7 +560,16 @@ pub fn rasterize_scene(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32
             *v = if span > 0.0 { ((*v - depth_range[0]) / span).clamp(0.0, 1.0) } else { 0.0 };
         }
     });
-    Ok(Buffers { width: width as u32, height: height as u32, scale, depth, depth_range, normal, object })
+    Ok(Buffers {
+        width: width as u32,
+        height: height as u32,
+        scale,
+        depth,
+        depth_range,
+        normal,
+        object,
+        ..Default::default()
+    })
 }
 
 #[cfg(test)]
@@ -586,8 +595,10 @@ mod tests {
                 ],
                 triangles: vec![[0, 1, 2], [0, 2, 3]],
                 rest: Vec::new(),
+                ..Default::default()
             }],
             cameras: vec![],
+            ..Default::default()
         }
     }
 
@@ -629,8 +640,10 @@ mod tests {
                 // Wound clockwise from the eye: the normal must still come out facing it.
                 triangles: vec![[0, 2, 1], [0, 3, 2]],
                 rest: Vec::new(),
+                ..Default::default()
             }],
             cameras: vec![],
+            ..Default::default()
         };
         let camera = Camera::look_at(DVec3::new(0.0, 0.0, 5.0), DVec3::ZERO, DVec3::Y, 60.0, 64, 64).unwrap();
         let b = rasterize_scene(&ctx(), &scene, &camera, 1.0).unwrap();
@@ -668,8 +681,10 @@ mod tests {
                 ],
                 triangles: vec![[0, 2, 1], [0, 3, 2]],
                 rest: Vec::new(),
+                ..Default::default()
             }],
             cameras: vec![],
+            ..Default::default()
         };
         let camera = Camera::look_at(DVec3::ZERO, DVec3::new(0.0, 0.0, -1.0), DVec3::Y, 90.0, 80, 60).unwrap();
         let b = rasterize_scene(&ctx(), &scene, &camera, 1.0).unwrap();
@@ -690,7 +705,7 @@ mod tests {
         let b = rasterize_scene(&ctx(), &scene, &camera, 1.0).unwrap();
         assert_eq!(b.object[16 * 32 + 16], 2);
         // Identical coplanar copies: the first object wins everywhere.
-        let twin = Scene { objects: vec![front.clone(), front], cameras: vec![] };
+        let twin = Scene { objects: vec![front.clone(), front], cameras: vec![], ..Default::default() };
         let b = rasterize_scene(&ctx(), &twin, &camera, 1.0).unwrap();
         assert!(b.object.iter().all(|&o| o != 2));
     }
@@ -708,8 +723,10 @@ mod tests {
                 ],
                 triangles: vec![[0, 1, 2], [2, 3, 7], [2, 2, 2], [1, 2, 3]],
                 rest: Vec::new(),
+                ..Default::default()
             }],
             cameras: vec![],
+            ..Default::default()
         };
         let camera = cam(DVec3::new(0.0, 0.0, 3.0), 16, 16);
         let b = rasterize_scene(&ctx(), &scene, &camera, 1.0).unwrap();

@@ -139,11 +139,11 @@ pub fn length_of(lines: &Lines, kind: LineKind) -> f64 {
 }
 
 pub fn object(name: &str, positions: Vec<Vec3>, triangles: Vec<[u32; 3]>) -> MeshObject {
-    MeshObject { name: name.into(), positions, triangles, rest: Vec::new() }
+    MeshObject { name: name.into(), positions, triangles, rest: Vec::new(), ..Default::default() }
 }
 
 pub fn scene(objects: Vec<MeshObject>) -> Scene {
-    Scene { objects, cameras: vec![] }
+    Scene { objects, cameras: vec![], ..Default::default() }
 }
 
 /// A unit cube centred at `c`, 8 shared vertices, outward counter-clockwise triangles.

@@ -52,7 +52,16 @@ pub fn buffers_with(width: u32, height: u32, scale: f32, object: impl Fn(f64, f6
         }
     }
     let n = depth.len();
-    Buffers { width: bw, height: bh, scale, depth, depth_range: [1.0, 2.0], normal: vec![[0.0; 3]; n], object: obj }
+    Buffers {
+        width: bw,
+        height: bh,
+        scale,
+        depth,
+        depth_range: [1.0, 2.0],
+        normal: vec![[0.0; 3]; n],
+        object: obj,
+        ..Default::default()
+    }
 }
 
 pub fn empty_buffers(width: u32, height: u32) -> Buffers {
