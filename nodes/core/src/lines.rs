@@ -18,11 +18,17 @@ pub enum LineKind {
     Boundary,
     /// Crease: both triangles front-facing, normals apart by more than the crease angle.
     Crease,
+    /// Material boundary: an edge between faces of different materials (Freestyle's).
+    MaterialBoundary,
+    /// Colour boundary: an edge across which the faces' sampled base colours differ by more
+    /// than a threshold (one material, a palette texture).
+    ColourBoundary,
 }
 
 impl LineKind {
     /// Every kind.
-    pub const ALL: [LineKind; 3] = [Self::Contour, Self::Boundary, Self::Crease];
+    pub const ALL: [LineKind; 5] =
+        [Self::Contour, Self::Boundary, Self::Crease, Self::MaterialBoundary, Self::ColourBoundary];
 
     /// Lower-case name, as used in summaries and SVG classes.
     pub fn name(self) -> &'static str {
@@ -30,6 +36,8 @@ impl LineKind {
             Self::Contour => "contour",
             Self::Boundary => "boundary",
             Self::Crease => "crease",
+            Self::MaterialBoundary => "material",
+            Self::ColourBoundary => "colour",
         }
     }
 }

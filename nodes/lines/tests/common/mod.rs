@@ -92,6 +92,8 @@ pub fn summary(lines: &Lines) -> Value {
             LineKind::Contour => 1,
             LineKind::Boundary => 2,
             LineKind::Crease => 4,
+            // Snapshot scenes have no materials.
+            LineKind::MaterialBoundary | LineKind::ColourBoundary => 8,
         };
         let n = p.vertices.len();
         let segs = if p.closed { n } else { n - 1 };
