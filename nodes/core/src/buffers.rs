@@ -32,6 +32,10 @@ pub struct Buffers {
     /// triangle has the default material. Empty when the scene has no materials.
     #[serde(default)]
     pub material: Vec<u32>,
+    /// The camera the buffers were rendered through (image size and projection), when known
+    /// (`render_buffers` always sets it; a loaded depth pass may not carry one).
+    #[serde(default)]
+    pub camera: Option<crate::Camera>,
 }
 
 impl Buffers {

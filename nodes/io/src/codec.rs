@@ -186,6 +186,8 @@ struct BuffersJson {
     albedo: Vec<[f32; 3]>,
     #[serde(default)]
     material: Vec<u32>,
+    #[serde(default)]
+    camera: Option<regionink_core::Camera>,
 }
 
 /// The payload of a value (the struct inside the `Value`) as JSON. Non-finite floats become
@@ -253,6 +255,7 @@ pub(crate) fn value_from_json(kind: ValueKind, bytes: &[u8]) -> Result<Value, St
                 object: b.object,
                 albedo: b.albedo,
                 material: b.material,
+                camera: b.camera,
             };
             check_buffers(&buffers)?;
             Value::Buffers(buffers.into())

@@ -568,6 +568,7 @@ pub fn rasterize_scene(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32
         depth_range,
         normal,
         object,
+        camera: Some(camera.clone()),
         ..Default::default()
     })
 }
