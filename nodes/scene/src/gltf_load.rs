@@ -2,7 +2,8 @@
 //!
 //! The document is parsed with `gltf::Gltf::from_slice` on bytes the `Context` read; buffers
 //! are resolved here (GLB binary chunk, `data:` base64 URIs, external files relative to the
-//! model's folder, read through the `Context`); images are never loaded.
+//! model's folder, read through the `Context`); materials and the images of their base colour
+//! textures are read by `gltf_materials`.
 //!
 //! Before any data is read, every buffer is checked to be at least its declared `byteLength`,
 //! every buffer view to fit in its buffer and every accessor (and sparse block) to fit in its
@@ -97,6 +98,7 @@ fn load_gltf_within(
     check_views_and_accessors(path, doc, &buffers)?;
     check_cameras(path, doc)?;
     check_tree(path, doc)?;
+    let materials = crate::gltf_materials::read_materials(ctx, path, doc, &buffers)?;
     let animated = match playback {
         Some(playback) => {
             let animation = animation::pick(path, doc, &playback.animation)?;
@@ -119,6 +121,7 @@ fn load_gltf_within(
         placed_vertices: 0,
         placed_triangles: 0,
         animated,
+        materials: &materials,
     };
     let roots: Vec<gltf::Node> = match doc.default_scene().or_else(|| doc.scenes().next()) {
         Some(scene) => scene.nodes().collect(),
@@ -178,7 +181,18 @@ fn load_gltf_within(
             walker.skipped_modes
         ));
     }
-    Ok(Scene { objects: walker.objects, cameras: walker.cameras, ..Default::default() })
+    let mut scene = Scene { objects: walker.objects, cameras: walker.cameras, ..Default::default() };
+    if doc.materials().next().is_some() {
+        scene.materials = materials.materials;
+        scene.textures = materials.textures;
+    } else {
+        // No material in the file: every surface is the default, and nothing is stored.
+        scene.objects.iter_mut().for_each(|o| {
+            o.triangle_materials.clear();
+            o.uvs.clear();
+        });
+    }
+    Ok(scene)
 }
 
 /// Checks a GLB header before gltf parses it (its own check underflows on a length below 12).
@@ -262,7 +276,7 @@ fn resolve_buffers(
 
 /// Decodes `data:[<media type>][;base64],<data>`: strict standard base64 (RFC 4648, padded, no
 /// whitespace, no URL-safe letters) or percent-encoded bytes; an error says what is malformed.
-fn decode_data_uri(uri: &str) -> Result<Vec<u8>, String> {
+pub(crate) fn decode_data_uri(uri: &str) -> Result<Vec<u8>, String> {
     let Some((head, payload)) = uri.strip_prefix("data:").and_then(|rest| rest.split_once(',')) else {
         return Err("malformed `data:` URI (no `,` before its data)".into());
     };
@@ -276,7 +290,7 @@ fn decode_data_uri(uri: &str) -> Result<Vec<u8>, String> {
 }
 
 /// Decodes `%XX` escapes (URIs of external buffers); invalid escapes are kept as they are.
-fn percent_decode(s: &str) -> String {
+pub(crate) fn percent_decode(s: &str) -> String {
     percent_encoding::percent_decode_str(s).decode_utf8_lossy().into_owned()
 }
 
@@ -621,6 +635,8 @@ struct Walker<'a> {
     /// The pose when an animation plays; `None` is the rest pose, skins and morph targets not
     /// applied.
     animated: Option<Animated>,
+    /// The file's materials (and the UV set each one's texture reads).
+    materials: &'a crate::gltf_materials::Materials,
 }
 
 /// An animation's pose and what follows from it for the whole load.
@@ -761,6 +777,27 @@ impl Walker<'_> {
                 }
                 None => (0..rows.len() as u32).collect(),
             };
+            let material = self.materials.index_of(prim.material().index());
+            let uv_set = self.materials.uv_sets.get(material as usize).copied().flatten();
+            let uvs = match uv_set.and_then(|set| prim.get(&Semantic::TexCoords(set))) {
+                Some(acc) if acc.count() == rows.len() && acc.dimensions() == Dimensions::Vec2 => {
+                    check_viewless(path, &acc, &format!("TEXCOORD of {what}"), limits.viewless)?;
+                    read_rows::<2>(path, &acc, self.buffers)?
+                }
+                Some(acc) => {
+                    return Err(StageError::file(
+                        path,
+                        format!("accessor {}: TEXCOORD of {what} must be VEC2 with one row per vertex", acc.index()),
+                    ));
+                }
+                None => Vec::new(),
+            };
+            if !uvs.is_empty() || !object.uvs.is_empty() {
+                // Every vertex of the object gets coordinates once any primitive has them.
+                object.uvs.resize(base, glam::Vec2::ZERO);
+                object.uvs.extend(uvs.iter().map(|r| glam::Vec2::new(r[0] as f32, r[1] as f32)));
+                object.uvs.resize(base + rows.len(), glam::Vec2::ZERO);
+            }
             let off = |i: u32| if (i as usize) < rows.len() { i + base as u32 } else { u32::MAX };
             let mut push = |a: u32, b: u32, c: u32| {
                 let t = [off(a), off(b), off(c)];
@@ -783,6 +820,7 @@ impl Walker<'_> {
                     }
                 }
             }
+            object.triangle_materials.resize(object.triangles.len(), material);
         }
         if !object.triangles.is_empty() {
             self.objects.push(object);

@@ -23,7 +23,10 @@ pub mod render_buffers;
 
 mod deform;
 mod gltf_load;
+mod gltf_materials;
 mod obj_load;
+mod obj_materials;
+mod textures;
 
 pub use camera::{CameraMode, CameraParams, CameraStage};
 pub use load_mesh::{LoadMesh, LoadMeshParams, UpAxis};

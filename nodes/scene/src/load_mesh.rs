@@ -4,7 +4,8 @@
 //! Y-up turn, and the final clean-up every loader shares ([`sanitize`]): triangles with
 //! NaN/infinite vertices, out-of-range or repeated indices are dropped with one warning giving
 //! the counts, and a file that ends up with no triangle is an error naming it. The formats
-//! themselves live in `obj_load` (tobj) and `gltf_load` (gltf, buffers resolved here).
+//! themselves live in `obj_load` (tobj) and `gltf_load` (gltf, buffers resolved here), their
+//! materials in `obj_materials` and `gltf_materials` (textures decoded by `textures`).
 //!
 //! With `animation` set, a glTF file is posed by that animation at the frame's time
 //! ([`crate::animation`], `deform`) and the stage reads the time; unset, it loads the rest
@@ -61,7 +62,7 @@ impl Stage for LoadMesh {
     }
 
     fn version(&self) -> u32 {
-        1
+        2
     }
 
     fn doc(&self) -> &'static str {
@@ -69,8 +70,10 @@ impl Stage for LoadMesh {
          applied, instanced meshes placed each time, skinned meshes in their stored bind pose) into \
          a scene of world-space meshes, one object per OBJ group/object or per placed glTF mesh, plus \
          the file's cameras. With `animation`, a glTF animation is sampled at the frame's time: node \
-         transforms, skins, morph targets and cameras move. Invalid triangles are dropped with a \
-         warning; no triangle at all is an error."
+         transforms, skins, morph targets and cameras move. Materials are kept: glTF base colour \
+         (factor, texture with its UV set, sampler and KHR_texture_transform) and OBJ .mtl (Kd, \
+         map_Kd), their files read like the model. Invalid triangles are dropped with a warning; \
+         no triangle at all is an error."
     }
 
     fn validate(&self, params: &Self::Params) -> Vec<ParamIssue> {

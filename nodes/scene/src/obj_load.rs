@@ -2,10 +2,10 @@
 //!
 //! Only positions and faces matter here, so the text is first reduced to `v`, `f`, `o` and `g`
 //! lines with face corners cut to their position index (`7/3/2` -> `7`): texture and normal
-//! references can then never be out of range (tobj never sees them, so a bad `vt`/`vn` index
-//! is not an error here), `l`/`p` lines never become degenerate triangles, and no material
-//! library is ever opened (the material loader returns nothing anyway). Polygons are
-//! fan-triangulated by tobj; each `o`/`g` becomes one `MeshObject`.
+//! references can then never be out of range (tobj never sees them), and `l`/`p` lines never
+//! become degenerate triangles. Polygons are fan-triangulated by tobj; each `o`/`g` becomes one
+//! `MeshObject`. Materials (`mtllib`, `usemtl`, `vt`) are read by `obj_materials` and laid
+//! onto tobj's triangles afterwards, only when the file names a material library.
 //!
 //! The same pass checks every line it keeps exactly as tobj would judge the reduced text, so
 //! that a bad file is an error naming `file:line:column` (tobj's own errors name no line) and
@@ -41,7 +41,19 @@ pub(crate) fn load_obj(ctx: &Context, path: &Path, bytes: &[u8]) -> Result<Scene
             if model.name.is_empty() || model.name == "unnamed_object" { format!("object{i}") } else { model.name };
         objects.push(MeshObject { name, positions, triangles, rest: Vec::new(), ..Default::default() });
     }
-    Ok(Scene { objects, cameras: Vec::new(), ..Default::default() })
+    let mut scene = Scene { objects, cameras: Vec::new(), ..Default::default() };
+    if let Some(surface) = crate::obj_materials::read_surface(ctx, path, &text)? {
+        if surface.apply(&mut scene.objects).is_some() {
+            scene.materials = surface.materials;
+            scene.textures = surface.textures;
+        } else {
+            ctx.warn(format!(
+                "{}: the faces' materials could not be matched to the triangles; drawn with the default material",
+                path.display()
+            ));
+        }
+    }
+    Ok(scene)
 }
 
 /// tobj on the reduced text, with the options loading uses (and the property test checks).

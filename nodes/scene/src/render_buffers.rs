@@ -1,5 +1,5 @@
 //! The `render_buffers` stage: a deterministic CPU rasterizer of a [`Scene`] seen by a
-//! [`Camera`], producing the depth, normal and object-id [`Buffers`].
+//! [`Camera`], producing the depth, normal, object-id, albedo and material-id [`Buffers`].
 //!
 //! Pipeline:
 //! 1. Every vertex goes to camera space (f64) and gets an outcode against five planes: the near
@@ -18,7 +18,10 @@
 //!    the bytes are deterministic.
 //! 6. Resolve (per band, while it is in cache, then one normalizing pass): depth normalized to 0..1 over the visible `zc` range (background
 //!    `f32::INFINITY`), object index + 1 (0 on background), unit world-space face normal flipped
-//!    to face the eye (zero on background).
+//!    to face the eye (zero on background). When the scene has materials, the albedo (linear
+//!    base colour: factor times texture, the texture read where the pixel centre's ray meets the
+//!    triangle, so perspective-correct; its `min` filter where the triangle has more texels than
+//!    pixels) and the material index + 1.
 
 use std::sync::Arc;
 
@@ -62,12 +65,13 @@ impl Stage for RenderBuffers {
     }
 
     fn version(&self) -> u32 {
-        1
+        2
     }
 
     fn doc(&self) -> &'static str {
         "Rasterizes the scene on the CPU at depth_scale times the camera's image size: normalized \
-         depth (background = infinity), world-space normals facing the eye, and object ids (index + 1)."
+         depth (background = infinity), world-space normals facing the eye, object ids (index + 1), \
+         and when the scene has materials the albedo (linear base colour) and material ids (index + 1)."
     }
 
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
@@ -87,7 +91,7 @@ impl Stage for RenderBuffers {
     }
 
     fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
-        vec![PortSpec::new("buffers", ValueKind::Buffers, "depth, normal and object-id rasters")]
+        vec![PortSpec::new("buffers", ValueKind::Buffers, "depth, normal, object-id, albedo and material-id rasters")]
     }
 
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
@@ -512,15 +516,26 @@ pub fn rasterize_scene(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32
     let mut depth = vec![0.0f32; width * height];
     let mut object = vec![0u32; width * height];
     let mut normal = vec![[0.0f32; 3]; width * height];
+    // Albedo and material ids only when the scene has materials (else every surface is white).
+    let surfaces = scene.has_materials().then(|| Surfaces { scene, view: &view, offsets: &offsets });
+    let n_surface = if surfaces.is_some() { width * height } else { 0 };
+    let mut albedo = vec![[0.0f32; 3]; n_surface];
+    let mut material = vec![0u32; n_surface];
+    let surface_chunks: Vec<Option<(&mut [[f32; 3]], &mut [u32])>> = if surfaces.is_some() {
+        albedo.chunks_mut(BAND * width).zip(material.chunks_mut(BAND * width)).map(Some).collect()
+    } else {
+        (0..bands).map(|_| None).collect()
+    };
     // Each band is rasterized, then resolved while it is in cache: 1/zc becomes zc, the
-    // triangle id becomes object index + 1, and the normal is filled in.
+    // triangle id becomes object index + 1, and the normal (and albedo, material) is filled in.
     let (zmin, zmax) = depth
         .par_chunks_mut(BAND * width)
         .zip(object.par_chunks_mut(BAND * width))
         .zip(normal.par_chunks_mut(BAND * width))
         .zip(bins.par_iter())
+        .zip(surface_chunks.into_par_iter())
         .enumerate()
-        .map(|(band, (((wb, ib), nb), bin))| {
+        .map(|(band, ((((wb, ib), nb), bin), mut surface_band))| {
             ctx.check_cancelled()?;
             let rows = wb.len() / width;
             for &t in bin {
@@ -530,10 +545,21 @@ pub fn rasterize_scene(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32
             }
             let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
             let mut cache: (u32, [f32; 3], u32) = (NONE, [0.0; 3], 0);
-            for ((w, id), n) in wb.iter_mut().zip(ib.iter_mut()).zip(nb.iter_mut()) {
+            let mut surface_cache: Option<Surface> = None;
+            for (i, ((w, id), n)) in wb.iter_mut().zip(ib.iter_mut()).zip(nb.iter_mut()).enumerate() {
                 if *w <= 0.0 {
                     *w = f32::INFINITY;
                     continue;
+                }
+                if let (Some(surfaces), Some((ab, mb))) = (&surfaces, &mut surface_band) {
+                    if surface_cache.as_ref().is_none_or(|c| c.id != *id) {
+                        surface_cache = Some(surfaces.surface(*id));
+                    }
+                    if let Some(c) = &surface_cache {
+                        let (x, y) = (i % width, band * BAND + i / width);
+                        ab[i] = c.albedo_at(surfaces, x, y);
+                        mb[i] = c.material;
+                    }
                 }
                 if cache.0 != *id {
                     cache = (*id, normal_of(*id), object_of(*id) as u32 + 1);
@@ -568,9 +594,116 @@ pub fn rasterize_scene(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32
         depth_range,
         normal,
         object,
+        albedo,
+        material,
         camera: Some(camera.clone()),
-        ..Default::default()
     })
+}
+
+/// What the albedo and material buffers read: the scene's materials, seen through the view.
+struct Surfaces<'a> {
+    scene: &'a Scene,
+    view: &'a View,
+    offsets: &'a [u32],
+}
+
+/// The visible surface of one triangle: its material, and either its one colour or what its
+/// texture is sampled with.
+struct Surface {
+    id: u32,
+    /// Material index + 1 (0: the default material).
+    material: u32,
+    /// The colour when it does not vary over the triangle (no texture).
+    flat: Option<[f32; 3]>,
+    /// World positions and texture coordinates of the corners, and whether the texture is
+    /// minified there (more than one texel per buffer pixel).
+    corners: [DVec3; 3],
+    uvs: [glam::Vec2; 3],
+    minifying: bool,
+    object: usize,
+    triangle: usize,
+}
+
+impl Surfaces<'_> {
+    fn surface(&self, id: u32) -> Surface {
+        let oi = self.offsets.partition_point(|&o| o <= id).saturating_sub(1);
+        let first = self.offsets.get(oi).copied().unwrap_or(0);
+        let triangle = (id - first) as usize;
+        let white = Surface {
+            id,
+            material: 0,
+            flat: Some([1.0; 3]),
+            corners: [DVec3::ZERO; 3],
+            uvs: [glam::Vec2::ZERO; 3],
+            minifying: false,
+            object: oi,
+            triangle,
+        };
+        let Some(o) = self.scene.objects.get(oi) else { return white };
+        let Some(t) = o.triangles.get(triangle) else { return white };
+        let index = o.material_of(triangle);
+        let Some(m) = index.and_then(|m| self.scene.materials.get(m as usize)) else { return white };
+        let rgb = |c: [f32; 4]| [c[0], c[1], c[2]];
+        let material = index.map_or(0, |m| m + 1);
+        let texture = m.texture.as_ref().and_then(|t| self.scene.textures.get(t.texture as usize));
+        let Some(texture) = texture else {
+            return Surface { material, flat: Some(rgb(m.base_colour)), ..white };
+        };
+        let corners = t.map(|i| o.positions.get(i as usize).map_or(DVec3::ZERO, |p| p.as_dvec3()));
+        let uvs = t.map(|i| o.uv(i));
+        // Texels per buffer pixel, from the triangle's areas in texture and on screen.
+        let cam = corners.map(|p| self.view.to_camera(p));
+        let minifying = if cam.iter().all(|c| c.z > self.view.near) {
+            let screen = cam.map(|c| {
+                let (x, y, _) = self.view.project(c);
+                glam::DVec2::new(f64::from(x), f64::from(y)) / SUB as f64
+            });
+            let screen_area = (screen[1] - screen[0]).perp_dot(screen[2] - screen[0]).abs();
+            let tex = uvs.map(|u| glam::DVec2::new(f64::from(u.x), f64::from(u.y)));
+            let texel_area = (tex[1] - tex[0]).perp_dot(tex[2] - tex[0]).abs()
+                * f64::from(texture.width)
+                * f64::from(texture.height);
+            texel_area > screen_area
+        } else {
+            false
+        };
+        Surface { material, flat: None, corners, uvs, minifying, ..white }
+    }
+}
+
+impl Surface {
+    /// The linear base colour at buffer pixel `(x, y)`'s centre: the texture is read at the
+    /// point where the pixel's ray meets the triangle (perspective-correct).
+    fn albedo_at(&self, surfaces: &Surfaces, x: usize, y: usize) -> [f32; 3] {
+        if let Some(c) = self.flat {
+            return c;
+        }
+        let view = surfaces.view;
+        let dx = (x as f64 + 0.5 - view.cx) / view.k;
+        let dy = -(y as f64 + 0.5 - view.cy) / view.k;
+        let dir = view.right * dx + view.up * dy + view.forward;
+        let [a, b, c] = self.corners;
+        let (e1, e2) = (b - a, c - a);
+        let p = dir.cross(e2);
+        let det = e1.dot(p);
+        let (u, v) = if det.abs() > 1e-300 {
+            let s = view.eye - a;
+            let u = s.dot(p) / det;
+            let q = s.cross(e1);
+            (u, dir.dot(q) / det)
+        } else {
+            (1.0 / 3.0, 1.0 / 3.0)
+        };
+        // A pixel centre just outside the triangle (fill rule, snapping) reads its edge.
+        let (u, v) = (u.clamp(0.0, 1.0), v.clamp(0.0, 1.0));
+        let (u, v) = if u + v > 1.0 { (u / (u + v), v / (u + v)) } else { (u, v) };
+        let w = 1.0 - u - v;
+        let uv = self.uvs[0] * w as f32 + self.uvs[1] * u as f32 + self.uvs[2] * v as f32;
+        let scene = surfaces.scene;
+        let Some(object) = scene.objects.get(self.object) else { return [1.0; 3] };
+        let c = scene.base_colour(object, self.triangle, uv, self.minifying);
+        [c[0], c[1], c[2]]
+    }
 }
 
 #[cfg(test)]

@@ -59,8 +59,9 @@ fn external_buffers_are_recorded_dependencies() {
     load_scene(&c, &dir.join("Suzanne/Suzanne.gltf"), UpAxis::Y).unwrap();
     let reads: Vec<String> =
         c.records().reads.iter().map(|r| r.path.file_name().unwrap().to_string_lossy().into_owned()).collect();
-    // The .bin is read through the context; the PNG textures are never read.
-    assert_eq!(reads, ["Suzanne.gltf", "Suzanne.bin"]);
+    // The .bin and the base colour texture are read through the context; the metallic-roughness
+    // texture, which nothing draws, is never read.
+    assert_eq!(reads, ["Suzanne.gltf", "Suzanne.bin", "Suzanne_BaseColor.png"]);
 }
 
 #[test]
