@@ -16,7 +16,7 @@ use regionink_core::{Buffers, Camera, Context, LineKind, Lines, MeshEdge, Scene,
 use crate::params::ExtractLinesParams;
 use crate::polylines::{Tagged, chain};
 use crate::segments::{EdgeGeom, Piece, View, visible_pieces};
-use crate::topology::{Classify, FeatureEdge, feature_edges, triangles};
+use crate::topology::{Classify, FaceSurface, FeatureEdge, feature_edges, triangles};
 use crate::visibility::Probe;
 use crate::weld::weld;
 
@@ -27,7 +27,7 @@ const CHUNK: usize = 2048;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Stats {
     /// Candidate feature edges (before visibility), per kind in [`LineKind::ALL`] order.
-    pub candidates: [usize; 3],
+    pub candidates: [usize; LineKind::ALL.len()],
     /// Visible pieces before chaining.
     pub pieces: usize,
 }
@@ -83,7 +83,8 @@ pub fn extract_with_stats(
             let tris = triangles(&object.positions, &object.triangles, &rep, view.eye);
             drop(rep);
             ctx.check_cancelled()?;
-            let found = feature_edges(object.positions.len(), &tris, rules);
+            let surface = FaceSurface::of(scene, object, p);
+            let found = feature_edges(object.positions.len(), &tris, rules, &surface);
             ctx.progress_inc(1);
             Ok::<_, StageError>((found, tris.iter().map(|t| t.normal).collect()))
         })
@@ -285,7 +286,8 @@ impl<'a> Checker<'a> {
         for (oi, object) in scene.objects.iter().enumerate() {
             let rep = weld(&object.positions, p.weld_tolerance * diag);
             let tris = triangles(&object.positions, &object.triangles, &rep, view.eye);
-            for e in feature_edges(object.positions.len(), &tris, rules) {
+            let surface = FaceSurface::of(scene, object, p);
+            for e in feature_edges(object.positions.len(), &tris, rules, &surface) {
                 edges.insert((oi as u32, e.a, e.b), e);
             }
             normals.push(tris.iter().map(|t| t.normal).collect());

@@ -51,6 +51,17 @@ pub struct ExtractLinesParams {
     pub sample_spacing: f64,
     /// visible polylines shorter than this many pixels are dropped, >= 0
     pub min_length: f64,
+    /// extract material boundaries: edges between faces of different materials (Freestyle's
+    /// material boundary), where no contour or crease is
+    pub material_boundaries: bool,
+    /// extract colour boundaries: edges across which the faces' base colours (factor times
+    /// texture, sampled over each face) differ by more than colour_threshold, where no contour,
+    /// crease or material boundary is
+    pub colour_boundaries: bool,
+    /// colour boundary threshold: the largest difference of one sRGB channel (0..1) between the
+    /// two faces' base colours
+    #[param(min = 0.0, max = 1.0)]
+    pub colour_threshold: f64,
 }
 
 impl Default for ExtractLinesParams {
@@ -64,6 +75,9 @@ impl Default for ExtractLinesParams {
             depth_tolerance: 1e-3,
             sample_spacing: 0.5,
             min_length: 0.5,
+            material_boundaries: false,
+            colour_boundaries: false,
+            colour_threshold: 0.2,
         }
     }
 }
@@ -94,6 +108,6 @@ mod tests {
         };
         let names: Vec<String> = issues(&bad).into_iter().map(|i| i.param).collect();
         assert_eq!(names, ["crease_angle", "weld_tolerance", "depth_tolerance", "sample_spacing", "min_length"]);
-        assert_eq!(ExtractLinesParams::param_docs().len(), 8);
+        assert_eq!(ExtractLinesParams::param_docs().len(), 11);
     }
 }

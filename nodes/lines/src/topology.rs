@@ -26,10 +26,57 @@
 //!   always a sharp feature: drawn as a crease (when creases are on), its visibility tested on
 //!   the side of every triangle.
 //! - One non-degenerate triangle plus degenerate ones: inside a collapsed sliver; not drawn.
+//! - **Material boundary** (when asked for): two non-degenerate triangles that are neither a
+//!   contour nor a crease, of different materials. **Colour boundary** (when asked for): the
+//!   same, of one material, whose base colours (sampled over each face, [`FaceSurface`]) differ
+//!   by more than the threshold in some sRGB channel. An edge has one kind: contour, boundary,
+//!   crease, material, colour, in that order.
 
-use glam::{DVec3, Vec3};
+use glam::{DVec3, Vec2, Vec3};
 use rayon::prelude::*;
-use regionink_core::LineKind;
+use regionink_core::material::linear_to_srgb;
+use regionink_core::{LineKind, MeshObject, Scene};
+
+use crate::params::ExtractLinesParams;
+
+/// What material and colour boundaries compare, per triangle of one object: its material, and
+/// its base colour in sRGB (0..1) sampled over the face; each `None` when that kind is off.
+#[derive(Default)]
+pub struct FaceSurface {
+    /// Per triangle, its material index (`u32::MAX`: the default material).
+    pub material: Option<Vec<u32>>,
+    /// Per triangle, its base colour in sRGB, and the threshold on one channel's difference.
+    pub colour: Option<(Vec<[f32; 3]>, f32)>,
+}
+
+impl FaceSurface {
+    /// The face data of `object` that `p` asks for.
+    pub fn of(scene: &Scene, object: &MeshObject, p: &ExtractLinesParams) -> Self {
+        let n = object.triangles.len();
+        let material =
+            p.material_boundaries.then(|| (0..n).map(|t| object.material_of(t).unwrap_or(u32::MAX)).collect());
+        let colour = p.colour_boundaries.then(|| {
+            let colours =
+                object.triangles.par_iter().enumerate().map(|(t, tri)| face_colour(scene, object, t, tri)).collect();
+            (colours, p.colour_threshold as f32)
+        });
+        Self { material, colour }
+    }
+}
+
+/// The mean base colour (sRGB, 0..1) of a face: its texture read at the centroid and halfway
+/// from it to each corner, so one stray texel does not decide it.
+fn face_colour(scene: &Scene, object: &MeshObject, t: usize, tri: &[u32; 3]) -> [f32; 3] {
+    let uv: [Vec2; 3] = tri.map(|i| object.uv(i));
+    let centre = (uv[0] + uv[1] + uv[2]) / 3.0;
+    let points = [centre, (centre + uv[0]) / 2.0, (centre + uv[1]) / 2.0, (centre + uv[2]) / 2.0];
+    let mut sum = [0.0f32; 3];
+    for q in points {
+        let c = scene.base_colour(object, t, q, false);
+        (0..3).for_each(|k| sum[k] += c[k] / 4.0);
+    }
+    sum.map(|c| f32::from(linear_to_srgb(c)) / 255.0)
+}
 
 /// Which kinds to find, and the crease threshold.
 #[derive(Clone, Copy, Debug)]
@@ -123,7 +170,7 @@ struct Half {
 }
 
 /// The feature edges of one object, in order of `(a, b)`.
-pub fn feature_edges(vertex_count: usize, tris: &[Tri], rules: Classify) -> Vec<FeatureEdge> {
+pub fn feature_edges(vertex_count: usize, tris: &[Tri], rules: Classify, surface: &FaceSurface) -> Vec<FeatureEdge> {
     // Counting sort of the half-edges by their smaller vertex.
     let mut offsets = vec![0u32; vertex_count + 1];
     for t in tris.iter().filter(|t| t.valid) {
@@ -167,7 +214,7 @@ pub fn feature_edges(vertex_count: usize, tris: &[Tri], rules: Classify) -> Vec<
                     while j < bucket.len() && bucket[j].b == bucket[i].b {
                         j += 1;
                     }
-                    if let Some(e) = classify(a as u32, &mut bucket[i..j], tris, rules) {
+                    if let Some(e) = classify(a as u32, &mut bucket[i..j], tris, rules, surface) {
                         out.push(e);
                     }
                     i = j;
@@ -180,7 +227,7 @@ pub fn feature_edges(vertex_count: usize, tris: &[Tri], rules: Classify) -> Vec<
 }
 
 /// Classifies the edge `(a, group[0].b)` whose half-edges are `group` (sorted by triangle).
-fn classify(a: u32, group: &mut [Half], tris: &[Tri], rules: Classify) -> Option<FeatureEdge> {
+fn classify(a: u32, group: &mut [Half], tris: &[Tri], rules: Classify, surface: &FaceSurface) -> Option<FeatureEdge> {
     let b = group[0].b;
     // One triangle per third vertex (duplicates and double-sided copies), lowest index first.
     let mut distinct: Vec<Half> = Vec::with_capacity(group.len());
@@ -204,7 +251,22 @@ fn classify(a: u32, group: &mut [Half], tris: &[Tri], rules: Classify) -> Option
                 return rules.contours.then(|| edge(LineKind::Contour)).flatten();
             }
             let cos = t1.normal.dot(t2.normal) * f64::from(flip);
-            (rules.creases && cos < rules.cos_crease).then(|| edge(LineKind::Crease)).flatten()
+            if rules.creases && cos < rules.cos_crease {
+                return edge(LineKind::Crease);
+            }
+            let (i1, i2) = (h1.tri as usize, h2.tri as usize);
+            if let Some(m) = &surface.material
+                && m.get(i1) != m.get(i2)
+            {
+                return edge(LineKind::MaterialBoundary);
+            }
+            if let Some((colours, threshold)) = &surface.colour
+                && let (Some(c1), Some(c2)) = (colours.get(i1), colours.get(i2))
+                && (0..3).any(|k| (c1[k] - c2[k]).abs() > *threshold)
+            {
+                return edge(LineKind::ColourBoundary);
+            }
+            None
         }
         (_, n) if n >= 3 => rules.creases.then(|| edge(LineKind::Crease)).flatten(),
         _ => None,
@@ -220,9 +282,37 @@ mod tests {
     }
 
     fn run(p: &[Vec3], t: &[[u32; 3]], eye: DVec3) -> Vec<(u32, u32, LineKind)> {
+        run_with(p, t, eye, &FaceSurface::default())
+    }
+
+    fn run_with(p: &[Vec3], t: &[[u32; 3]], eye: DVec3, surface: &FaceSurface) -> Vec<(u32, u32, LineKind)> {
         let rep = crate::weld::weld(p, 1e-6);
         let tris = triangles(p, t, &rep, eye);
-        feature_edges(p.len(), &tris, rules()).into_iter().map(|e| (e.a, e.b, e.kind)).collect()
+        feature_edges(p.len(), &tris, rules(), surface).into_iter().map(|e| (e.a, e.b, e.kind)).collect()
+    }
+
+    #[test]
+    fn material_and_colour_boundaries_split_a_flat_quad_only_when_asked() {
+        let p =
+            [Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0), Vec3::new(1.0, 1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)];
+        let t = [[0, 1, 2], [0, 2, 3]];
+        let eye = DVec3::new(0.3, 0.2, 5.0);
+        let diagonal = |e: &[(u32, u32, LineKind)]| e.iter().find(|x| (x.0, x.1) == (0, 2)).map(|x| x.2);
+        assert_eq!(diagonal(&run(&p, &t, eye)), None);
+        let two_materials = FaceSurface { material: Some(vec![0, 1]), colour: None };
+        assert_eq!(diagonal(&run_with(&p, &t, eye, &two_materials)), Some(LineKind::MaterialBoundary));
+        let one_material = FaceSurface { material: Some(vec![3, 3]), colour: None };
+        assert_eq!(diagonal(&run_with(&p, &t, eye, &one_material)), None);
+        // One material, two colours: a colour boundary above the threshold only.
+        let colours = |d: f32| FaceSurface {
+            material: Some(vec![0, 0]),
+            colour: Some((vec![[0.5; 3], [0.5, 0.5 + d, 0.5]], 0.2)),
+        };
+        assert_eq!(diagonal(&run_with(&p, &t, eye, &colours(0.3))), Some(LineKind::ColourBoundary));
+        assert_eq!(diagonal(&run_with(&p, &t, eye, &colours(0.1))), None);
+        // A crease wins over a material boundary.
+        let folded = [p[0], p[1], p[2], Vec3::new(0.0, 1.0, 1.0)];
+        assert_eq!(diagonal(&run_with(&folded, &t, eye, &two_materials)), Some(LineKind::Crease));
     }
 
     #[test]
