@@ -101,6 +101,10 @@ pub struct SimplifiedRegion {
     pub mean_normal: [f32; 3],
     /// The colour transferred from its largest original region (sRGB).
     pub colour: [u8; 3],
+    /// Mean linear base colour (the buffers' albedo) of its object pixels, each pixel weighing
+    /// its area; `None` when it has no object pixel.
+    #[serde(default)]
+    pub albedo: Option<[f32; 3]>,
 }
 
 /// A simplified drawing (SPEC 6): the planar map rebuilt from the kept curves alone, and how its

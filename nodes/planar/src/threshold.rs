@@ -352,7 +352,7 @@ pub fn colour_by_surface(map: &PlanarMap, s: &mut Simplified, buffers: &Buffers)
     }
 }
 
-/// Per rebuilt region: parts, colour, and depth and normal statistics from the buffers.
+/// Per rebuilt region: parts, colour, and depth, normal and albedo statistics from the buffers.
 fn attributes(
     map: &PlanarMap,
     rebuilt: &PlanarMap,
@@ -389,6 +389,7 @@ fn attributes(
     let labels = &rebuilt.labels;
     if labels.labels.len() == buffers.depth.len() {
         let mut sums = vec![([0.0f64; 3], 0u64, f32::INFINITY, f32::NEG_INFINITY); out.len()];
+        let mut albedo = vec![[0.0f64; 3]; out.len()];
         for (i, &l) in labels.labels.iter().enumerate() {
             let d = buffers.depth[i];
             if !d.is_finite() {
@@ -398,16 +399,20 @@ fn attributes(
             for (sum, n) in s.0.iter_mut().zip(buffers.normal[i]) {
                 *sum += f64::from(n);
             }
+            for (sum, a) in albedo[l as usize].iter_mut().zip(buffers.albedo_at(i)) {
+                *sum += f64::from(a);
+            }
             s.1 += 1;
             s.2 = s.2.min(d);
             s.3 = s.3.max(d);
         }
-        for (region, (n, count, lo, hi)) in out.iter_mut().zip(sums) {
+        for ((region, (n, count, lo, hi)), albedo) in out.iter_mut().zip(sums).zip(albedo) {
             if count == 0 {
                 continue;
             }
             region.depth_min = lo;
             region.depth_max = hi;
+            region.albedo = Some(albedo.map(|a| (a / count as f64) as f32));
             let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
             if len > 0.0 {
                 region.mean_normal = n.map(|c| (c / len) as f32);

@@ -103,6 +103,8 @@ pub enum Base {
     Transferred,
     /// One colour for every region (sRGB).
     Flat([u8; 3]),
+    /// The model's own base colour: the region's mean albedo (as `Material` fills).
+    Material,
 }
 
 /// How regions are filled.
@@ -114,6 +116,10 @@ pub enum RegionStyle {
     Transferred,
     /// Colours from a palette, neighbours different where the palette allows.
     Palette(Vec<[u8; 3]>),
+    /// The model's own paint: the mean base colour (material factor times texture, the
+    /// buffers' albedo) over the region's pixels, each pixel weighing its area, averaged in
+    /// linear light and written in sRGB. A region with no object pixel is not filled.
+    Material,
     /// The region's mean normal under directional lights, Lambert, plus ambient (figure 14).
     Shaded {
         /// The colour lit.
@@ -148,7 +154,8 @@ pub struct StyleParams {
     /// 60.0, seed: 1), Width(2.5), Taper(length: 24.0, min: 0.35), Sketchy(passes: 3, jitter: 1.2,
     /// overshoot: 5.0, seed: 1), Colour((28, 28, 32)), Opacity(0.9)]
     pub strokes: Vec<StrokeModifier>,
-    /// None | Transferred | Palette([(r, g, b), ...]) | Shaded(base: Transferred | Flat((r, g, b)),
+    /// None | Transferred | Material | Palette([(r, g, b), ...]) | Shaded(base: Transferred |
+    /// Material | Flat((r, g, b)),
     /// lights: [(direction: (x, y, z), colour: (r, g, b), intensity: 0.8)], ambient: 0.3) |
     /// Toon(base, lights, ambient, bands: 3); light directions point towards
     /// the light, in world space
@@ -292,9 +299,12 @@ fn diffuse(normal: Vec3, lights: &[Light]) -> Vec3 {
 /// Per region, its fill colour (sRGB), or none.
 fn region_colours(s: &Simplified, style: &RegionStyle) -> Vec<Option<[u8; 3]>> {
     let n = s.regions.len();
+    let material = |r: usize| s.regions[r].albedo.map(|a| a.map(linear_to_srgb));
     let base = |r: usize, b: &Base| match b {
         Base::Transferred => s.regions[r].colour,
         Base::Flat(c) => *c,
+        // A region with no object pixel is lit as white paint.
+        Base::Material => material(r).unwrap_or([255; 3]),
     };
     let lit = |r: usize, b: &Base, lights: &[Light], ambient: f32, bands: Option<u32>| {
         let c = base(r, b);
@@ -314,6 +324,7 @@ fn region_colours(s: &Simplified, style: &RegionStyle) -> Vec<Option<[u8; 3]>> {
     match style {
         RegionStyle::None => vec![None; n],
         RegionStyle::Transferred => s.regions.iter().map(|r| Some(r.colour)).collect(),
+        RegionStyle::Material => (0..n).map(material).collect(),
         RegionStyle::Palette(palette) => {
             // Greedy colouring, largest regions first: the first palette colour no coloured
             // neighbour has; when every colour is taken, the one fewest neighbours have.
