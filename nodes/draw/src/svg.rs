@@ -7,6 +7,10 @@
 //! element whose attributes are added one by one, then ends it empty, with text, or open (closed
 //! later by [`Svg::close`]); [`Svg::finish`] closes what is still open and the root. One element
 //! a line. [`PathData`] builds a path's `d` with the same numbers (`M1 2L3 4Z`).
+//!
+//! Inkscape layers: a document whose root declares [`INKSCAPE_ROOT`] may open groups with
+//! [`Svg::layer`] (`<g inkscape:groupmode="layer" inkscape:label="fills" id="layer-fills">`),
+//! which Inkscape's Layers panel lists; other viewers see plain groups.
 
 use std::borrow::Cow;
 use std::fmt::{Display, Write as _};
@@ -54,11 +58,19 @@ pub fn hex([r, g, b]: [u8; 3]) -> String {
     format!("#{r:02x}{g:02x}{b:02x}")
 }
 
+/// The Inkscape namespace (of `inkscape:groupmode` and `inkscape:label`).
+pub const INKSCAPE_NS: &str = "http://www.inkscape.org/namespaces/inkscape";
+
+/// The root attribute that declares [`INKSCAPE_NS`], for [`Svg::with_root`]; [`Svg::layer`]
+/// needs it.
+pub const INKSCAPE_ROOT: (&str, &str) = ("xmlns:inkscape", INKSCAPE_NS);
+
 /// An SVG document being written.
 pub struct Svg {
     out: String,
     decimals: usize,
     open: Vec<&'static str>,
+    inkscape: bool,
 }
 
 impl Svg {
@@ -79,7 +91,8 @@ impl Svg {
             let _ = write!(out, r#" {name}="{}""#, escape(value));
         }
         out.push_str(">\n");
-        Self { out, decimals, open: Vec::new() }
+        let inkscape = root.contains(&INKSCAPE_ROOT);
+        Self { out, decimals, open: Vec::new(), inkscape }
     }
 
     /// `v` formatted as this document's numbers.
@@ -97,6 +110,19 @@ impl Svg {
         self.out.push('<');
         self.out.push_str(tag);
         Element { svg: self, tag }
+    }
+
+    /// Starts an Inkscape layer, a group with `inkscape:groupmode="layer"`, `inkscape:label`
+    /// `label` and `id` `layer-label`; add attributes, then [`Element::open`] it.
+    ///
+    /// # Panics
+    /// When the root does not declare [`INKSCAPE_ROOT`] (the document would not be XML).
+    pub fn layer(&mut self, label: &str) -> Element<'_> {
+        assert!(self.inkscape, "an Inkscape layer in a document whose root does not declare xmlns:inkscape");
+        self.element("g")
+            .attr("inkscape:groupmode", "layer")
+            .attr("inkscape:label", label)
+            .attr("id", id("layer", [label]))
     }
 
     /// Closes the innermost open element.
@@ -268,5 +294,29 @@ mod tests {
              </svg>\n"
         );
         assert_eq!(points([(1.0, 2.26), (3.0, 4.0)], 1), "1,2.3 3,4");
+    }
+
+    #[test]
+    fn layers_are_inkscape_groups_in_a_document_that_declares_the_namespace() {
+        let mut svg = Svg::with_root(10, 10, &[INKSCAPE_ROOT], 2);
+        svg.layer("fills").attr("stroke", "none").open();
+        svg.element("rect").attr("width", 10).end();
+        let doc = svg.finish();
+        assert_eq!(
+            doc,
+            "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n\
+             <svg xmlns=\"http://www.w3.org/2000/svg\" width=\"10\" height=\"10\" viewBox=\"0 0 10 10\" \
+             xmlns:inkscape=\"http://www.inkscape.org/namespaces/inkscape\">\n\
+             <g inkscape:groupmode=\"layer\" inkscape:label=\"fills\" id=\"layer-fills\" stroke=\"none\">\n\
+             <rect width=\"10\"/>\n\
+             </g>\n\
+             </svg>\n"
+        );
+    }
+
+    #[test]
+    #[should_panic(expected = "xmlns:inkscape")]
+    fn a_layer_needs_the_namespace_on_the_root() {
+        Svg::new(10, 10).layer("paper").open();
     }
 }
