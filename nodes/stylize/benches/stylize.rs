@@ -9,7 +9,7 @@
 use std::time::Instant;
 
 use regionink_planar::{PrefilterParams, planar_map, prefilter};
-use regionink_stylize::composite::{rasterize_styled, styled_svg};
+use regionink_stylize::composite::{SvgStrokes, rasterize_styled, styled_svg};
 use regionink_stylize::stage::{encode_png, unsimplified};
 use regionink_stylize::style::{NoiseSpace, RegionStyle, StrokeModifier, StyleParams, stylize};
 
@@ -71,7 +71,7 @@ fn main() {
         let (t_png4, png4) = time(1, || encode_png(w4, h4, &px4).expect("png"));
         let (w1, h1, px1) = rasterize_styled(&styled, 1.0).expect("raster");
         let (t_png1, _) = time(3, || encode_png(w1, h1, &px1).expect("png"));
-        let (t_svg, doc) = time(5, || styled_svg(&styled));
+        let (t_svg, doc) = time(5, || styled_svg(&styled, SvgStrokes::Outlines));
         println!(
             "  {label}: {} strokes, {} fills, {} points; stylize {:.0} ms; composite 1x {:.0} ms, 4x {:.0} ms; \
              stylize + composite 1x {:.0} ms (target 300), 4x {:.2} s (target 3); SVG {:.0} ms, {:.1} MB; PNG encoding 1x {:.0} ms, 4x {:.2} s ({:.1} MB)",

@@ -10,7 +10,7 @@ use regionink_core::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::composite::{check_size, rasterize_styled, styled_svg};
+use crate::composite::{SvgStrokes, check_size, rasterize_styled, styled_svg};
 use crate::style::{StyleParams, stylize_on};
 use crate::surface::Surface;
 
@@ -125,11 +125,15 @@ pub struct CompositeParams {
     /// SVG file to write, relative to the graph folder
     #[param(writes = "SVG")]
     pub svg: String,
+    /// the SVG's strokes: Outlines (the PNG's filled outline polygons, exact) | CentreLines (editable `<path
+    /// fill="none">` centre lines, round caps and joins, one stroke-width: the length-weighted mean of the
+    /// width profile, the whole profile in `data-widths`)
+    pub svg_strokes: SvgStrokes,
 }
 
 impl Default for CompositeParams {
     fn default() -> Self {
-        Self { scale: 1.0, png: String::new(), svg: String::new() }
+        Self { scale: 1.0, png: String::new(), svg: String::new(), svg_strokes: SvgStrokes::Outlines }
     }
 }
 
@@ -147,12 +151,14 @@ impl Stage for CompositeStage {
         "composite"
     }
     fn version(&self) -> u32 {
-        1
+        // 2: the SVG's paper, fills and strokes are Inkscape layers.
+        2
     }
     fn doc(&self) -> &'static str {
         "Composites a styled drawing: paper, fills, strokes, anti-aliased (tiny-skia) at any scale; outputs the \
-         picture and optionally writes it as PNG and as SVG (the same polygons: one path per region, id region-N, \
-         and per stroke, id curves-A-B-..., -pass-K for sketchy overdraw)."
+         picture and optionally writes it as PNG and as SVG (three Inkscape layers, paper, fills and strokes; one \
+         path per region, id region-N, and per stroke, id curves-A-B-..., -pass-K for sketchy overdraw; strokes \
+         as the PNG's outline polygons, or with `svg_strokes: CentreLines` as editable centre lines)."
     }
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {
         let mut issues = Vec::new();
@@ -178,7 +184,7 @@ impl Stage for CompositeStage {
             write_sink(ctx, &p.png, || encode_png(w, h, &rgba))?;
         }
         if !p.svg.trim().is_empty() {
-            write_sink(ctx, &p.svg, || Ok(styled_svg(styled).into_bytes()))?;
+            write_sink(ctx, &p.svg, || Ok(styled_svg(styled, p.svg_strokes).into_bytes()))?;
         }
         Ok(outputs([("image", Value::image(w, h, ImageData::Rgba8(rgba)))]))
     }

@@ -12,7 +12,7 @@ use regionink_optimize::optimizer::{OptimizeParams, optimize};
 use regionink_planar::threshold::threshold;
 use regionink_planar::{PrefilterParams, planar_map, prefilter};
 use regionink_scene::camera::{CameraParams, orbit};
-use regionink_stylize::composite::{rasterize_styled, styled_svg};
+use regionink_stylize::composite::{SvgStrokes, rasterize_styled, styled_svg};
 use regionink_stylize::stage::{encode_png, unsimplified};
 use regionink_stylize::style::{Base, Light, NoiseSpace, RegionStyle, StrokeModifier, StyleParams, stylize};
 
@@ -215,32 +215,86 @@ fn the_naive_comparison_spills_and_leaves_gaps() {
     assert_eq!((spill(&ours), gaps(&ours)), (0, 0));
 }
 
+/// Mean over pixels of the largest channel difference (0-255) between the PNG of `styled` at
+/// `scale` and `doc` rendered by resvg at that scale, and how many pixels differ by more than 48.
+fn svg_against_png(styled: &Styled, doc: &str, scale: f32) -> (f64, usize, u32) {
+    let tree = resvg::usvg::Tree::from_str(doc, &Default::default()).unwrap();
+    let (w, h, png) = rasterize_styled(styled, f64::from(scale)).unwrap();
+    let mut pixmap = resvg::tiny_skia::Pixmap::new(w, h).unwrap();
+    resvg::render(&tree, resvg::tiny_skia::Transform::from_scale(scale, scale), &mut pixmap.as_mut());
+    // resvg's pixels are premultiplied; everything here is opaque (white paper).
+    let (mut total, mut far) = (0u64, 0usize);
+    for (a, b) in png.chunks_exact(4).zip(pixmap.data().chunks_exact(4)) {
+        let diff = (0..3).map(|c| a[c].abs_diff(b[c])).max().unwrap();
+        total += u64::from(diff);
+        far += usize::from(diff > 48);
+    }
+    (total as f64 / f64::from(w * h), far, w * h)
+}
+
 #[test]
 fn the_svg_renders_to_the_png() {
     let d = drawings();
     for (name, style) in looks() {
         let styled = stylize(&d.ours, &style, None);
-        let doc = styled_svg(&styled);
-        let tree = resvg::usvg::Tree::from_str(&doc, &Default::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let doc = styled_svg(&styled, SvgStrokes::Outlines);
         for scale in [1.0f32, 0.5] {
-            let (w, h, png) = rasterize_styled(&styled, f64::from(scale)).unwrap();
-            let mut pixmap = resvg::tiny_skia::Pixmap::new(w, h).unwrap();
-            resvg::render(&tree, resvg::tiny_skia::Transform::from_scale(scale, scale), &mut pixmap.as_mut());
-            // resvg's pixels are premultiplied; everything here is opaque (white paper).
-            let (mut total, mut far) = (0u64, 0usize);
-            for (a, b) in png.chunks_exact(4).zip(pixmap.data().chunks_exact(4)) {
-                let diff = (0..3).map(|c| a[c].abs_diff(b[c])).max().unwrap();
-                total += u64::from(diff);
-                far += usize::from(diff > 48);
-            }
-            let mean = total as f64 / (w * h) as f64;
+            let (mean, far, pixels) = svg_against_png(&styled, &doc, scale);
+            eprintln!("{name} outlines at {scale}: mean {mean:.3}, {far} pixels beyond 48");
             assert!(mean < 0.5, "{name} at {scale}: mean difference {mean}");
-            assert!(far * 1000 < (w * h) as usize, "{name} at {scale}: {far} pixels differ by more than 48");
+            assert!(far * 1000 < pixels as usize, "{name} at {scale}: {far} pixels differ by more than 48");
         }
-        // One path per region and per stroke, with ids naming them.
+        // One path per region and per stroke, with ids naming them, in three layers.
         assert_eq!(doc.matches("<path id=\"region-").count(), styled.fills.len());
         assert_eq!(doc.matches("<path id=\"curves-").count(), styled.strokes.len());
+        for layer in ["paper", "fills", "strokes"] {
+            let g = format!("<g inkscape:groupmode=\"layer\" inkscape:label=\"{layer}\" id=\"layer-{layer}\"");
+            assert_eq!(doc.matches(&g).count(), 1, "{name}: layer {layer}");
+        }
     }
+}
+
+#[test]
+fn centre_lines_render_close_to_the_png_and_keep_the_profile() {
+    let d = drawings();
+    for (name, style) in looks() {
+        let styled = stylize(&d.ours, &style, None);
+        let doc = styled_svg(&styled, SvgStrokes::CentreLines);
+        // One width stands for a tapered profile: looser than the outlines' (0.1 to 0.3 here
+        // where outlines give 0.001; a look without taper matches as closely as outlines).
+        let (mean, far, pixels) = svg_against_png(&styled, &doc, 1.0);
+        eprintln!("{name} centre lines: mean {mean:.3}, {far} pixels beyond 48 of {pixels}");
+        assert!(mean < 0.6, "{name}: mean difference {mean}");
+        assert!(far * 200 < pixels as usize, "{name}: {far} pixels differ by more than 48");
+        // The same ids and layers as the outlines, each stroke a centre line with its profile.
+        let outlines = styled_svg(&styled, SvgStrokes::Outlines);
+        let ids =
+            |doc: &str| doc.split(" id=\"").skip(1).map(|s| s[..s.find('"').unwrap()].to_string()).collect::<Vec<_>>();
+        assert_eq!(ids(&doc), ids(&outlines), "{name}");
+        let tree = roxml(&doc);
+        let lines: Vec<_> = tree.descendants().filter(|n| n.attribute("data-widths").is_some()).collect();
+        assert_eq!(lines.len(), styled.strokes.len(), "{name}");
+        for (node, stroke) in lines.iter().zip(&styled.strokes) {
+            assert_eq!(node.attribute("fill"), Some("none"));
+            assert_eq!(node.attribute("stroke-linecap"), Some("round"));
+            assert_eq!(node.attribute("stroke-linejoin"), Some("round"));
+            let widths: Vec<f32> =
+                node.attribute("data-widths").unwrap().split(' ').map(|w| w.parse().unwrap()).collect();
+            assert_eq!(widths.len(), stroke.points.len());
+            assert!(widths.iter().zip(&stroke.widths).all(|(a, b)| (a - b).abs() <= 5e-4));
+            let width: f64 = node.attribute("stroke-width").unwrap().parse().unwrap();
+            let (lo, hi) = stroke.widths.iter().fold((f32::MAX, 0f32), |(lo, hi), &w| (lo.min(w), hi.max(w)));
+            assert!(width >= f64::from(lo) - 1e-3 && width <= f64::from(hi) + 1e-3, "{name}: {width} in {lo}..{hi}");
+            let d = node.attribute("d").unwrap();
+            let commands = if stroke.points.len() == 1 { 2 } else { stroke.points.len() };
+            assert_eq!(d.matches(['M', 'L']).count(), commands, "{name}");
+            assert_eq!(d.ends_with('Z'), stroke.closed && stroke.points.len() >= 3, "{name}");
+        }
+    }
+}
+
+fn roxml(doc: &str) -> roxmltree::Document<'_> {
+    roxmltree::Document::parse(doc).unwrap()
 }
 
 #[test]
@@ -249,14 +303,16 @@ fn same_parameters_give_the_same_bytes() {
     for (name, style) in looks() {
         let a = stylize(&d.ours, &style, None);
         let b = stylize(&d.ours, &style, None);
-        assert_eq!(styled_svg(&a), styled_svg(&b), "{name}");
+        for mode in [SvgStrokes::Outlines, SvgStrokes::CentreLines] {
+            assert_eq!(styled_svg(&a, mode), styled_svg(&b, mode), "{name}");
+        }
         assert_eq!(rasterize_styled(&a, 0.5).unwrap().2, rasterize_styled(&b, 0.5).unwrap().2, "{name}");
     }
     // A different seed changes a wobbled drawing.
     let mut style = looks().remove(4).1;
-    let a = styled_svg(&stylize(&d.ours, &style, None));
+    let a = styled_svg(&stylize(&d.ours, &style, None), SvgStrokes::Outlines);
     style.strokes[1] = StrokeModifier::Wobble { amplitude: 3.0, wavelength: 40.0, seed: 3, space: NoiseSpace::Screen };
-    assert_ne!(a, styled_svg(&stylize(&d.ours, &style, None)));
+    assert_ne!(a, styled_svg(&stylize(&d.ours, &style, None), SvgStrokes::Outlines));
 }
 
 #[test]
