@@ -245,11 +245,12 @@ fn screenshot(tab: &mut Tab, name: &str) {
 
 #[test]
 fn browser_sees_edits_errors_and_fixes_live() {
-    let Some(chromium) = chromium() else {
-        assert!(std::env::var_os("CI").is_none(), "CI must run the browser test: install Debian's chromium");
-        eprintln!("skipped: no Chromium found (install Debian's chromium, or set CHROMIUM)");
+    let chromium = chromium();
+    let why = "no Chromium found (install Debian's chromium, or set CHROMIUM)";
+    if common::skip("browser", chromium.is_none().then(|| why.to_string())) {
         return;
-    };
+    }
+    let chromium = chromium.unwrap();
     let dir = tempfile::tempdir().unwrap();
     let graph = dir.path().join("g.ron");
     std::fs::write(&graph, GRAPH).unwrap();

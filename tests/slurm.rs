@@ -64,9 +64,7 @@ fn catalogue(models: &Path) -> tempfile::TempDir {
 
 #[test]
 fn a_slurm_array_draws_what_one_process_draws() {
-    if let Some(why) = missing() {
-        assert!(std::env::var_os("CI").is_none(), "CI must run the Slurm test: {why}");
-        eprintln!("skipped: {why}");
+    if common::skip("Slurm", missing()) {
         return;
     }
     let start = Command::new("bash").arg(repo().join("scripts/slurm/local-cluster.sh")).arg("start").output().unwrap();

@@ -17,6 +17,16 @@ pub fn regionink() -> Command {
     c
 }
 
+/// Whether a test that needs what this machine may lack (a program, the reference models, root)
+/// must skip: `missing` says why it cannot run, `None` when it can. Outside CI it prints that
+/// and the test passes; under CI (`CI` set, where `.ci/run` installs everything) it fails.
+pub fn skip(test: &str, missing: Option<String>) -> bool {
+    let Some(why) = missing else { return false };
+    assert!(std::env::var_os("CI").is_none(), "CI must run the {test} test: {why}");
+    eprintln!("skipped: {why}");
+    true
+}
+
 /// Every file under `dir`, recursively (nothing when it does not exist).
 pub fn files_under(dir: &Path) -> Vec<PathBuf> {
     let mut out = Vec::new();
