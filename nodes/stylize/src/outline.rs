@@ -111,10 +111,10 @@ pub fn outline(points: &[DVec2], widths: &[f32], closed: bool, scale: f64, toler
         left.clear();
         right.clear();
     };
-    for i in 0..segments {
+    for (i, &m) in seg_normal.iter().enumerate() {
         let (a, b) = (i, (i + 1) % n);
-        let na = mitre[a].unwrap_or(seg_normal[i]);
-        let nb = mitre[b].unwrap_or(seg_normal[i]);
+        let na = mitre[a].unwrap_or(m);
+        let nb = mitre[b].unwrap_or(m);
         // Quad corners: right side (p - n w) forward, then left side back, so the orientation
         // matches the discs' (positive area).
         let (ra, rb, lb, la) = (p[a] - na * w[a], p[b] - nb * w[b], p[b] + nb * w[b], p[a] + na * w[a]);
@@ -135,7 +135,6 @@ pub fn outline(points: &[DVec2], widths: &[f32], closed: bool, scale: f64, toler
         } else {
             // A plain rectangle (always convex) with round ends where its neighbours meet it.
             flush(&mut left, &mut right, &mut out);
-            let m = seg_normal[i];
             let rect = vec![p[a] - m * w[a], p[b] - m * w[b], p[b] + m * w[b], p[a] + m * w[a]];
             if area2(&rect) > 0.0 {
                 out.push(rect);
