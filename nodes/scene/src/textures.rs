@@ -42,6 +42,13 @@ mod tests {
         assert_eq!((t.width, t.height), (3, 2));
         assert_eq!(t.texels[4], [100, 100, 7, 255]);
         assert!(decode_texture(b"not an image", "x").unwrap_err().contains("PNG or JPEG"));
+        // JPEG (glTF's other image type), lossy: a flat colour comes back close.
+        let mut jpeg = Vec::new();
+        let flat = image::RgbImage::from_pixel(16, 16, image::Rgb([200, 120, 40]));
+        flat.write_to(&mut std::io::Cursor::new(&mut jpeg), image::ImageFormat::Jpeg).unwrap();
+        let t = decode_texture(&jpeg, "j").unwrap();
+        assert_eq!((t.width, t.height), (16, 16));
+        assert!(t.texels.iter().all(|p| p[0].abs_diff(200) < 6 && p[1].abs_diff(120) < 6 && p[2].abs_diff(40) < 6));
         assert!(decode_texture(&png[..png.len() / 2], "x").is_err());
     }
 }

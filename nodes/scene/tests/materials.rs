@@ -42,6 +42,8 @@ fn quad_gltf(dir: &Path, top_z: f32, texture_info: Json, sampler: Json) -> PathB
     let mut bin: Vec<u8> = positions.iter().flat_map(|v| v.to_le_bytes()).collect();
     bin.extend(uvs.iter().flat_map(|v| v.to_le_bytes()));
     bin.extend(indices.iter().flat_map(|v| v.to_le_bytes()));
+    // A second UV set, all at the image's top-right texel (green), after the indices.
+    bin.extend([0.9f32, 0.1, 0.9, 0.1, 0.9, 0.1, 0.9, 0.1].iter().flat_map(|v| v.to_le_bytes()));
     let doc = json!({
         "asset": {"version": "2.0"},
         "extensionsUsed": ["KHR_texture_transform"],
@@ -50,19 +52,21 @@ fn quad_gltf(dir: &Path, top_z: f32, texture_info: Json, sampler: Json) -> PathB
             {"buffer": 0, "byteOffset": 0, "byteLength": 48},
             {"buffer": 0, "byteOffset": 48, "byteLength": 32},
             {"buffer": 0, "byteOffset": 80, "byteLength": 12},
+            {"buffer": 0, "byteOffset": 92, "byteLength": 32},
         ],
         "accessors": [
             {"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3",
              "min": [-1.0, -1.0, top_z.min(0.0)], "max": [1.0, 1.0, top_z.max(0.0)]},
             {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC2"},
             {"bufferView": 2, "componentType": 5123, "count": 6, "type": "SCALAR"},
+            {"bufferView": 3, "componentType": 5126, "count": 4, "type": "VEC2"},
         ],
         "images": [{"uri": format!("data:image/png;base64,{}", b64(&quadrants_png()))}],
         "samplers": [sampler],
         "textures": [{"source": 0, "sampler": 0}],
         "materials": [{"name": "paint", "pbrMetallicRoughness": {
             "baseColorFactor": [0.5, 1.0, 1.0, 1.0], "baseColorTexture": texture_info}}],
-        "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1}, "indices": 2, "material": 0}]}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1, "TEXCOORD_1": 3}, "indices": 2, "material": 0}]}],
         "nodes": [{"mesh": 0}],
     });
     let path = dir.join("quad.gltf");
@@ -122,6 +126,19 @@ fn a_gltf_texture_is_sampled_with_its_factor_sampler_and_transform() {
     let b = rasterize_scene(&common::ctx(dir.path()), &scene, &front_camera(64), 1.0).unwrap();
     assert!(close(albedo(&b, lo, lo), [0.0, 1.0, 0.0]), "{:?}", albedo(&b, lo, lo));
     assert!(close(albedo(&b, hi, lo), [0.5, 0.0, 0.0]));
+
+    // The texture names UV set 1 (all at the top-right texel): green everywhere; the
+    // extension's own texCoord overrides the texture's.
+    let set1 = json!({"index": 0, "texCoord": 1});
+    let path = quad_gltf(dir.path(), 0.0, set1, json!({"magFilter": 9728, "minFilter": 9728}));
+    let (scene, _) = load(&path);
+    let b = rasterize_scene(&common::ctx(dir.path()), &scene, &front_camera(64), 1.0).unwrap();
+    assert!(close(albedo(&b, lo, lo), [0.0, 1.0, 0.0]) && close(albedo(&b, hi, hi), [0.0, 1.0, 0.0]));
+    let back_to_0 = json!({"index": 0, "texCoord": 1, "extensions": {"KHR_texture_transform": {"texCoord": 0}}});
+    let path = quad_gltf(dir.path(), 0.0, back_to_0, json!({"magFilter": 9728, "minFilter": 9728}));
+    let (scene, _) = load(&path);
+    let b = rasterize_scene(&common::ctx(dir.path()), &scene, &front_camera(64), 1.0).unwrap();
+    assert!(close(albedo(&b, lo, lo), [0.5, 0.0, 0.0]));
 
     // Bilinear at the quad's centre: the mean of the four texels.
     let path = quad_gltf(dir.path(), 0.0, json!({"index": 0}), json!({"magFilter": 9729}));
