@@ -98,24 +98,45 @@ pub enum ExrCompression {
 }
 
 /// Encodes full-resolution `f32` channels (each `width x height` samples, row-major) as a
-/// single-layer scan-line EXR. Channels are stored in the alphabetical order OpenEXR requires,
-/// whatever order they are given in. `depth_range`, when given, is stored as the `V2f` header
-/// attribute `regionink_depth_range`.
+/// single-layer scan-line EXR with no attributes of ours: [`encode_exr_layer`] for images.
 pub(crate) fn encode_exr(
     width: u32,
     height: u32,
     channels: Vec<(&str, Vec<f32>)>,
     compression: ExrCompression,
-    depth_range: Option<[f32; 2]>,
+) -> Result<Vec<u8>, String> {
+    let channels = channels.into_iter().map(|(name, samples)| (name, exr::image::FlatSamples::F32(samples))).collect();
+    encode_exr_layer(width, height, channels, compression, exr::meta::header::LayerAttributes::default(), &[])
+}
+
+/// Encodes full-resolution channels of any sample type (each `width x height` samples,
+/// row-major) as a single-layer scan-line EXR with the standard `attributes` and at most two
+/// `custom` ones in its header. Channels are stored in the alphabetical order OpenEXR
+/// requires, whatever order they are given in.
+///
+/// The exr crate keeps custom attributes in a `HashMap` per layer and per image and writes
+/// them in its iteration order, which changes from run to run: with one in each map (the first
+/// in the layer's, the second in the image's) the bytes are the same every time. A third would
+/// make them depend on the process, so it is refused.
+pub(crate) fn encode_exr_layer(
+    width: u32,
+    height: u32,
+    channels: Vec<(&str, exr::image::FlatSamples)>,
+    compression: ExrCompression,
+    mut attributes: exr::meta::header::LayerAttributes,
+    custom: &[(&str, exr::meta::attribute::AttributeValue)],
 ) -> Result<Vec<u8>, String> {
     use exr::prelude::*;
     check_size(width, height)?;
+    if custom.len() > 2 || !attributes.other.is_empty() {
+        return Err("at most two custom EXR attributes, passed apart, keep the bytes deterministic".into());
+    }
     let size = Vec2(width as usize, height as usize);
     if let Some((name, samples)) = channels.iter().find(|(_, s)| s.len() != size.area()) {
         return Err(format!("channel `{name}` has {} samples, expected {}", samples.len(), size.area()));
     }
     let list: Vec<AnyChannel<FlatSamples>> =
-        channels.into_iter().map(|(name, samples)| AnyChannel::new(name, FlatSamples::F32(samples))).collect();
+        channels.into_iter().map(|(name, samples)| AnyChannel::new(name, samples)).collect();
     let encoding = Encoding {
         compression: match compression {
             ExrCompression::None => Compression::Uncompressed,
@@ -124,12 +145,14 @@ pub(crate) fn encode_exr(
         blocks: Blocks::ScanLines,
         line_order: LineOrder::Increasing,
     };
-    let mut attributes = LayerAttributes::default();
-    if let Some([near, far]) = depth_range {
-        attributes.other.insert(Text::from("regionink_depth_range"), AttributeValue::FloatVec2(Vec2(near, far)));
+    if let Some((name, value)) = custom.first() {
+        attributes.other.insert(Text::from(*name), value.clone());
     }
     let layer = Layer::new(size, attributes, encoding, AnyChannels::sort(SmallVec::from_vec(list)));
-    let image = exr::image::Image::from_layer(layer);
+    let mut image = exr::image::Image::from_layer(layer);
+    if let Some((name, value)) = custom.get(1) {
+        image.attributes.other.insert(Text::from(*name), value.clone());
+    }
     let mut out = Cursor::new(Vec::new());
     // Blocks are compressed in parallel and written in line order: the bytes do not depend on threads.
     image.write().to_buffered(&mut out).map_err(|e| format!("cannot encode EXR: {e}"))?;
@@ -322,7 +345,7 @@ mod tests {
         assert!(decode_png(b"not a png").unwrap_err().starts_with("not a readable PNG"));
 
         let gray = vec![0.5, -1.0, f32::INFINITY, 1e-30];
-        let exr = encode_exr(2, 2, vec![("Y", gray.clone())], ExrCompression::Zip, None).unwrap();
+        let exr = encode_exr(2, 2, vec![("Y", gray.clone())], ExrCompression::Zip).unwrap();
         let back = decode_exr_gray(&exr).unwrap();
         assert_eq!(back, Image { width: 2, height: 2, data: ImageData::GrayF32(gray) });
         assert!(decode_exr_gray(b"nope").unwrap_err().starts_with("not a readable EXR"));
@@ -330,7 +353,7 @@ mod tests {
 
     #[test]
     fn exr_with_several_channels_and_no_y_is_refused() {
-        let exr = encode_exr(1, 1, vec![("R", vec![1.0]), ("G", vec![2.0])], ExrCompression::None, None).unwrap();
+        let exr = encode_exr(1, 1, vec![("R", vec![1.0]), ("G", vec![2.0])], ExrCompression::None).unwrap();
         assert_eq!(
             decode_exr_gray(&exr).unwrap_err(),
             "EXR has channels [G, R]; expected a channel `Y` or a single channel"

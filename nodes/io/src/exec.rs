@@ -760,7 +760,7 @@ fn encode_input(value: &Value, name: &str, format: StructuredFormat) -> Result<(
                 }
                 ImageData::GrayF32(d) => (
                     format!("{name}.exr"),
-                    encode_exr(image.width, image.height, vec![("Y", d.clone())], ExrCompression::None, None)?,
+                    encode_exr(image.width, image.height, vec![("Y", d.clone())], ExrCompression::None)?,
                 ),
             }
         }

@@ -19,6 +19,7 @@
 
 mod codec;
 pub mod exec;
+pub mod exr_layout;
 pub mod lines_picture;
 pub mod plot_loss;
 pub mod visualize;

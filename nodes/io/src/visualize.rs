@@ -12,6 +12,12 @@
 //! - **`Object`**: a distinct colour per object id from a fixed palette ([`object_colour`]:
 //!   golden-ratio hue steps, saturation and value varied by a hash of the id, never white),
 //!   background white.
+//! - **`Albedo`**: the linear base colour ([`Buffers::albedo_at`]: white on objects when the
+//!   scene has no materials) encoded as sRGB (the standard transfer function, rounded),
+//!   background white.
+//! - **`Material`**: a distinct colour per material id from the object palette
+//!   ([`object_colour`] of the material index + 1), the default material (id 0 on an object)
+//!   [`DEFAULT_MATERIAL_GREY`] grey, background white.
 //!
 //! - **Lines**: black anti-aliased 1 px strokes on white ([`crate::lines_picture::draw_lines`]), drawn
 //!   at `scale` times the image size directly (no resampling); grey.
@@ -41,6 +47,9 @@ use crate::codec::{MAX_SIDE, check_buffers, check_image};
 /// Grey level of normalized depth 1 (the farthest visible object); background is 255.
 pub const DEPTH_FAR_GREY: f32 = 224.0;
 
+/// Grey of object pixels with the default material in the `Material` view (background is 255).
+pub const DEFAULT_MATERIAL_GREY: u8 = 192;
+
 /// Which raster of a `Buffers` input to draw.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub enum Channel {
@@ -51,13 +60,17 @@ pub enum Channel {
     Normal,
     /// Object ids as palette colours.
     Object,
+    /// Base colour (linear) as sRGB.
+    Albedo,
+    /// Material ids as palette colours.
+    Material,
 }
 
 /// Parameters of `visualize`.
 #[derive(Serialize, Deserialize, Clone, Debug, Params)]
 #[serde(default, deny_unknown_fields)]
 pub struct VisualizeParams {
-    /// for Buffers input: Depth | Normal | Object
+    /// for Buffers input: Depth | Normal | Object | Albedo | Material
     pub channel: Channel,
     /// resize factor, box-filtered (0.5 shows 2x buffers at image size)
     #[param(positive)]
@@ -84,8 +97,8 @@ impl Stage for Visualize {
     }
     fn doc(&self) -> &'static str {
         "Turns an image, or one channel of buffers, into an 8-bit RGBA image with the pixels write_png \
-         would write: depth as grey (near dark, far light), normals as RGB (n*0.5+0.5), object ids as \
-         palette colours; background white, alpha 255."
+         would write: depth as grey (near dark, far light), normals as RGB (n*0.5+0.5), object and \
+         material ids as palette colours, albedo (linear) as sRGB; background white, alpha 255."
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::any_of(
@@ -189,8 +202,37 @@ fn visualize_buffers(b: &Buffers, channel: Channel) -> Result<Raster, String> {
             }
             (3, out)
         }
+        Channel::Albedo => {
+            let mut out = Vec::with_capacity(n * 3);
+            for i in 0..n {
+                out.extend(if b.is_background(i) { [255; 3] } else { b.albedo_at(i).map(linear_to_srgb8) });
+            }
+            (3, out)
+        }
+        Channel::Material => {
+            let mut out = Vec::with_capacity(n * 3);
+            for i in 0..n {
+                out.extend(match b.material_at(i) {
+                    _ if b.is_background(i) => [255; 3],
+                    0 => [DEFAULT_MATERIAL_GREY; 3],
+                    id => object_colour(id),
+                });
+            }
+            (3, out)
+        }
     };
     Ok(Raster { width: b.width, height: b.height, channels, samples })
+}
+
+/// A linear colour component as an 8-bit sRGB value (IEC 61966-2-1's transfer function,
+/// clamped to 0..1, rounded); a non-finite component is 0.
+pub fn linear_to_srgb8(c: f32) -> u8 {
+    if !c.is_finite() {
+        return 0;
+    }
+    let c = f64::from(c.clamp(0.0, 1.0));
+    let v = if c <= 0.003_130_8 { 12.92 * c } else { 1.055 * c.powf(1.0 / 2.4) - 0.055 };
+    (v * 255.0).round().clamp(0.0, 255.0) as u8
 }
 
 /// The palette colour of object id `id` (> 0): hue steps by the golden ratio so consecutive ids
@@ -331,11 +373,20 @@ mod tests {
     #[test]
     fn output_pixels_equal_the_decoded_png_write_png_writes() {
         let b = Value::Buffers(Arc::new(buffers()));
+        let mut with_materials = buffers();
+        with_materials.albedo = vec![[0.5, 0.2, 0.9], [1.0; 3], [0.0; 3], [0.0, 0.01, 0.3], [2.0, -1.0, 0.5], [0.0; 3]];
+        with_materials.material = vec![1, 0, 0, 2, 1, 0];
+        let m = Value::Buffers(Arc::new(with_materials));
         for (channel, color) in [
             (Channel::Depth, image::ColorType::L8),
             (Channel::Normal, image::ColorType::Rgb8),
             (Channel::Object, image::ColorType::Rgb8),
+            (Channel::Albedo, image::ColorType::Rgb8),
+            (Channel::Material, image::ColorType::Rgb8),
         ] {
+            for scale in [1.0, 0.5] {
+                assert_eq!(run_visualize(m.clone(), channel, scale), write_png_rgba(m.clone(), channel, scale).1);
+            }
             for scale in [1.0, 0.5, 0.7, 2.0, 3.3] {
                 let shown = run_visualize(b.clone(), channel, scale);
                 let (written_color, written) = write_png_rgba(b.clone(), channel, scale);
@@ -379,9 +430,38 @@ mod tests {
     }
 
     #[test]
+    fn albedo_is_srgb_and_materials_are_palette_colours_on_white() {
+        let pixels = |v: &Value, channel| {
+            let ImageData::Rgba8(s) = visualize(v, channel, 1.0).unwrap().data else { panic!("RGBA") };
+            s.chunks(4).map(|p| [p[0], p[1], p[2]]).collect::<Vec<_>>()
+        };
+        // Without materials every object is the default material's white, and of the default material.
+        let plain = Value::Buffers(Arc::new(buffers()));
+        let grey = [DEFAULT_MATERIAL_GREY; 3];
+        assert_eq!(pixels(&plain, Channel::Albedo), [[255; 3], [255; 3], [255; 3], [255; 3], [255; 3], [255; 3]]);
+        assert_eq!(pixels(&plain, Channel::Material), [grey, grey, [255; 3], grey, grey, [255; 3]]);
+        let mut b = buffers();
+        b.albedo =
+            vec![[0.5, 0.2, 0.0], [1.0; 3], [0.7; 3], [0.0031308, 0.04, 0.2159], [2.0, -1.0, f32::NAN], [0.0; 3]];
+        b.material = vec![1, 0, 5, 2, 1, 0];
+        let b = Value::Buffers(Arc::new(b));
+        // sRGB of linear 0.5 is 188, of 0.2 is 124, of 0.2159 is 128: not the linear 128, 51, 55.
+        assert_eq!(
+            pixels(&b, Channel::Albedo),
+            [[188, 124, 0], [255; 3], [255; 3], [10, 56, 128], [255, 0, 0], [255; 3]],
+            "background white whatever its albedo; out-of-range components clamped"
+        );
+        assert_eq!(
+            pixels(&b, Channel::Material),
+            [object_colour(1), grey, [255; 3], object_colour(2), object_colour(1), [255; 3]]
+        );
+        assert_ne!(object_colour(1), object_colour(2));
+    }
+
+    #[test]
     fn output_is_deterministic_and_bad_inputs_are_errors() {
         let b = Value::Buffers(Arc::new(buffers()));
-        for channel in [Channel::Depth, Channel::Normal, Channel::Object] {
+        for channel in [Channel::Depth, Channel::Normal, Channel::Object, Channel::Albedo, Channel::Material] {
             assert_eq!(visualize(&b, channel, 0.7).unwrap(), visualize(&b, channel, 0.7).unwrap());
         }
         let mut short = buffers();

@@ -176,7 +176,9 @@ fn bits(v: &[f32]) -> Vec<u32> {
 }
 
 #[test]
-fn exr_of_buffers_reads_back_exactly_with_the_exr_crate() {
+fn exr_of_buffers_is_the_compositor_layout_read_back_with_the_exr_crate() {
+    use exr::image::FlatSamples;
+    use exr::meta::attribute::AttributeValue;
     let dir = tempfile::tempdir().unwrap();
     let ctx = Context::detached("exr", dir.path());
     let b = buffers();
@@ -186,23 +188,28 @@ fn exr_of_buffers_reads_back_exactly_with_the_exr_crate() {
         let image = read_exr(&dir.path().join("out/buffers.exr"));
         let layer = &image.layer_data;
         assert_eq!((layer.size.width(), layer.size.height()), (3, 2));
-        let channels: Vec<(String, Vec<f32>)> = layer
-            .channel_data
-            .list
-            .iter()
-            .map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect()))
-            .collect();
-        let names: Vec<&str> = channels.iter().map(|(n, _)| n.as_str()).collect();
-        assert_eq!(names, ["N.X", "N.Y", "N.Z", "Z", "id"]);
-        assert!(layer.channel_data.list.iter().all(|c| matches!(c.sample_data, exr::image::FlatSamples::F32(_))));
+        let list = &layer.channel_data.list;
+        let names: Vec<String> = list.iter().map(|c| c.name.to_string()).collect();
+        assert_eq!(names, ["A", "N.X", "N.Y", "N.Z", "Z", "id"], "no albedo or material without materials");
+        let f32s = |k: usize| match &list[k].sample_data {
+            FlatSamples::F32(v) => v.clone(),
+            other => panic!("{}: {other:?} is not f32", names[k]),
+        };
         let normal = |k: usize| b.normal.iter().map(|n| n[k]).collect::<Vec<_>>();
-        assert_eq!(bits(&channels[0].1), bits(&normal(0)));
-        assert_eq!(bits(&channels[1].1), bits(&normal(1)));
-        assert_eq!(bits(&channels[2].1), bits(&normal(2)));
-        assert_eq!(bits(&channels[3].1), bits(&b.depth), "background depth stays +inf");
-        assert_eq!(channels[4].1, vec![1.0, 2.0, 0.0, 1.0, 3.0, 0.0]);
-        let range = layer.attributes.other.get(&exr::prelude::Text::from("regionink_depth_range"));
-        assert_eq!(range, Some(&exr::meta::attribute::AttributeValue::FloatVec2(exr::math::Vec2(2.0, 6.5))));
+        assert_eq!(f32s(0), [1.0, 1.0, 0.0, 1.0, 1.0, 0.0], "A: coverage, 0 on background");
+        assert_eq!(bits(&f32s(1)), bits(&normal(0)));
+        assert_eq!(bits(&f32s(2)), bits(&normal(1)));
+        assert_eq!(bits(&f32s(3)), bits(&normal(2)));
+        // Z: camera distance over depth_range [2, 6.5]; background 1e10, finite.
+        assert_eq!(f32s(4), [2.0, 4.25, 1e10, 6.5, 3.125, 1e10]);
+        assert_eq!(list[5].sample_data, FlatSamples::U32(vec![1, 2, 0, 1, 3, 0]), "id: an unsigned-integer channel");
+        let attr = |name: &str| {
+            let name = exr::prelude::Text::from(name);
+            layer.attributes.other.get(&name).or(image.attributes.other.get(&name))
+        };
+        assert_eq!(attr("regionink_depth_range"), Some(&AttributeValue::FloatVec2(exr::math::Vec2(2.0, 6.5))));
+        assert_eq!(attr("regionink_scale"), Some(&AttributeValue::F32(1.0)));
+        assert!(layer.attributes.world_to_camera.is_none(), "no camera, no matrices");
         assert_eq!(
             layer.encoding.compression,
             match compression {
@@ -211,6 +218,60 @@ fn exr_of_buffers_reads_back_exactly_with_the_exr_crate() {
             }
         );
     }
+}
+
+#[test]
+fn exr_of_buffers_with_materials_and_a_camera_has_albedo_material_and_the_standard_matrices() {
+    use exr::image::FlatSamples;
+    let dir = tempfile::tempdir().unwrap();
+    let ctx = Context::detached("exr", dir.path());
+    let mut b = buffers();
+    b.albedo = vec![[0.5, 0.25, 1.0], [0.1, 0.2, 0.3], [0.0; 3], [1.0; 3], [0.0, 0.5, 0.0], [0.0; 3]];
+    b.material = vec![1, 0, 0, 2, 1, 0];
+    // A 1.5 x 1 image seen at 2 buffer pixels per image pixel (the 3 x 2 buffers).
+    b.scale = 2.0;
+    b.camera = Some(Camera::look_at(DVec3::new(1.0, 2.0, 5.0), DVec3::ZERO, DVec3::Y, 40.0, 3, 2).unwrap());
+    let p = WriteExrParams { path: "m.exr".into(), ..Default::default() };
+    let v = one("image", Value::Buffers(Arc::new(b.clone())));
+    WriteExr.run(&ctx, &v, &p).unwrap();
+    let first = std::fs::read(dir.path().join("m.exr")).unwrap();
+    WriteExr.run(&ctx, &v, &p).unwrap();
+    assert_eq!(first, std::fs::read(dir.path().join("m.exr")).unwrap(), "same buffers, same bytes");
+    let image = read_exr(&dir.path().join("m.exr"));
+    let layer = &image.layer_data;
+    let list = &layer.channel_data.list;
+    let names: Vec<String> = list.iter().map(|c| c.name.to_string()).collect();
+    assert_eq!(names, ["A", "N.X", "N.Y", "N.Z", "Z", "albedo.B", "albedo.G", "albedo.R", "id", "material"]);
+    let channel = |name: &str| &list[names.iter().position(|n| n == name).unwrap()].sample_data;
+    assert_eq!(channel("albedo.R"), &FlatSamples::F32(vec![0.5, 0.1, 0.0, 1.0, 0.0, 0.0]));
+    assert_eq!(channel("albedo.B"), &FlatSamples::F32(vec![1.0, 0.3, 0.0, 1.0, 0.0, 0.0]));
+    assert_eq!(channel("material"), &FlatSamples::U32(vec![1, 0, 0, 2, 1, 0]));
+    // worldToCamera takes the eye to the origin and a point ahead to +z (OpenEXR's camera space:
+    // x right, y up, z forward); worldToNDC takes what the camera projects to pixel (px, py) to
+    // (px / W, py / H), rows as Imath stores them (row vectors, translation last).
+    let camera = b.camera.as_ref().unwrap();
+    let apply = |m: &[f32; 16], p: DVec3| {
+        let m = m.map(f64::from);
+        let v = [p.x, p.y, p.z, 1.0];
+        let out: Vec<f64> = (0..4).map(|j| (0..4).map(|i| v[i] * m[i * 4 + j]).sum()).collect();
+        DVec3::new(out[0] / out[3], out[1] / out[3], out[2] / out[3])
+    };
+    let w2c = layer.attributes.world_to_camera.expect("worldToCamera");
+    let w2n = layer.attributes.world_to_normalized_device.expect("worldToNDC");
+    assert!(apply(&w2c, camera.eye).length() < 1e-6);
+    let ahead = camera.eye + camera.forward * 3.0;
+    assert!((apply(&w2c, ahead) - DVec3::new(0.0, 0.0, 3.0)).length() < 1e-5);
+    let p = DVec3::new(0.2, 0.3, -0.1);
+    assert!((apply(&w2c, p) - camera.to_camera(p)).length() < 1e-5);
+    let px = camera.project(p).unwrap();
+    let ndc = apply(&w2n, p);
+    assert!((ndc.x - px.x / 3.0).abs() < 1e-5 && (ndc.y - px.y / 2.0).abs() < 1e-5, "{ndc} vs {px}");
+    let attr = |name: &str| {
+        let name = exr::prelude::Text::from(name);
+        layer.attributes.other.get(&name).or(image.attributes.other.get(&name))
+    };
+    use exr::meta::attribute::AttributeValue;
+    assert_eq!(attr("regionink_scale"), Some(&AttributeValue::F32(2.0)));
 }
 
 #[test]
