@@ -9,6 +9,10 @@
 //! - [`plot_loss`]: an optimization's history as a chart, SVG and PNG (drawn with
 //!   `regionink_draw::chart`).
 //! - [`exec`]: runs an external program as a stage (the plugin protocol is documented there).
+//! - Drawings from other tools: [`load_svg`] (an SVG's polylines as lines, through usvg) and
+//!   [`load_exr`] (a depth pass as buffers); [`exr_layout`] is the EXR layout of buffers that
+//!   `write_exr` writes for compositors and `load_exr` reads back (channel names, background
+//!   depth, the camera as `worldToCamera` / `worldToNDC`).
 //!
 //! **Invariant:** every file a stage here writes goes through `Context::write_file`, every file
 //! it depends on through `Context::read_file` / `depend_on_file`; the only exception is `exec`'s
@@ -21,6 +25,8 @@ mod codec;
 pub mod exec;
 pub mod exr_layout;
 pub mod lines_picture;
+pub mod load_exr;
+pub mod load_svg;
 pub mod plot_loss;
 pub mod visualize;
 pub mod write_animation;
@@ -31,6 +37,8 @@ pub mod write_svg;
 
 pub use codec::ExrCompression;
 pub use exec::{Exec, ExecParams, StructuredFormat};
+pub use load_exr::{LoadExr, LoadExrParams};
+pub use load_svg::{LoadSvg, LoadSvgParams};
 pub use plot_loss::{PlotLossParams, PlotLossStage};
 pub use visualize::{Visualize, VisualizeParams, visualize};
 pub use write_animation::{WriteAnimation, WriteAnimationParams};
@@ -39,8 +47,8 @@ pub use write_json::{WriteJson, WriteJsonParams};
 pub use write_png::{Channel, WritePng, WritePngParams};
 pub use write_svg::{WriteSvg, WriteSvgParams};
 
-/// Registers `visualize`, `write_png`, `write_animation`, `write_exr`, `write_json`, `write_svg`, `plot_loss` and
-/// `exec`.
+/// Registers `visualize`, `write_png`, `write_animation`, `write_exr`, `write_json`, `write_svg`, `plot_loss`,
+/// `exec`, `load_svg` and `load_exr`.
 pub fn register(registry: &mut regionink_core::Registry) {
     registry.register(Visualize);
     registry.register(WritePng);
@@ -50,6 +58,8 @@ pub fn register(registry: &mut regionink_core::Registry) {
     registry.register(WriteSvg);
     registry.register(PlotLossStage);
     registry.register(Exec);
+    registry.register(LoadSvg);
+    registry.register(LoadExr);
 }
 
 #[cfg(test)]
@@ -62,7 +72,18 @@ mod tests {
         super::register(&mut registry);
         assert_eq!(
             registry.names(),
-            ["exec", "plot_loss", "visualize", "write_animation", "write_exr", "write_json", "write_png", "write_svg"]
+            [
+                "exec",
+                "load_exr",
+                "load_svg",
+                "plot_loss",
+                "visualize",
+                "write_animation",
+                "write_exr",
+                "write_json",
+                "write_png",
+                "write_svg"
+            ]
         );
         for stage in registry.iter() {
             // Every field of the defaults is documented, in order.
@@ -77,16 +98,26 @@ mod tests {
                 .filter(|k| !k.contains('"') && !k.is_empty())
                 .collect();
             assert_eq!(names, fields, "{}: {defaults}", stage.name());
-            // Sinks and `exec` need a path or a program; `visualize` works with its defaults, and
-            // `plot_loss` needs one of its two optional paths (its `validate` says so).
+            // Sinks, loaders and `exec` need a path or a program; `visualize` works with its
+            // defaults, and `plot_loss` needs one of its two optional paths (its `validate` says so).
             let needs_a_param = !["visualize", "plot_loss"].contains(&stage.name());
             assert_eq!(stage.param_docs().iter().any(|d| d.required), needs_a_param, "{}", stage.name());
             // Unknown fields are refused.
             assert!(stage.parse_params("(no_such_field: 1)").is_err(), "{}", stage.name());
             let _ = DynStage::inputs(stage.as_ref(), &parsed);
-            // Sinks, and `exec` with no ports declared, have no outputs; `visualize` has one.
+            // Sinks, and `exec` with no ports declared, have no outputs; `visualize` and the
+            // loaders have one.
             let outputs: Vec<String> = DynStage::outputs(stage.as_ref(), &parsed).into_iter().map(|p| p.name).collect();
-            let expected: &[&str] = if stage.name() == "visualize" { &["image"] } else { &[] };
+            let expected: &[&str] = match stage.name() {
+                "visualize" => &["image"],
+                "load_svg" => &["lines"],
+                "load_exr" => &["buffers"],
+                _ => &[],
+            };
+            // The blank defaults of a required path are validation issues.
+            if needs_a_param && stage.name().starts_with("load_") {
+                assert_eq!(stage.validate(&parsed)[0].param, "path", "{}", stage.name());
+            }
             assert_eq!(outputs, expected, "{}", stage.name());
         }
     }
