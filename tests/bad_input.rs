@@ -143,7 +143,7 @@ fn model(path: &str) -> Vec<String> {
 
 /// Every row, in the order of the table.
 fn cases() -> Vec<Case> {
-    [graph_text_cases(), graph_file_and_trust_cases(), model_cases()].into_iter().flatten().collect()
+    [graph_text_cases(), graph_file_and_trust_cases(), model_cases(), drawing_cases()].into_iter().flatten().collect()
 }
 
 /// Graph files whose text is wrong.
@@ -462,6 +462,36 @@ fn model_cases() -> Vec<Case> {
     );
     c.extend([behind, inside]);
     c
+}
+
+/// Drawings from other tools: an SVG that is not XML, an EXR that is not an EXR.
+fn drawing_cases() -> Vec<Case> {
+    let svg_graph = r#"(version: 1, nodes: {
+        "svg": (stage: "load_svg", params: (path: "bad.svg")),
+        "png": (stage: "write_png", inputs: (image: "svg"), params: (path: "out/svg.png")),
+    })"#;
+    let exr_graph = r#"(version: 1, nodes: {
+        "depth": (stage: "load_exr", params: (path: "d.exr")),
+        "png": (stage: "write_png", inputs: (image: "depth"), params: (path: "out/depth.png")),
+    })"#;
+    let unclosed =
+        b"<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"10\" height=\"10\">\n  <path d=\"M 0 0 L 5 5\">\n</svg>\n";
+    vec![
+        case(
+            "SVG that is not well-formed XML",
+            vec![graph_file("svg.ron", svg_graph), ("bad.svg", unclosed.to_vec())],
+            &["svg.ron"],
+            1,
+            &["node `svg` (load_svg) failed", "bad.svg: not well-formed XML", "at 3:1"],
+        ),
+        case(
+            "EXR that is not an EXR",
+            vec![graph_file("exr.ron", exr_graph), ("d.exr", b"P6 not an exr\n".to_vec())],
+            &["exr.ron"],
+            1,
+            &["node `depth` (load_exr) failed", "d.exr: not a readable EXR"],
+        ),
+    ]
 }
 
 #[test]

@@ -229,6 +229,8 @@ fn dot_and_nodes_listings() {
         "write_json",
         "exec",
         "visualize",
+        "load_svg",
+        "load_exr",
     ] {
         assert!(listing.contains(&format!("{stage} (version")), "`nodes` lists {stage}");
     }

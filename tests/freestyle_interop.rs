@@ -191,7 +191,7 @@ fn same_kind_of_reduction(name: &str, svg: &Counts, ext: &Counts) -> Result<(), 
         ));
     }
     let ratio = svg.kept_curves().max(ext.kept_curves()) / svg.kept_curves().min(ext.kept_curves());
-    if !(ratio <= MAX_KEPT_RATIO) {
+    if ratio.is_nan() || ratio > MAX_KEPT_RATIO {
         return Err(format!(
             "{name}: kept shares of curves {:.3} (svg) and {:.3} (extracted) differ by {ratio:.2}x, more than {MAX_KEPT_RATIO}x",
             svg.kept_curves(),

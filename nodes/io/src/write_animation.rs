@@ -19,7 +19,7 @@ pub struct WriteAnimationParams {
     /// output animated PNG (APNG) file, relative to the graph folder; one file for the range
     #[param(required, writes = "APNG")]
     pub path: String,
-    /// for Buffers input: Depth | Normal | Object
+    /// for Buffers input: Depth | Normal | Object | Albedo | Material
     pub channel: Channel,
     /// resize factor when writing, box-filtered (0.5 makes a half-size preview)
     #[param(positive)]

@@ -22,7 +22,7 @@ pub struct WritePngParams {
     /// output PNG file, relative to the graph folder
     #[param(required, writes = "PNG")]
     pub path: String,
-    /// for Buffers input: Depth | Normal | Object
+    /// for Buffers input: Depth | Normal | Object | Albedo | Material
     pub channel: Channel,
     /// resize factor when writing, box-filtered (0.5 writes 2x buffers at image size)
     #[param(positive)]
@@ -49,8 +49,8 @@ impl Stage for WritePng {
     }
     fn doc(&self) -> &'static str {
         "Writes an image as an 8-bit PNG, or visualizes one channel of buffers: depth as grey (near dark, \
-         far light), normals as RGB (n*0.5+0.5), object ids as palette colours; or draws lines as black 1 px \
-         anti-aliased strokes; background white."
+         far light), normals as RGB (n*0.5+0.5), object and material ids as palette colours, albedo as sRGB; \
+         or draws lines as black 1 px anti-aliased strokes; background white."
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::any_of(
