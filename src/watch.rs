@@ -25,6 +25,7 @@ use crate::engine::{Engine, RunOptions};
 use crate::graph::{self, FrameRange, Override, Sequence};
 use crate::preview::Preview;
 use crate::preview::server::PreviewServer;
+use crate::preview::tune::Tuner;
 use crate::progress::Progress;
 use crate::trust::Permissions;
 
@@ -59,6 +60,19 @@ pub struct WatchOptions {
     pub permissions: Permissions,
     /// `--frames`: the frames drawn after each change (else the graph's `frames`, else 0).
     pub frames: Option<FrameRange>,
+}
+
+/// What wakes the watch loop: the file watcher's events, or a change of the page's overrides.
+enum Wake {
+    Files(notify_debouncer_full::DebounceEventResult),
+    Page,
+}
+
+/// What a wait for a change found: files, or the page (`Page`).
+#[derive(Debug)]
+enum Change {
+    Files(BTreeSet<PathBuf>),
+    Page,
 }
 
 /// A path with its folder resolved (symlinks, `..`), so event paths and dependency paths compare.
@@ -110,8 +124,30 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
         }
     };
     let mut engine = Engine::new(registry, open_cache(options.cache_dir.as_deref(), options.cache_max, key));
-    let (tx, rx) = std::sync::mpsc::channel();
-    let mut debouncer = match new_debouncer(Duration::from_millis(100), None, tx) {
+    // One channel for the watcher and the page, so a page change wakes the loop at once.
+    let (tx, rx) = crossbeam_channel::unbounded::<Wake>();
+    if options.serve.is_some() {
+        let tuner = Tuner {
+            graph_path: graph_path.to_path_buf(),
+            registry: engine.registry().clone(),
+            cli: overrides.to_vec(),
+            permissions: options.permissions.clone(),
+            frames: options.frames,
+        };
+        let page_tx = tx.clone();
+        preview.enable_tuning(
+            tuner,
+            std::sync::Arc::new(move || {
+                let _ = page_tx.send(Wake::Page);
+            }),
+        );
+    }
+    let files_tx = tx.clone();
+    let handler = move |res: notify_debouncer_full::DebounceEventResult| {
+        let _ = files_tx.send(Wake::Files(res));
+    };
+    drop(tx);
+    let mut debouncer = match new_debouncer(Duration::from_millis(100), None, handler) {
         Ok(d) => d,
         Err(e) => {
             eprintln!("error: cannot start the file watcher: {e}");
@@ -141,16 +177,34 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
     }
     loop {
         run += 1;
-        let step = Step { graph_path, overrides, options, run_options: &run_options, preview: &preview };
-        let mut pending: Option<BTreeSet<PathBuf>> = None;
+        let all_overrides = preview.overrides(overrides);
+        let step =
+            Step { graph_path, overrides: &all_overrides, options, run_options: &run_options, preview: &preview };
+        let mut pending: Option<Change> = None;
         // Between the frames of a range, a change to what the frames read stops the rest.
         let mut changed_meanwhile = |report: &crate::engine::RunReport| {
             let watched: BTreeSet<PathBuf> =
                 report.watched.iter().map(|p| normalize(p)).chain(deps.iter().cloned()).collect();
-            while let Ok(Ok(events)) = rx.try_recv() {
-                let hits = hits(&events, &watched);
-                if !hits.is_empty() {
-                    pending.get_or_insert_with(BTreeSet::new).extend(hits);
+            while let Ok(wake) = rx.try_recv() {
+                match wake {
+                    Wake::Files(Ok(events)) => {
+                        let hits = hits(&events, &watched);
+                        if hits.contains(&graph_file) {
+                            preview.graph_file_changed();
+                        }
+                        if !hits.is_empty() {
+                            match &mut pending {
+                                Some(Change::Files(p)) => p.extend(hits),
+                                _ => pending = Some(Change::Files(hits)),
+                            }
+                        }
+                    }
+                    Wake::Files(Err(_)) => {}
+                    Wake::Page => {
+                        if pending.is_none() {
+                            pending = Some(Change::Page);
+                        }
+                    }
                 }
             }
             pending.is_none()
@@ -185,16 +239,32 @@ pub fn watch(registry: Registry, graph_path: &Path, overrides: &[Override], opti
         let changed = if let Some(p) = pending {
             Some(p)
         } else if !stale.is_empty() {
-            Some(stale)
+            Some(Change::Files(stale))
         } else {
-            wait_for_change(&rx, &deps, &interrupted)
+            wait_for_change(&rx, &deps, &graph_file, &preview, &interrupted)
         };
         let Some(changed) = changed else { break };
-        // Let a burst of saves settle, then take everything that arrived.
-        std::thread::sleep(Duration::from_millis(50));
-        while rx.try_recv().is_ok() {}
-        let names: Vec<String> = changed.iter().map(|p| p.display().to_string()).collect();
-        status!(options.quiet, "[watch] changed: {}", names.join(", "));
+        match changed {
+            Change::Files(changed) => {
+                // Let a burst of saves settle, then take everything that arrived (a page change
+                // among them is read at the next load anyway).
+                std::thread::sleep(Duration::from_millis(50));
+                while let Ok(wake) = rx.try_recv() {
+                    if let Wake::Files(Ok(events)) = wake
+                        && hits(&events, &deps).contains(&graph_file)
+                    {
+                        preview.graph_file_changed();
+                    }
+                }
+                let names: Vec<String> = changed.iter().map(|p| p.display().to_string()).collect();
+                status!(options.quiet, "[watch] changed: {}", names.join(", "));
+            }
+            Change::Page => {
+                // Page changes in a burst (a slider dragged) are all read at the next load.
+                while let Ok(Wake::Page) = rx.try_recv() {}
+                status!(options.quiet, "[watch] changed: the preview page's overrides");
+            }
+        }
     }
     status!(options.quiet, "[watch] stopped");
     0
@@ -317,30 +387,37 @@ fn hits(events: &[notify_debouncer_full::DebouncedEvent], deps: &BTreeSet<PathBu
     events.iter().flat_map(|e| e.paths.iter()).map(|p| normalize(p)).filter(|p| deps.contains(p)).collect()
 }
 
-/// Waits until a file among `deps` changes (its paths), or Ctrl-C (`None`).
+/// Waits until a file among `deps` changes (its paths) or the page's overrides do, or Ctrl-C
+/// (`None`). The timeout only polls Ctrl-C: both kinds of change arrive on `rx` at once.
 fn wait_for_change(
-    rx: &std::sync::mpsc::Receiver<notify_debouncer_full::DebounceEventResult>,
+    rx: &crossbeam_channel::Receiver<Wake>,
     deps: &BTreeSet<PathBuf>,
+    graph_file: &Path,
+    preview: &Preview,
     interrupted: &std::sync::atomic::AtomicBool,
-) -> Option<BTreeSet<PathBuf>> {
+) -> Option<Change> {
     loop {
         if interrupted.load(Ordering::SeqCst) {
             return None;
         }
         match rx.recv_timeout(Duration::from_millis(200)) {
-            Ok(Ok(events)) => {
+            Ok(Wake::Files(Ok(events))) => {
                 let hits = hits(&events, deps);
+                if hits.contains(graph_file) {
+                    preview.graph_file_changed();
+                }
                 if !hits.is_empty() {
-                    return Some(hits);
+                    return Some(Change::Files(hits));
                 }
             }
-            Ok(Err(errors)) => {
+            Ok(Wake::Files(Err(errors))) => {
                 for e in errors {
                     eprintln!("warning: file watcher: {e}");
                 }
             }
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
-            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return None,
+            Ok(Wake::Page) => return Some(Change::Page),
+            Err(crossbeam_channel::RecvTimeoutError::Timeout) => {}
+            Err(crossbeam_channel::RecvTimeoutError::Disconnected) => return None,
         }
     }
 }

@@ -4,6 +4,7 @@
 //! **Invariant:** a [`Graph`] is only ever built by [`load`] or [`validate::validate`], after
 //! every check passed; the evaluator never re-checks ports, kinds or cycles.
 
+pub mod edit;
 pub mod file;
 pub mod frames;
 pub mod groups;

@@ -9,6 +9,7 @@
 //! server never opens a file.
 
 pub mod server;
+pub mod tune;
 
 use std::collections::{BTreeMap, HashMap};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
@@ -100,6 +101,8 @@ pub struct NodeView {
     pub warnings: Vec<String>,
     /// Its pictures (outputs `write_png` can draw).
     pub images: Vec<ImageView>,
+    /// Its parameters as the page's controls.
+    pub controls: Vec<tune::ParamControl>,
 }
 
 /// Where watch mode is.
@@ -140,6 +143,13 @@ pub struct State {
     /// The frames of the range drawn so far whose pictures the page can scrub through (empty
     /// for a still).
     pub frames: Vec<i64>,
+    /// The page's pending overrides (in memory, like `--set`, until Save or Revert).
+    pub overrides: Vec<tune::PageOverride>,
+    /// Why the page's last change was refused (the loader's diagnostics, or the rule it broke).
+    pub override_error: Option<String>,
+    /// The graph file changed on disk while overrides were pending (the page asks: Save anyway,
+    /// or Revert).
+    pub file_changed_while_pending: bool,
 }
 
 /// A PNG ready to serve.
@@ -162,6 +172,12 @@ struct Inner {
     /// Stage seconds by key, from runs this preview saw.
     computed: HashMap<Hash, f64>,
     closed: bool,
+    /// What validating the page's overrides needs (`None`: no tuning).
+    tuner: Option<tune::Tuner>,
+    /// Wakes the watch loop after a change of the page's overrides.
+    wake: Option<Arc<dyn Fn() + Send + Sync>>,
+    /// The graph file's hash when the first pending override was made.
+    pending_base: Option<[u8; 32]>,
 }
 
 struct Shared {
@@ -194,6 +210,9 @@ impl Preview {
             seconds: 0.0,
             nodes: Vec::new(),
             frames: Vec::new(),
+            overrides: Vec::new(),
+            override_error: None,
+            file_changed_while_pending: false,
         };
         let inner = Inner {
             state,
@@ -202,6 +221,9 @@ impl Preview {
             encoded: HashMap::new(),
             computed: HashMap::new(),
             closed: false,
+            tuner: None,
+            wake: None,
+            pending_base: None,
         };
         Self { shared: Arc::new(Shared { inner: Mutex::new(inner), changed: Condvar::new() }), on: true }
     }
@@ -304,6 +326,7 @@ impl Preview {
     /// A run is starting on `graph`, which loaded: the node list follows it.
     pub fn run_started(&self, run: u64, graph: &Graph) {
         self.update(|inner| {
+            let overrides = inner.state.overrides.clone();
             let old: HashMap<String, NodeView> = inner.state.nodes.drain(..).map(|n| (n.name.clone(), n)).collect();
             inner.state.nodes = graph
                 .nodes
@@ -329,6 +352,7 @@ impl Preview {
                         computed_seconds: previous.and_then(|p| p.computed_seconds),
                         warnings: Vec::new(),
                         images: previous.map(|p| p.images.clone()).unwrap_or_default(),
+                        controls: tune::controls(n, &overrides),
                     }
                 })
                 .collect();

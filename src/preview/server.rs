@@ -8,7 +8,19 @@
 //!
 //! A request whose `Host` header is not this server's loopback address (`127.0.0.1:PORT`,
 //! `localhost:PORT`, `[::1]:PORT`) is refused with 403: a page on another site cannot read the
-//! preview through DNS rebinding. Only GET and HEAD are answered.
+//! preview through DNS rebinding. Only GET and HEAD are answered, except on the three routes
+//! that change something, which take only POST.
+//!
+//! **Changing something** (the page's tuning, [`super::tune`]): `POST /api/set`
+//! `{"node", "param", "value"}` (value: RON text as a `--set` takes it; `null` or empty removes
+//! the override), `POST /api/revert`, `POST /api/save` `{"force": bool}`; each answers
+//! `{"ok": bool, "error"?: string}`. Such a request must carry the per-run token the page
+//! embeds (`<meta name="regionink-token">`, random at every server start, from the OS) in
+//! `X-Regionink-Token`, an `Origin` that is this server's own loopback origin, no
+//! `Sec-Fetch-Site` but `same-origin`, `Content-Type: application/json` and a body of at most
+//! [`MAX_BODY`] bytes; otherwise 403 (415 for the type, 413 for the size), with the reason. No
+//! CORS header is ever sent and OPTIONS is refused, so a page on another site can neither
+//! read the token nor send the request.
 
 use std::io::Write;
 use std::net::SocketAddr;
@@ -29,6 +41,22 @@ const FAVICON_SVG: &str = include_str!("page/favicon.svg");
 const MAX_STREAMS: usize = 32;
 /// A keep-alive comment this often on a quiet stream (a closed tab is noticed by then).
 const KEEP_ALIVE: Duration = Duration::from_secs(15);
+/// The largest body a state-changing request may have.
+pub const MAX_BODY: usize = 64 * 1024;
+/// The routes that change something: POST only, token and origin checked.
+const ACTION_ROUTES: [&str; 3] = ["/api/set", "/api/revert", "/api/save"];
+/// The placeholder of the page's token in `index.html`.
+const TOKEN_META: &str = r#"<meta name="regionink-token" content="">"#;
+
+/// A fresh random token (32 bytes from the OS, hex).
+fn new_token() -> Result<String, String> {
+    use std::io::Read;
+    let mut bytes = [0u8; 32];
+    std::fs::File::open("/dev/urandom")
+        .and_then(|mut f| f.read_exact(&mut bytes))
+        .map_err(|e| format!("cannot read the OS's randomness for the preview's token: {e}"))?;
+    Ok(regionink_core::hex(&bytes))
+}
 
 /// A running server; dropping it stops it.
 pub struct PreviewServer {
@@ -44,12 +72,13 @@ impl PreviewServer {
         let server = Server::http(("127.0.0.1", port)).map_err(|e| format!("cannot serve on 127.0.0.1:{port}: {e}"))?;
         let addr = server.server_addr().to_ip().ok_or_else(|| "the preview server has no IP address".to_string())?;
         let server = Arc::new(server);
+        let token = new_token()?;
         let thread = {
             let server = server.clone();
             let preview = preview.clone();
             std::thread::Builder::new()
                 .name("regionink-preview".into())
-                .spawn(move || accept(&server, &preview, addr.port()))
+                .spawn(move || accept(&server, &preview, addr.port(), &token))
                 .map_err(|e| format!("cannot start the preview server: {e}"))?
         };
         Ok(Self { server, preview, addr, thread: Some(thread) })
@@ -76,7 +105,9 @@ impl Drop for PreviewServer {
     }
 }
 
-fn accept(server: &Server, preview: &Preview, port: u16) {
+fn accept(server: &Server, preview: &Preview, port: u16, token: &str) {
+    assert!(INDEX_HTML.contains(TOKEN_META), "index.html holds the token's placeholder");
+    let index = INDEX_HTML.replace(TOKEN_META, &format!(r#"<meta name="regionink-token" content="{token}">"#));
     let streams = Arc::new(AtomicUsize::new(0));
     for request in server.incoming_requests() {
         if preview.is_closed() {
@@ -89,6 +120,10 @@ fn accept(server: &Server, preview: &Preview, port: u16) {
                 request,
                 text(403, "forbidden: this preview answers only requests addressed to its loopback address"),
             );
+            continue;
+        }
+        if ACTION_ROUTES.contains(&path.as_str()) {
+            action(request, &path, preview, port, token);
             continue;
         }
         if !matches!(request.method(), Method::Get | Method::Head) {
@@ -112,7 +147,7 @@ fn accept(server: &Server, preview: &Preview, port: u16) {
             }
             continue;
         }
-        let response = route(&path, frame, preview);
+        let response = route(&path, frame, preview, &index);
         respond(request, response);
     }
 }
@@ -161,9 +196,11 @@ fn frame_query(url: &str) -> Option<i64> {
     query.split('&').find_map(|kv| kv.strip_prefix("frame=")?.parse().ok())
 }
 
-fn route(path: &str, frame: Option<i64>, preview: &Preview) -> Response<std::io::Cursor<Vec<u8>>> {
+fn route(path: &str, frame: Option<i64>, preview: &Preview, index: &str) -> Response<std::io::Cursor<Vec<u8>>> {
     match path {
-        "/" | "/index.html" => asset(INDEX_HTML, "text/html; charset=utf-8"),
+        "/" | "/index.html" => with_common_headers(
+            Response::from_string(index).with_header(header("Content-Type", "text/html; charset=utf-8")),
+        ),
         "/app.js" => asset(APP_JS, "text/javascript; charset=utf-8"),
         "/style.css" => asset(STYLE_CSS, "text/css; charset=utf-8"),
         "/favicon.svg" => asset(FAVICON_SVG, "image/svg+xml"),
@@ -183,6 +220,101 @@ fn route(path: &str, frame: Option<i64>, preview: &Preview) -> Response<std::io:
             None => text(404, "not found"),
         },
     }
+}
+
+fn header_value(request: &Request, name: &'static str) -> Option<String> {
+    request.headers().iter().find(|h| h.field.equiv(name)).map(|h| h.value.as_str().to_string())
+}
+
+/// Why a state-changing request is refused (status, reason), or `None` when it may go on.
+fn action_refusal(request: &Request, port: u16, token: &str) -> Option<(u16, &'static str)> {
+    if *request.method() != Method::Post {
+        return Some((405, "method not allowed: this route takes only a same-origin POST"));
+    }
+    match header_value(request, "X-Regionink-Token") {
+        Some(t) if constant_time_eq(t.as_bytes(), token.as_bytes()) => {}
+        _ => return Some((403, "forbidden: the request lacks this preview's token")),
+    }
+    let origins =
+        [format!("http://127.0.0.1:{port}"), format!("http://localhost:{port}"), format!("http://[::1]:{port}")];
+    match header_value(request, "Origin") {
+        Some(o) if origins.contains(&o.to_ascii_lowercase()) => {}
+        _ => return Some((403, "forbidden: the request does not come from this preview's page (Origin)")),
+    }
+    if header_value(request, "Sec-Fetch-Site").is_some_and(|s| s != "same-origin") {
+        return Some((403, "forbidden: the request does not come from this preview's page (Sec-Fetch-Site)"));
+    }
+    let json = header_value(request, "Content-Type")
+        .is_some_and(|t| t.split(';').next().unwrap_or("").trim().eq_ignore_ascii_case("application/json"));
+    if !json {
+        return Some((415, "unsupported media type: send application/json"));
+    }
+    if request.body_length().is_some_and(|n| n > MAX_BODY) {
+        return Some((413, "the request body is too large"));
+    }
+    None
+}
+
+fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+fn json_reply(status: u16, result: Result<serde_json::Value, String>) -> Response<std::io::Cursor<Vec<u8>>> {
+    let body = match result {
+        Ok(mut v) => {
+            v["ok"] = true.into();
+            v
+        }
+        Err(e) => serde_json::json!({ "ok": false, "error": e }),
+    };
+    with_common_headers(
+        Response::from_string(body.to_string())
+            .with_status_code(status)
+            .with_header(header("Content-Type", "application/json; charset=utf-8")),
+    )
+}
+
+/// A state-changing request: checked ([`action_refusal`]), then done.
+fn action(mut request: Request, path: &str, preview: &Preview, port: u16, token: &str) {
+    if let Some((status, why)) = action_refusal(&request, port, token) {
+        respond(request, text(status, why));
+        return;
+    }
+    let mut body = Vec::new();
+    use std::io::Read;
+    if request.as_reader().take(MAX_BODY as u64 + 1).read_to_end(&mut body).is_err() || body.len() > MAX_BODY {
+        respond(request, text(413, "the request body is too large or unreadable"));
+        return;
+    }
+    let parsed: Result<serde_json::Value, String> = if body.iter().all(u8::is_ascii_whitespace) {
+        Ok(serde_json::json!({}))
+    } else {
+        serde_json::from_slice(&body).map_err(|e| format!("the request is not JSON: {e}"))
+    };
+    let result = parsed.and_then(|v| match path {
+        "/api/set" => {
+            let field = |k: &str| v.get(k).and_then(|x| x.as_str()).map(str::to_string);
+            let (Some(node), Some(param)) = (field("node"), field("param")) else {
+                return Err("`node` and `param` are required strings".to_string());
+            };
+            let value = match v.get("value") {
+                None | Some(serde_json::Value::Null) => None,
+                Some(serde_json::Value::String(s)) => Some(s.clone()),
+                Some(other) => Some(other.to_string()),
+            };
+            preview.set_override(&node, &param, value.as_deref()).map(|()| serde_json::json!({}))
+        }
+        "/api/revert" => {
+            preview.revert();
+            Ok(serde_json::json!({}))
+        }
+        _ => {
+            let force = v.get("force").and_then(serde_json::Value::as_bool).unwrap_or(false);
+            preview.save(force).map(|n| serde_json::json!({ "saved": n }))
+        }
+    });
+    let status = if result.is_ok() { 200 } else { 422 };
+    respond(request, json_reply(status, result));
 }
 
 /// `/image/NODE/PORT` with both segments percent-decoded; `None` for any other shape.

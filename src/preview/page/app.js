@@ -15,6 +15,12 @@ let openNode = null;
 let shownFrame = null;
 
 const $ = (id) => document.getElementById(id);
+// The per-run token every state-changing request carries (the server embeds it in the page).
+const TOKEN = document.querySelector('meta[name="regionink-token"]')?.content ?? "";
+// The last refusal of each control, by "node.param".
+const controlErrors = new Map();
+// The large picture's zoom and pan: scale 0 means "fit".
+let view = { scale: 0, x: 0, y: 0 };
 
 function el(tag, attrs = {}, text) {
   const e = document.createElement(tag);
@@ -192,7 +198,7 @@ function openDetail(name) {
   if (!dialog.open) dialog.showModal();
 }
 
-function renderDetail() {
+function renderDetail(force = false) {
   if (!current || openNode === null) return;
   const n = current.nodes.find((x) => x.name === openNode);
   const dialog = $("detail");
@@ -218,11 +224,17 @@ function renderDetail() {
     images.replaceChildren(
       ...n.images.map((im) => {
         const f = el("figure");
-        f.append(el("img", { src: urlAt(im), alt: `${n.name}.${im.port}` }), el("figcaption", {}, `${im.port} · ${im.width}×${im.height}`));
+        const vp = el("div", { class: "viewport" });
+        const img = el("img", { src: urlAt(im), alt: `${n.name}.${im.port}` });
+        img.addEventListener("load", applyView);
+        vp.append(img);
+        wireViewport(vp);
+        f.append(vp, el("figcaption", {}, `${im.port} · ${im.width}×${im.height}`));
         return f;
       }),
     );
   }
+  renderControls(n, force);
   const rows = Object.entries(n.params).map(([k, v]) => {
     const tr = el("tr");
     tr.append(el("th", {}, k), el("td", {}, v));
@@ -237,13 +249,295 @@ function renderDetail() {
   );
 }
 
+// A state-changing request: a same-origin POST with the token; the server's {ok, error}.
+async function post(path, body) {
+  try {
+    const r = await fetch(path, {
+      method: "POST",
+      headers: { "Content-Type": "application/json", "X-Regionink-Token": TOKEN },
+      body: JSON.stringify(body),
+    });
+    const type = r.headers.get("Content-Type") ?? "";
+    if (type.startsWith("application/json")) return await r.json();
+    return { ok: false, error: await r.text() };
+  } catch (e) {
+    return { ok: false, error: String(e) };
+  }
+}
+
+async function setParam(node, param, value) {
+  const key = `${node}.${param}`;
+  const r = await post("/api/set", { node, param, value });
+  if (r.ok) controlErrors.delete(key);
+  else controlErrors.set(key, r.error);
+  const err = document.querySelector(`#detail-controls tr[data-param="${CSS.escape(param)}"] .error`);
+  if (err && openNode === node) err.textContent = r.ok ? "" : r.error;
+  return r;
+}
+
+async function save(force) {
+  const r = await post("/api/save", { force });
+  showTuneError(r.ok ? null : r.error);
+}
+
+async function revert() {
+  controlErrors.clear();
+  const r = await post("/api/revert", {});
+  showTuneError(r.ok ? null : r.error);
+  renderDetail(true);
+}
+
+function showTuneError(text) {
+  $("tune-error").hidden = !text;
+  $("tune-error-text").textContent = text ?? "";
+}
+
+function renderTuning(state) {
+  const n = state.overrides.length;
+  $("tuning").hidden = n === 0;
+  $("pending-count").textContent = n === 1 ? "1 change pending" : `${n} changes pending`;
+  $("file-changed").hidden = !state.file_changed_while_pending;
+}
+
+const NUMBER = /^(Option<)?(f32|f64|u8|u16|u32|u64|usize|i8|i16|i32|i64|isize)>?$/;
+const INTEGER = /^(Option<)?(u8|u16|u32|u64|usize|i8|i16|i32|i64|isize)>?$/;
+
+// A number as RON text for the parameter's type (floats keep a decimal point).
+function numberText(c, v) {
+  if (INTEGER.test(c.ty)) return String(Math.round(v));
+  return Number.isInteger(v) ? v.toFixed(1) : String(v);
+}
+
+// The variants of an enum parameter, when its doc or values name them (`A | B`, `A`, `B`).
+function variants(c, text) {
+  const ident = /^[A-Z][A-Za-z0-9]*$/;
+  if (!ident.test(text)) return [];
+  const found = new Set();
+  for (const m of c.doc.matchAll(/`([A-Z][A-Za-z0-9]*)`/g)) found.add(m[1]);
+  for (const m of c.doc.matchAll(/\b([A-Z][A-Za-z0-9]*)\s*\|\s*(?=[A-Z])/g)) found.add(m[1]);
+  for (const m of c.doc.matchAll(/\|\s*([A-Z][A-Za-z0-9]*)\b/g)) found.add(m[1]);
+  for (const v of [text, c.default, c.value]) if (v && ident.test(v)) found.add(v);
+  return found.size >= 2 ? [...found] : [];
+}
+
+// The entries of a RON list `[a, b(c, d), e]` at its top level, or null when it is not one.
+function listEntries(text) {
+  const t = text.trim();
+  if (!t.startsWith("[") || !t.endsWith("]")) return null;
+  const out = [];
+  let depth = 0, start = 1, quote = false;
+  for (let i = 1; i < t.length - 1; i++) {
+    const ch = t[i];
+    if (quote) { if (ch === "\\") i++; else if (ch === '"') quote = false; continue; }
+    if (ch === '"') quote = true;
+    else if ("([{".includes(ch)) depth++;
+    else if (")]}".includes(ch)) depth--;
+    else if (ch === "," && depth === 0) { out.push(t.slice(start, i).trim()); start = i + 1; }
+  }
+  const last = t.slice(start, t.length - 1).trim();
+  if (last) out.push(last);
+  return out;
+}
+
+// One parameter's control: what the page may set, by its type and value.
+function control(node, c) {
+  const text = c.pending ?? c.value ?? c.default ?? "";
+  const commit = (value) => setParam(node, c.name, value);
+  const wrap = el("span", { class: "control" });
+  if (c.locked) {
+    const input = el("input", { type: "text", disabled: "", value: text, title: c.locked });
+    wrap.append(input, el("span", { class: "doc" }, ` (${c.locked})`));
+    return wrap;
+  }
+  const num = Number(text);
+  if (NUMBER.test(c.ty) && text.trim() !== "" && Number.isFinite(num)) {
+    const field = el("input", { type: "number", value: text, "data-role": "number" });
+    if (INTEGER.test(c.ty)) field.step = "1"; else field.step = "any";
+    if (c.range) {
+      const [lo, hi] = c.range;
+      const slider = el("input", { type: "range", min: lo, max: hi, value: num, "data-role": "slider" });
+      slider.step = INTEGER.test(c.ty) ? "1" : String((hi - lo) / 1000);
+      let timer = null;
+      slider.addEventListener("input", () => {
+        field.value = numberText(c, Number(slider.value));
+        clearTimeout(timer);
+        timer = setTimeout(() => commit(field.value), 120);
+      });
+      slider.addEventListener("change", () => { clearTimeout(timer); commit(numberText(c, Number(slider.value))); });
+      field.addEventListener("change", () => { slider.value = field.value; commit(numberText(c, Number(field.value))); });
+      wrap.append(slider, " ", field);
+    } else {
+      field.addEventListener("change", () => commit(numberText(c, Number(field.value))));
+      wrap.append(field);
+    }
+    return wrap;
+  }
+  if (c.ty === "bool" && (text === "true" || text === "false")) {
+    const box = el("input", { type: "checkbox", "data-role": "checkbox" });
+    box.checked = text === "true";
+    box.addEventListener("change", () => commit(box.checked ? "true" : "false"));
+    wrap.append(box);
+    return wrap;
+  }
+  const options = variants(c, text);
+  if (options.length > 0) {
+    const select = el("select", { "data-role": "select" });
+    for (const v of options) select.append(el("option", { value: v }, v));
+    select.value = text;
+    select.addEventListener("change", () => commit(select.value));
+    wrap.append(select);
+    return wrap;
+  }
+  const entries = c.ty.startsWith("Vec<") ? listEntries(text) : null;
+  if (entries !== null) {
+    // A list (the stroke modifier stack): one field per entry, added, removed and moved.
+    const list = el("ol", { "data-role": "list" });
+    const send = () => commit(`[${[...list.querySelectorAll("input")].map((i) => i.value.trim()).filter((v) => v).join(", ")}]`);
+    const row = (value) => {
+      const li = el("li");
+      const input = el("input", { type: "text", value });
+      input.addEventListener("change", send);
+      const up = el("button", { type: "button", title: "move up" }, "↑");
+      up.addEventListener("click", () => { if (li.previousSibling) { list.insertBefore(li, li.previousSibling); send(); } });
+      const down = el("button", { type: "button", title: "move down" }, "↓");
+      down.addEventListener("click", () => { if (li.nextSibling) { list.insertBefore(li.nextSibling, li); send(); } });
+      const remove = el("button", { type: "button", title: "remove" }, "×");
+      remove.addEventListener("click", () => { li.remove(); send(); });
+      li.append(input, " ", up, down, remove);
+      return li;
+    };
+    list.append(...entries.map(row));
+    const add = el("button", { type: "button" }, "add");
+    add.addEventListener("click", () => { const li = row(""); list.append(li); li.querySelector("input").focus(); });
+    wrap.append(list, add);
+    return wrap;
+  }
+  const field = el("input", { type: "text", value: text, "data-role": "text", placeholder: c.default ?? "" });
+  field.addEventListener("change", () => commit(field.value));
+  wrap.append(field);
+  return wrap;
+}
+
+// The Tune table: rebuilt when the node or its controls change, never under the user's hand.
+function renderControls(n, force) {
+  const body = $("detail-controls").tBodies[0];
+  const signature = JSON.stringify([n.name, n.controls.map((c) => [c.name, c.value, c.pending, c.locked])]);
+  if (!force && body.dataset.signature === signature) return;
+  if (!force && body.contains(document.activeElement) && body.dataset.node === n.name) return;
+  body.dataset.signature = signature;
+  body.dataset.node = n.name;
+  const rows = n.controls.map((c) => {
+    const tr = el("tr", { "data-param": c.name });
+    if (c.pending !== null) tr.classList.add("pending");
+    if (c.locked) tr.classList.add("locked");
+    const th = el("th", {}, c.name);
+    th.title = `${c.ty}${c.range ? ` in [${c.range[0]}, ${c.range[1]}]` : ""}${c.default ? `; default ${c.default}` : ""}`;
+    const td = el("td");
+    td.append(control(n.name, c), el("span", { class: "error" }, controlErrors.get(`${n.name}.${c.name}`) ?? ""));
+    if (c.doc) td.append(el("div", { class: "doc" }, c.doc));
+    tr.append(th, td);
+    return tr;
+  });
+  if (rows.length === 0) rows.push(el("tr", {}, "(no parameters)"));
+  body.replaceChildren(...rows);
+}
+
+// The large picture's zoom (wheel, around the cursor), pan (drag), fit and 1:1. `view.scale`
+// is screen pixels per picture pixel (1: 1:1); 0 means "fit".
+function applyView() {
+  for (const vp of document.querySelectorAll("#detail-images .viewport")) {
+    const img = vp.querySelector("img");
+    if (view.scale === 0) {
+      for (const k of ["transform", "width", "height", "maxWidth", "maxHeight"]) img.style[k] = "";
+      vp.style.height = "";
+      vp.classList.remove("zoomed");
+      continue;
+    }
+    vp.style.height = "70vh";
+    Object.assign(img.style, {
+      width: `${img.naturalWidth}px`, height: `${img.naturalHeight}px`, maxWidth: "none", maxHeight: "none",
+      transform: `translate(${view.x}px, ${view.y}px) scale(${view.scale})`,
+    });
+    vp.classList.toggle("zoomed", view.scale > 1);
+  }
+}
+
+// The scale "fit" shows the picture at (object-fit: contain).
+function fittedScale(img) {
+  const r = img.getBoundingClientRect();
+  if (!img.naturalWidth || !img.naturalHeight) return 1;
+  return Math.min(r.width / img.naturalWidth, r.height / img.naturalHeight);
+}
+
+function wireViewport(vp) {
+  const img = vp.querySelector("img");
+  vp.addEventListener("wheel", (e) => {
+    e.preventDefault();
+    const r = vp.getBoundingClientRect();
+    const px = e.clientX - r.left, py = e.clientY - r.top;
+    const old = view.scale === 0 ? fittedScale(img) : view.scale;
+    const next = Math.min(64, Math.max(0.05, old * (e.deltaY < 0 ? 1.25 : 0.8)));
+    if (view.scale === 0) view = { scale: old, x: 0, y: 0 };
+    // The point under the cursor stays under it.
+    view.x = px - ((px - view.x) * next) / old;
+    view.y = py - ((py - view.y) * next) / old;
+    view.scale = next;
+    applyView();
+  }, { passive: false });
+  vp.addEventListener("pointerdown", (e) => {
+    if (view.scale === 0) view = { scale: fittedScale(img), x: 0, y: 0 };
+    const start = { x: e.clientX - view.x, y: e.clientY - view.y };
+    vp.setPointerCapture(e.pointerId);
+    const move = (m) => { view.x = m.clientX - start.x; view.y = m.clientY - start.y; applyView(); };
+    const up = () => { vp.removeEventListener("pointermove", move); vp.removeEventListener("pointerup", up); };
+    vp.addEventListener("pointermove", move);
+    vp.addEventListener("pointerup", up);
+  });
+}
+
+// Compare: two pictures of the same size, one over the other, split where the pointer drags.
+let compareSplit = 50;
+function renderCompare(state) {
+  const pictures = [];
+  for (const n of state.nodes) for (const im of n.images) pictures.push({ key: `${n.name}.${im.port}`, im });
+  const fill = (select) => {
+    const was = select.value;
+    const have = [...select.options].map((o) => o.value + o.textContent).join("|");
+    const want = pictures.map((p) => p.key + `${p.key} (${p.im.width}×${p.im.height})`).join("|");
+    if (have !== want) {
+      select.replaceChildren(...pictures.map((p) => el("option", { value: p.key }, `${p.key} (${p.im.width}×${p.im.height})`)));
+      if (pictures.some((p) => p.key === was)) select.value = was;
+    }
+  };
+  const a = $("compare-a"), b = $("compare-b");
+  fill(a);
+  fill(b);
+  const pa = pictures.find((p) => p.key === a.value);
+  for (const o of b.options) {
+    const p = pictures.find((q) => q.key === o.value);
+    o.disabled = !!pa && !!p && (p.im.width !== pa.im.width || p.im.height !== pa.im.height);
+  }
+  if (b.selectedOptions[0]?.disabled || b.value === a.value) {
+    const other = [...b.options].find((o) => !o.disabled && o.value !== a.value);
+    if (other) b.value = other.value;
+  }
+  const pb = pictures.find((p) => p.key === b.value);
+  const setSrc = (img, p) => { if (p && img.getAttribute("src") !== urlAt(p.im)) img.setAttribute("src", urlAt(p.im)); };
+  setSrc($("compare-img-a"), pa);
+  setSrc($("compare-img-b"), pb);
+  $("compare-img-b").style.clipPath = `inset(0 0 0 ${compareSplit}%)`;
+  $("compare-split").style.left = `${compareSplit}%`;
+}
+
 function render(state) {
   current = state;
   renderHeader(state);
+  renderTuning(state);
   renderError(state);
   renderDag(state);
   renderScrubber(state);
   renderGrid(state);
+  renderCompare(state);
   renderDetail();
 }
 
@@ -256,7 +550,26 @@ function connect() {
   events.addEventListener("error", () => { $("connection").hidden = false; });
 }
 
-$("detail").addEventListener("close", () => { openNode = null; });
+$("detail").addEventListener("close", () => { openNode = null; view = { scale: 0, x: 0, y: 0 }; });
+$("save").addEventListener("click", () => save(false));
+$("revert").addEventListener("click", revert);
+$("save-anyway").addEventListener("click", () => save(true));
+$("revert-all").addEventListener("click", revert);
+$("zoom-fit").addEventListener("click", () => { view = { scale: 0, x: 0, y: 0 }; applyView(); });
+$("zoom-1").addEventListener("click", () => { view = { scale: 1, x: 0, y: 0 }; applyView(); });
+for (const id of ["compare-a", "compare-b"]) $(id).addEventListener("change", () => current && renderCompare(current));
+$("compare-view").addEventListener("pointerdown", (e) => {
+  const box = $("compare-view");
+  const at = (m) => {
+    const r = box.getBoundingClientRect();
+    compareSplit = Math.min(100, Math.max(0, ((m.clientX - r.left) / r.width) * 100));
+    if (current) renderCompare(current);
+  };
+  at(e);
+  box.setPointerCapture(e.pointerId);
+  box.addEventListener("pointermove", at);
+  box.addEventListener("pointerup", () => box.removeEventListener("pointermove", at), { once: true });
+});
 $("frame").addEventListener("input", (e) => {
   shownFrame = Number(e.target.value);
   if (current) render(current);
