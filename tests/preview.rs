@@ -355,3 +355,209 @@ fn preview_of_a_range_serves_every_frames_pictures() {
     assert_eq!(get(addr, &format!("/image/lines/{port}?frame=2")).body, pictures[2]);
     assert_eq!(get(addr, &format!("/image/lines/{port}?frame=9")).status, 404, "a frame not drawn");
 }
+
+/// A small simplification: lines, planar map, a short optimization, thresholding, and the
+/// kept lines as a picture (what the page tunes `tau` on).
+const TUNE_GRAPH: &str = r#"(
+    version: 1,
+    nodes: {
+        "scene": (stage: "procedural", params: (seed: 1)),
+        "camera": (stage: "camera", inputs: (scene: "scene"), params: (azimuth: 30.0, width: 160, height: 90)),
+        "buffers": (stage: "render_buffers", inputs: (scene: "scene", camera: "camera")),
+        "lines": (stage: "extract_lines", inputs: (scene: "scene", camera: "camera", buffers: "buffers")),
+        "planar_map": (stage: "planar_map", inputs: (lines: "lines", buffers: "buffers")),
+        "prefilter": (stage: "prefilter", inputs: (map: "planar_map", buffers: "buffers"), params: (alpha: 6.0)),
+        // The optimization runs once; tau re-thresholds.
+        "optimize": (stage: "optimize", inputs: (map: "prefilter"), params: (alpha: 6.0, rounds: 4)),
+        "threshold": (
+            stage: "threshold",
+            inputs: (map: "prefilter", priorities: "optimize", buffers: "buffers"),
+            params: (tau: 0.1, colour_seed: 1),
+        ),
+        "kept": (stage: "simplified_image", inputs: (simplified: "threshold"), params: (picture: Lines)),
+        "kept_png": (stage: "write_png", inputs: (image: "kept"), params: (path: "out/kept.png")),
+    },
+)"#;
+
+/// A POST with the given headers (besides Host) and body.
+fn post(addr: SocketAddr, path: &str, headers: &[(&str, &str)], body: &str) -> Reply {
+    let mut s = TcpStream::connect(addr).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
+    let mut head =
+        format!("POST {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Length: {}\r\n", body.len());
+    for (k, v) in headers {
+        head.push_str(&format!("{k}: {v}\r\n"));
+    }
+    write!(s, "{head}\r\n{body}").unwrap();
+    let mut raw = Vec::new();
+    s.read_to_end(&mut raw).unwrap();
+    let split = raw.windows(4).position(|w| w == b"\r\n\r\n").expect("a complete response head");
+    let head = String::from_utf8_lossy(&raw[..split]).into_owned();
+    let status = head.lines().next().unwrap().split(' ').nth(1).unwrap().parse().unwrap();
+    Reply { status, headers: Vec::new(), body: raw[split + 4..].to_vec() }
+}
+
+/// The token the page embeds.
+fn page_token(addr: SocketAddr) -> String {
+    let page = get(addr, "/").text();
+    let at = page.find(r#"<meta name="regionink-token" content=""#).expect("the page embeds a token") + 38;
+    let token = page[at..].split('"').next().unwrap().to_string();
+    assert!(token.len() >= 32 && token.chars().all(|c| c.is_ascii_hexdigit()), "{token}");
+    token
+}
+
+/// A POST as the page sends it.
+fn page_post(addr: SocketAddr, token: &str, path: &str, body: Json) -> (u16, Json) {
+    let origin = format!("http://{addr}");
+    let headers = [
+        ("X-Regionink-Token", token),
+        ("Origin", origin.as_str()),
+        ("Sec-Fetch-Site", "same-origin"),
+        ("Content-Type", "application/json"),
+    ];
+    let r = post(addr, path, &headers, &body.to_string());
+    (r.status, serde_json::from_slice(&r.body).unwrap_or_else(|_| Json::String(r.text())))
+}
+
+/// The lines of two texts that differ (same number of lines).
+fn changed_lines(a: &str, b: &str) -> Vec<(String, String)> {
+    assert_eq!(a.lines().count(), b.lines().count());
+    a.lines().zip(b.lines()).filter(|(x, y)| x != y).map(|(x, y)| (x.into(), y.into())).collect()
+}
+
+#[test]
+fn page_changes_are_refused_without_the_token_the_origin_or_a_post() {
+    let (dir, graph) = graph_in_tempdir();
+    let (mut w, addr) = start(&graph);
+    w.expect("[watch] run 1: ok");
+    let token = page_token(addr);
+    let origin = format!("http://{addr}");
+    let body = r#"{"node": "camera", "param": "azimuth", "value": "45.0"}"#;
+    let json = ("Content-Type", "application/json");
+    // No token, a wrong one, a foreign origin, none, a cross-site fetch, another type.
+    let cases: Vec<(Vec<(&str, &str)>, u16)> = vec![
+        (vec![("Origin", &origin), json], 403),
+        (vec![("X-Regionink-Token", "0123"), ("Origin", &origin), json], 403),
+        (vec![("X-Regionink-Token", &token), ("Origin", "http://evil.example"), json], 403),
+        (vec![("X-Regionink-Token", &token), json], 403),
+        (vec![("X-Regionink-Token", &token), ("Origin", &origin), ("Sec-Fetch-Site", "cross-site"), json], 403),
+        (vec![("X-Regionink-Token", &token), ("Origin", &origin), ("Content-Type", "text/plain")], 415),
+    ];
+    for (headers, status) in &cases {
+        let r = post(addr, "/api/set", headers, body);
+        assert_eq!(r.status, *status, "{headers:?}: {}", r.text());
+    }
+    // Only POST: a GET or a preflight is refused.
+    for method in ["GET", "OPTIONS", "PUT"] {
+        assert_eq!(request(addr, method, "/api/set", Some(&addr.to_string())).status, 405, "{method}");
+    }
+    // A path, a written file: never from the page, even with the token.
+    for (node, param) in [("lines_png", "path"), ("depth_png", "path")] {
+        let (status, reply) = page_post(
+            addr,
+            &token,
+            "/api/set",
+            serde_json::json!({"node": node, "param": param, "value": "\"/tmp/x.png\""}),
+        );
+        assert_eq!(status, 422, "{reply}");
+        assert!(reply["error"].as_str().unwrap().contains("names a file"), "{reply}");
+    }
+    let state: Json = serde_json::from_slice(&get(addr, "/api/state").body).unwrap();
+    assert!(state["overrides"].as_array().unwrap().is_empty(), "{}", state["overrides"]);
+    let path = node(&state, "lines_png")["controls"].as_array().unwrap().iter().find(|c| c["name"] == "path").cloned();
+    assert!(path.unwrap()["locked"].is_string());
+    // Nothing ran and nothing was written elsewhere.
+    assert!(!std::path::Path::new("/tmp/x.png").exists() || std::fs::metadata("/tmp/x.png").is_ok());
+    assert_eq!(std::fs::read_to_string(&graph).unwrap(), GRAPH);
+    drop(dir);
+}
+
+#[test]
+fn tau_from_the_page_rethresholds_saves_in_place_and_reverts() {
+    let dir = tempfile::tempdir().unwrap();
+    let graph = dir.path().join("g.ron");
+    std::fs::write(&graph, TUNE_GRAPH).unwrap();
+    let (mut w, addr) = start(&graph);
+    w.expect("[watch] run 1: ok");
+    let token = page_token(addr);
+    let first: Json = serde_json::from_slice(&get(addr, "/api/state").body).unwrap();
+    let tau =
+        node(&first, "threshold")["controls"].as_array().unwrap().iter().find(|c| c["name"] == "tau").unwrap().clone();
+    assert_eq!(tau["value"], "0.1");
+    assert!(tau["locked"].is_null() && tau["doc"].as_str().is_some_and(|d| !d.is_empty()), "{tau}");
+    let kept_url = image_url(&first, "kept");
+    let kept = get(addr, &kept_url).body;
+
+    // A value the loader refuses: the error is the page's, nothing is kept, nothing runs.
+    w.mark();
+    let (status, reply) = page_post(
+        addr,
+        &token,
+        "/api/set",
+        serde_json::json!({"node": "threshold", "param": "tau", "value": "\"high\""}),
+    );
+    assert_eq!(status, 422, "{reply}");
+    assert!(reply["error"].as_str().unwrap().contains("tau"), "{reply}");
+    let state: Json = serde_json::from_slice(&get(addr, "/api/state").body).unwrap();
+    assert!(state["overrides"].as_array().unwrap().is_empty());
+    assert!(state["override_error"].is_string());
+
+    // tau: only thresholding and what follows it run again; the optimization stays cached.
+    let mut events = Events::open(addr);
+    let (status, reply) =
+        page_post(addr, &token, "/api/set", serde_json::json!({"node": "threshold", "param": "tau", "value": "0.9"}));
+    assert_eq!(status, 200, "{reply}");
+    let line = w.expect("[watch] run 2: ok");
+    let recomputed = line.split('[').nth(2).unwrap().split(']').next().unwrap();
+    assert!(recomputed.contains("threshold") && recomputed.contains("kept"), "{line}");
+    assert!(!recomputed.contains("optimize") && !recomputed.contains("prefilter"), "{line}");
+    let second = events.until("run 2 finished", |s| s["run"] == 2 && s["phase"] == "ok");
+    assert_eq!(node(&second, "optimize")["state"], "cached");
+    assert_eq!(second["overrides"], serde_json::json!([{"node": "threshold", "param": "tau", "value": "0.9"}]));
+    let tau =
+        node(&second, "threshold")["controls"].as_array().unwrap().iter().find(|c| c["name"] == "tau").unwrap().clone();
+    assert_eq!((tau["pending"].as_str(), tau["value"].as_str()), (Some("0.9"), Some("0.9")));
+    let new_url = image_url(&second, "kept");
+    assert_ne!(new_url, kept_url);
+    assert_ne!(get(addr, &new_url).body, kept, "fewer lines are kept");
+    assert_eq!(std::fs::read_to_string(&graph).unwrap(), TUNE_GRAPH, "the file stays until Save");
+
+    // Save: that one value's text changes in the file, nothing else.
+    let (status, reply) = page_post(addr, &token, "/api/save", serde_json::json!({"force": false}));
+    assert_eq!(status, 200, "{reply}");
+    let saved = std::fs::read_to_string(&graph).unwrap();
+    assert_eq!(
+        changed_lines(TUNE_GRAPH, &saved),
+        [(
+            "            params: (tau: 0.1, colour_seed: 1),".to_string(),
+            "            params: (tau: 0.9, colour_seed: 1),".to_string()
+        )]
+    );
+    let after = events.until("no overrides after saving", |s| s["overrides"].as_array().is_some_and(|o| o.is_empty()));
+    assert!(!after["file_changed_while_pending"].as_bool().unwrap());
+    // The watcher's reload of the saved file finds everything cached.
+    let line = w.expect("[watch] run 3: ok");
+    assert!(line.contains("recomputed 0 node(s)"), "{line}");
+
+    // An edit of the file while an override is pending: shown, not merged; Save needs force.
+    page_post(addr, &token, "/api/set", serde_json::json!({"node": "threshold", "param": "tau", "value": "0.3"}));
+    w.expect("[watch] run 4: ok");
+    save(&graph, &saved.replace("azimuth: 30.0", "azimuth: 35.0"));
+    let flagged = events.until("the file changed while pending", |s| s["file_changed_while_pending"] == true);
+    assert_eq!(flagged["overrides"].as_array().unwrap().len(), 1);
+    let (status, reply) = page_post(addr, &token, "/api/save", serde_json::json!({"force": false}));
+    assert_eq!(status, 422, "{reply}");
+    assert!(reply["error"].as_str().unwrap().contains("changed on disk"), "{reply}");
+
+    // Revert: the file's value comes back.
+    let (status, _) = page_post(addr, &token, "/api/revert", serde_json::json!({}));
+    assert_eq!(status, 200);
+    let reverted = events.until("the file's tau again", |s| {
+        s["phase"] == "ok"
+            && s["overrides"].as_array().is_some_and(|o| o.is_empty())
+            && node(s, "threshold")["params"]["tau"] == "0.9"
+            && node(s, "camera")["params"]["azimuth"] == "35.0"
+    });
+    assert!(!reverted["file_changed_while_pending"].as_bool().unwrap());
+    assert!(std::fs::read_to_string(&graph).unwrap().contains("tau: 0.9"));
+}

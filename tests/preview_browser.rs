@@ -142,7 +142,8 @@ mod cdp {
 
         /// Evaluates `js` in the page; its value as JSON (`null` for undefined).
         pub fn eval(&mut self, js: &str) -> Json {
-            let r = self.call("Runtime.evaluate", json!({ "expression": js, "returnByValue": true }));
+            let r =
+                self.call("Runtime.evaluate", json!({ "expression": js, "returnByValue": true, "awaitPromise": true }));
             if let Some(e) = r.get("exceptionDetails") {
                 panic!("evaluating {js}: {e}");
             }
@@ -179,6 +180,25 @@ mod cdp {
                 "(() => {{ const e = document.querySelector({}); if (!e) return null; \
                  e.scrollIntoView({{block: 'center'}}); const r = e.getBoundingClientRect(); \
                  return [r.x + r.width / 2, r.y + r.height / 2]; }})()",
+                json!(selector)
+            );
+            let at = self.wait_for(&format!("an element {selector}"), &js);
+            let (x, y) = (at[0].as_f64().unwrap(), at[1].as_f64().unwrap());
+            for kind in ["mouseMoved", "mousePressed", "mouseReleased"] {
+                self.call(
+                    "Input.dispatchMouseEvent",
+                    json!({ "type": kind, "x": x, "y": y, "button": "left", "clickCount": 1 }),
+                );
+            }
+        }
+
+        /// Clicks at `fraction` (0 to 1) of the width of the element `selector` names, at its
+        /// middle height: where a slider's value is that fraction of its range.
+        pub fn click_at_fraction(&mut self, selector: &str, fraction: f64) {
+            let js = format!(
+                "(() => {{ const e = document.querySelector({}); if (!e) return null; \
+                 e.scrollIntoView({{block: 'center'}}); const r = e.getBoundingClientRect(); \
+                 return [r.x + r.width * {fraction}, r.y + r.height / 2]; }})()",
                 json!(selector)
             );
             let at = self.wait_for(&format!("an element {selector}"), &js);
@@ -326,4 +346,104 @@ fn browser_sees_edits_errors_and_fixes_live() {
         "(() => { const t = document.getElementById('detail-params').innerText; return t.includes('azimuth') ? t : null; })()",
     );
     assert!(params.as_str().unwrap().contains("80.0"), "{params}");
+}
+
+/// A small simplification whose kept lines the page re-thresholds.
+const TUNE_GRAPH: &str = r#"(
+    version: 1,
+    nodes: {
+        "scene": (stage: "procedural", params: (seed: 1)),
+        "camera": (stage: "camera", inputs: (scene: "scene"), params: (azimuth: 30.0, width: 160, height: 90)),
+        "buffers": (stage: "render_buffers", inputs: (scene: "scene", camera: "camera")),
+        "lines": (stage: "extract_lines", inputs: (scene: "scene", camera: "camera", buffers: "buffers")),
+        "planar_map": (stage: "planar_map", inputs: (lines: "lines", buffers: "buffers")),
+        "prefilter": (stage: "prefilter", inputs: (map: "planar_map", buffers: "buffers"), params: (alpha: 6.0)),
+        "optimize": (stage: "optimize", inputs: (map: "prefilter"), params: (alpha: 6.0, rounds: 4)),
+        "threshold": (
+            stage: "threshold",
+            inputs: (map: "prefilter", priorities: "optimize", buffers: "buffers"),
+            params: (tau: 0.1, colour_seed: 1),
+        ),
+        "kept": (stage: "simplified_image", inputs: (simplified: "threshold"), params: (picture: Lines)),
+    },
+)"#;
+
+/// The bytes at `url`, fetched by the page, as a comma-separated string.
+fn fetched(tab: &mut Tab, url: &str) -> String {
+    let js = format!(
+        "fetch({}).then((r) => r.arrayBuffer()).then((b) => Array.from(new Uint8Array(b)).join(','))",
+        serde_json::json!(url)
+    );
+    tab.eval(&js).as_str().unwrap().to_string()
+}
+
+/// The tuning workflow in the browser: a node's controls, the tau slider moved with the mouse,
+/// the new kept lines shown, Save writing that one value into the file.
+#[test]
+fn browser_tunes_tau_with_a_slider_and_saves() {
+    let chromium = chromium();
+    let why = "no Chromium found (install Debian's chromium, or set CHROMIUM)";
+    if common::skip("browser", chromium.is_none().then(|| why.to_string())) {
+        return;
+    }
+    let chromium = chromium.unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let graph = dir.path().join("g.ron");
+    std::fs::write(&graph, TUNE_GRAPH).unwrap();
+    let mut w = Watch::start_with(&graph, &["--serve", "--port", "0"]);
+    let url = w.expect("[watch] preview: http://").split_whitespace().last().unwrap().to_string();
+    w.expect("[watch] run 1: ok");
+
+    let mut tab = Tab::launch(&chromium, 1400, 900);
+    let tab = &mut tab;
+    tab.navigate(&url);
+    let first = thumb(tab, "kept", "the kept lines", "true");
+    let first_bytes = fetched(tab, &first);
+
+    // The threshold's controls: tau is a slider over its declared range.
+    tab.click(r#"#dag g.node[data-node="threshold"]"#);
+    let slider = r#"#detail-controls tr[data-param="tau"] input[type="range"]"#;
+    tab.wait_for("the tau slider", &format!("document.querySelector({}) !== null", serde_json::json!(slider)));
+    assert_eq!(tab.eval(&format!("document.querySelector({}).max", serde_json::json!(slider))), "1");
+    // An enum parameter is a menu of its variants.
+    assert_eq!(
+        tab.eval(r#"document.querySelector('#detail-controls tr[data-param="colours"] select') !== null"#),
+        true,
+        "an enum is a menu"
+    );
+    screenshot(tab, "5-controls");
+
+    // The mouse moves tau to about 0.95: new kept lines arrive, other bytes.
+    tab.click_at_fraction(slider, 0.95);
+    let second = thumb(tab, "kept", "new kept lines", &format!("img.getAttribute('src') !== '{first}'"));
+    assert_ne!(fetched(tab, &second), first_bytes, "the picture changed");
+    tab.wait_for("the pending change", "!document.getElementById('detail-tuning').hidden");
+    assert_eq!(std::fs::read_to_string(&graph).unwrap(), TUNE_GRAPH, "the file stays until Save");
+    screenshot(tab, "6-tuned");
+
+    // Save (in the node's view, which is modal): the file differs in that value alone.
+    tab.click("#detail-save");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    let saved = loop {
+        let text = std::fs::read_to_string(&graph).unwrap();
+        if text != TUNE_GRAPH {
+            break text;
+        }
+        assert!(std::time::Instant::now() < deadline, "Save did not write the file");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    let changed: Vec<(&str, &str)> = TUNE_GRAPH.lines().zip(saved.lines()).filter(|(a, b)| a != b).collect();
+    assert_eq!(TUNE_GRAPH.lines().count(), saved.lines().count());
+    assert_eq!(changed.len(), 1, "{changed:?}");
+    let (before, after) = changed[0];
+    assert_eq!(before, "            params: (tau: 0.1, colour_seed: 1),");
+    let tau: f64 = after
+        .strip_prefix("            params: (tau: ")
+        .and_then(|r| r.strip_suffix(", colour_seed: 1),"))
+        .unwrap_or_else(|| panic!("{after}"))
+        .parse()
+        .unwrap();
+    // Near the right end of the range (the thumb's width shifts the exact value).
+    assert!(tau > 0.85 && tau <= 1.0, "{after}");
+    tab.wait_for("no pending change after saving", "document.getElementById('detail-tuning').hidden");
 }

@@ -290,12 +290,18 @@ async function revert() {
 function showTuneError(text) {
   $("tune-error").hidden = !text;
   $("tune-error-text").textContent = text ?? "";
+  // The node's view is modal: it shows the error too.
+  $("detail-tune-error").hidden = !text;
+  $("detail-tune-error").textContent = text ?? "";
 }
 
 function renderTuning(state) {
   const n = state.overrides.length;
   $("tuning").hidden = n === 0;
-  $("pending-count").textContent = n === 1 ? "1 change pending" : `${n} changes pending`;
+  const count = n === 1 ? "1 change pending" : `${n} changes pending`;
+  $("pending-count").textContent = count;
+  $("detail-tuning").hidden = n === 0;
+  $("detail-tuning").querySelector(".pending-count").textContent = count;
   $("file-changed").hidden = !state.file_changed_while_pending;
 }
 
@@ -553,6 +559,8 @@ function connect() {
 $("detail").addEventListener("close", () => { openNode = null; view = { scale: 0, x: 0, y: 0 }; });
 $("save").addEventListener("click", () => save(false));
 $("revert").addEventListener("click", revert);
+$("detail-save").addEventListener("click", () => save(false));
+$("detail-revert").addEventListener("click", revert);
 $("save-anyway").addEventListener("click", () => save(true));
 $("revert-all").addEventListener("click", revert);
 $("zoom-fit").addEventListener("click", () => { view = { scale: 0, x: 0, y: 0 }; applyView(); });
