@@ -9,6 +9,10 @@
 //!
 //! With `--serve`, a [`Preview`] follows every step (graph refused, run started, node
 //! computing, run finished) and a loopback server shows it in the browser ([`crate::preview`]).
+//! The page's overrides (its tuning, [`crate::preview::tune`]) join the command line's `--set`s
+//! at every load; a change of them wakes the loop at once through the same channel as the file
+//! watcher's events (no poll, no debounce), and an edit of the graph file while they are
+//! pending is told to the preview, which shows it instead of merging.
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};

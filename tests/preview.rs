@@ -1,7 +1,10 @@
 //! `regionink watch --serve` over plain HTTP (the browser test is `preview_browser.rs`): the
 //! page and its assets, the state, the pictures, the event stream following edits, a broken
 //! graph and its fix; loopback only, foreign Host headers refused, nothing but the preview's
-//! own routes served; a port in use is a clear error.
+//! own routes served; a port in use is a clear error. Tuning from the page: a state-changing
+//! request without the token, from another origin, cross-site, of another type or method is
+//! refused, as is a path; `tau` re-thresholds with the optimization cached, Save changes that
+//! one line of the file, an edit while a change is pending is flagged, Revert restores.
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{SocketAddr, TcpStream};

@@ -10,6 +10,10 @@
 //! Without a Chromium the test says so and passes, except under CI (`CI` set), where that is a
 //! failure: CI must run it.
 //!
+//! The tuning test moves the threshold's tau slider with the mouse, waits for the new kept lines,
+//! presses Save and checks the file changed in that value's line alone; then the large picture
+//! zooms with the wheel and shows 1:1, and the compare view lists the pictures.
+//!
 //! `REGIONINK_PREVIEW_SCREENSHOT=DIR` keeps screenshots of each step there.
 
 use std::path::PathBuf;
@@ -209,6 +213,21 @@ mod cdp {
                     json!({ "type": kind, "x": x, "y": y, "button": "left", "clickCount": 1 }),
                 );
             }
+        }
+
+        /// Turns the mouse wheel (`delta_y` < 0: away from the user) over the middle of `selector`.
+        pub fn wheel(&mut self, selector: &str, delta_y: f64) {
+            let js = format!(
+                "(() => {{ const e = document.querySelector({}); if (!e) return null; \
+                 const r = e.getBoundingClientRect(); return [r.x + r.width / 2, r.y + r.height / 2]; }})()",
+                json!(selector)
+            );
+            let at = self.wait_for(&format!("an element {selector}"), &js);
+            let (x, y) = (at[0].as_f64().unwrap(), at[1].as_f64().unwrap());
+            self.call(
+                "Input.dispatchMouseEvent",
+                json!({ "type": "mouseWheel", "x": x, "y": y, "deltaX": 0, "deltaY": delta_y }),
+            );
         }
 
         /// The page as a PNG.
@@ -446,4 +465,34 @@ fn browser_tunes_tau_with_a_slider_and_saves() {
     // Near the right end of the range (the thumb's width shifts the exact value).
     assert!(tau > 0.85 && tau <= 1.0, "{after}");
     tab.wait_for("no pending change after saving", "document.getElementById('detail-tuning').hidden");
+
+    // Looking: the kept lines large, zoomed in by the wheel, then 1:1 and fit.
+    tab.eval("document.getElementById('detail').close()");
+    tab.click(r#"figure.thumb[data-node="kept"]"#);
+    tab.wait_for(
+        "the large kept lines",
+        "(() => { const i = document.querySelector('#detail-images .viewport img'); return i && i.complete && i.naturalWidth > 0; })()",
+    );
+    tab.wheel("#detail-images .viewport", -120.0);
+    let zoomed = tab.wait_for(
+        "the zoomed picture",
+        "(() => { const t = document.querySelector('#detail-images .viewport img').style.transform; return t.includes('scale(') ? t : null; })()",
+    );
+    assert!(!zoomed.as_str().unwrap().contains("scale(1)"), "{zoomed}");
+    tab.click("#zoom-1");
+    let one = tab.eval("document.querySelector('#detail-images .viewport img').style.transform");
+    assert!(one.as_str().unwrap().contains("scale(1)"), "{one}");
+    screenshot(tab, "7-zoomed");
+    tab.click("#zoom-fit");
+    assert_eq!(tab.eval("document.querySelector('#detail-images .viewport img').style.transform"), "");
+    // Compare: every picture listed with its size; the two shown are of the same size.
+    tab.eval("document.getElementById('detail').close()");
+    let listed = tab.eval("[...document.querySelectorAll('#compare-a option')].map((o) => o.textContent).join('|')");
+    assert!(listed.as_str().unwrap().contains("kept.image (160×90)"), "{listed}");
+    let sizes = tab.eval(
+        "(() => { const a = document.getElementById('compare-a').selectedOptions[0].textContent; \
+         const b = document.getElementById('compare-b').selectedOptions[0].textContent; \
+         return [a, b, a.slice(a.lastIndexOf('(')) === b.slice(b.lastIndexOf('('))]; })()",
+    );
+    assert_eq!(sizes[2], true, "{sizes}");
 }

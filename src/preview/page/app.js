@@ -385,6 +385,20 @@ function control(node, c) {
     wrap.append(box);
     return wrap;
   }
+  const rgb = /^([(\[])\s*(\d{1,3})\s*,\s*(\d{1,3})\s*,\s*(\d{1,3})\s*[)\]]$/.exec(text.trim());
+  if (rgb && /u8; 3|u8, u8, u8|Rgb/.test(c.ty) && rgb.slice(2).every((v) => Number(v) <= 255)) {
+    // A colour (r, g, b), 0-255: a colour picker, written back in the same brackets.
+    const hex = (v) => Number(v).toString(16).padStart(2, "0");
+    const picker = el("input", { type: "color", value: `#${rgb.slice(2).map(hex).join("")}`, "data-role": "colour" });
+    const [open, close] = rgb[1] === "[" ? ["[", "]"] : ["(", ")"];
+    picker.addEventListener("change", () => {
+      const v = picker.value;
+      const parts = [1, 3, 5].map((k) => parseInt(v.slice(k, k + 2), 16));
+      commit(`${open}${parts.join(", ")}${close}`);
+    });
+    wrap.append(picker);
+    return wrap;
+  }
   const options = variants(c, text);
   if (options.length > 0) {
     const select = el("select", { "data-role": "select" });
