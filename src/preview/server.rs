@@ -106,7 +106,6 @@ impl Drop for PreviewServer {
 }
 
 fn accept(server: &Server, preview: &Preview, port: u16, token: &str) {
-    assert!(INDEX_HTML.contains(TOKEN_META), "index.html holds the token's placeholder");
     let index = INDEX_HTML.replace(TOKEN_META, &format!(r#"<meta name="regionink-token" content="{token}">"#));
     let streams = Arc::new(AtomicUsize::new(0));
     for request in server.incoming_requests() {
@@ -378,6 +377,14 @@ mod tests {
         }
         // Decoded dots are only a name to look up in memory, never a path.
         assert_eq!(image_route("/image/..%2f..%2fetc/passwd"), Some(("../../etc".into(), "passwd".into())));
+    }
+
+    #[test]
+    fn the_page_holds_the_tokens_placeholder_and_tokens_are_random() {
+        assert_eq!(INDEX_HTML.matches(TOKEN_META).count(), 1);
+        let (a, b) = (new_token().unwrap(), new_token().unwrap());
+        assert_eq!(a.len(), 64);
+        assert_ne!(a, b);
     }
 
     #[test]
