@@ -144,6 +144,23 @@ pub fn finish(topo: Topology, buffers: &Buffers) -> Result<PlanarMap, StageError
     }
     let (labels, unclaimed) =
         rasterize_region_labels(&topo.vertices, &topo.triangles, buffers.width, buffers.height, scale);
+    finish_labelled(topo, buffers, labels, unclaimed)
+}
+
+/// [`finish`] with the label image given (`unclaimed`: how many of its pixels no triangle
+/// claimed): a map rebuilt from a subset of another's curves maps the other's labels instead of
+/// rasterizing its own.
+pub fn finish_labelled(
+    topo: Topology,
+    buffers: &Buffers,
+    labels: Vec<u32>,
+    unclaimed: usize,
+) -> Result<PlanarMap, StageError> {
+    let (bw, bh) = (buffers.width as usize, buffers.height as usize);
+    let scale = f64::from(buffers.scale);
+    if labels.len() != bw * bh || buffers.depth.len() != bw * bh || buffers.object.len() != bw * bh {
+        return Err(StageError::new("buffers: raster sizes do not match width x height"));
+    }
     let n = topo.areas.len();
     let mut pixels = vec![0u32; n];
     let mut bg = vec![0u32; n];
@@ -191,8 +208,11 @@ pub fn finish(topo: Topology, buffers: &Buffers) -> Result<PlanarMap, StageError
             let (p25, p75) = if slice.is_empty() {
                 (f32::INFINITY, f32::INFINITY)
             } else {
-                slice.sort_unstable_by(f32::total_cmp);
-                (slice[percentile(slice.len(), 0.25)], slice[percentile(slice.len(), 0.75)])
+                // The two ranks by selection (linear time): the values a full sort gives.
+                let (i25, i75) = (percentile(slice.len(), 0.25), percentile(slice.len(), 0.75));
+                let (_, &mut p25, upper) = slice.select_nth_unstable_by(i25, f32::total_cmp);
+                let p75 = if i75 == i25 { p25 } else { *upper.select_nth_unstable_by(i75 - i25 - 1, f32::total_cmp).1 };
+                (p25, p75)
             };
             (p25, p75, 2 * bg[r] > pixels[r], bg[r] as f32 / pixels[r] as f32)
         } else {

@@ -23,6 +23,7 @@ use crate::build::{Tolerances, build_topology};
 use crate::debug::colour;
 use crate::silhouettes::{Restored, keep_silhouettes};
 use glam::DVec2;
+use rayon::prelude::*;
 use regionink_core::planar::Triangle;
 use regionink_core::union_find::UnionFind;
 use regionink_core::{Buffers, PlanarMap, Priorities, PriorityIndex, Simplified, SimplifiedRegion, StageError};
@@ -74,7 +75,8 @@ fn inner_points(map: &PlanarMap) -> Vec<Option<DVec2>> {
 
 /// Triangles bucketed on a grid, for point location.
 struct Locator<'a> {
-    map: &'a PlanarMap,
+    vertices: &'a [DVec2],
+    triangles: &'a [Triangle],
     cell: f64,
     cols: usize,
     rows: usize,
@@ -82,13 +84,13 @@ struct Locator<'a> {
 }
 
 impl<'a> Locator<'a> {
-    fn new(map: &'a PlanarMap) -> Self {
-        let (w, h) = (f64::from(map.width).max(1.0), f64::from(map.height).max(1.0));
-        let cell = ((w * h) / (map.triangles.len().max(1) as f64)).sqrt().max(1.0) * 2.0;
+    fn new(width: u32, height: u32, vertices: &'a [DVec2], triangles: &'a [Triangle]) -> Self {
+        let (w, h) = (f64::from(width).max(1.0), f64::from(height).max(1.0));
+        let cell = ((w * h) / (triangles.len().max(1) as f64)).sqrt().max(1.0) * 2.0;
         let (cols, rows) = ((w / cell).ceil() as usize + 1, (h / cell).ceil() as usize + 1);
         let mut buckets = vec![Vec::new(); cols * rows];
-        for (i, t) in map.triangles.iter().enumerate() {
-            let p = t.v.map(|v| map.vertices[v as usize]);
+        for (i, t) in triangles.iter().enumerate() {
+            let p = t.v.map(|v| vertices[v as usize]);
             let lo = p[0].min(p[1]).min(p[2]);
             let hi = p[0].max(p[1]).max(p[2]);
             let c0 = ((lo.x / cell).floor().max(0.0) as usize).min(cols - 1);
@@ -101,7 +103,7 @@ impl<'a> Locator<'a> {
                 }
             }
         }
-        Self { map, cell, cols, rows, buckets }
+        Self { vertices, triangles, cell, cols, rows, buckets }
     }
 
     /// The region whose triangle contains `p` most deeply (largest smallest barycentric weight).
@@ -110,8 +112,8 @@ impl<'a> Locator<'a> {
         let r = ((p.y / self.cell).floor().max(0.0) as usize).min(self.rows - 1);
         let mut best: Option<(f64, &Triangle)> = None;
         for &i in &self.buckets[r * self.cols + c] {
-            let t = &self.map.triangles[i as usize];
-            let [a, b, cc] = t.v.map(|v| self.map.vertices[v as usize]);
+            let t = &self.triangles[i as usize];
+            let [a, b, cc] = t.v.map(|v| self.vertices[v as usize]);
             let area = (b - a).perp_dot(cc - a);
             if area == 0.0 {
                 continue;
@@ -200,12 +202,9 @@ pub fn rebuild(
     // snapping or merging they give the same geometry, with no new crossing.
     let exact = Tolerances { snap_tolerance: 0.0, merge_distance: 0.0, extend_tolerance: 0.0 };
     let topo = build_topology(map.width, map.height, &segments, exact)?;
-    let mut rebuilt = crate::labels::finish(topo, buffers)?;
-    rebuilt.stats = map.stats.clone();
-    rebuilt.prefilter = None;
 
     // Locate every original region in the rebuilt map and check the invariant.
-    let locator = Locator::new(&rebuilt);
+    let locator = Locator::new(topo.width, topo.height, &topo.vertices, &topo.triangles);
     let points = inner_points(map);
     let mut region_of = vec![u32::MAX; n];
     for (r, point) in points.iter().enumerate() {
@@ -214,7 +213,7 @@ pub fn rebuild(
             StageError::new(format!("threshold: original region {r} lies in no region of the rebuilt map"))
         })?;
     }
-    let m = rebuilt.regions.len();
+    let m = topo.areas.len();
     let mut group_of_new = vec![u32::MAX; m];
     let mut new_of_group = vec![u32::MAX; n];
     // Degenerate regions (a map that was not prefiltered has slivers of 1e-14 px^2) cannot be
@@ -249,9 +248,25 @@ pub fn rebuild(
             group_of_new[region_of[r] as usize] = g;
         }
     }
-    if let Some(empty) = (0..m).find(|&i| group_of_new[i] == u32::MAX && rebuilt.regions[i].area >= DEGENERATE_AREA) {
+    if let Some(empty) = (0..m).find(|&i| group_of_new[i] == u32::MAX && topo.areas[i] >= DEGENERATE_AREA) {
         return Err(StageError::new(format!("threshold: rebuilt region {empty} holds no original region")));
     }
+    drop(locator);
+    // Each rebuilt region is the union of its original regions (the invariant just checked), so
+    // its label pixels are theirs: the original label image mapped, not rasterized again.
+    let labels = &map.labels;
+    let mut rebuilt = if labels.width == buffers.width
+        && labels.height == buffers.height
+        && labels.scale == buffers.scale
+        && labels.labels.len() == buffers.depth.len()
+    {
+        let mapped = labels.labels.par_iter().map(|&l| region_of.get(l as usize).copied().unwrap_or(0)).collect();
+        crate::labels::finish_labelled(topo, buffers, mapped, map.stats.unclaimed_pixels)?
+    } else {
+        crate::labels::finish(topo, buffers)?
+    };
+    rebuilt.stats = map.stats.clone();
+    rebuilt.prefilter = None;
 
     let regions = attributes(map, &rebuilt, &region_of, buffers, colour_seed);
     Ok(Simplified {
@@ -496,6 +511,43 @@ mod tests {
             if r.depth_min.is_finite() {
                 assert!((r.mean_normal[2] - 1.0).abs() < 1e-6);
                 assert!(r.depth_min <= r.depth_max);
+            }
+        }
+    }
+
+    /// The rebuilt map's labels are the original ones mapped through `region_of` (not
+    /// rasterized again): they agree with rasterizing the rebuilt triangles, pixel for pixel
+    /// up to centres lying on a kept curve, and give the same depth percentiles.
+    #[test]
+    fn mapped_labels_match_the_rebuilt_triangles() {
+        for seed in 0..6 {
+            let map = random_map(seed, 200, 120, 18);
+            let buffers = fake_buffers(200, 120);
+            let s = threshold(&map, &priorities(&map, seed + 3), &buffers, 0.5, 1).unwrap();
+            let segments: Vec<[DVec2; 2]> = s
+                .map
+                .curves
+                .iter()
+                .flat_map(|c| c.segments().map(|[a, b]| [s.map.vertices[a as usize], s.map.vertices[b as usize]]))
+                .collect();
+            let exact = Tolerances { snap_tolerance: 0.0, merge_distance: 0.0, extend_tolerance: 0.0 };
+            let raster = crate::labels::finish(build_topology(200, 120, &segments, exact).unwrap(), &buffers).unwrap();
+            // The two builds may number their regions differently: pair them by the pixel
+            // at each region's inner point, then compare every pixel.
+            let raster_of: Vec<u32> = inner_points(&s.map)
+                .iter()
+                .map(|p| {
+                    let p = p.expect("a region with a triangle");
+                    raster.labels.labels[(p.y.floor() as usize) * 200 + p.x.floor() as usize]
+                })
+                .collect();
+            let pairs = s.map.labels.labels.iter().zip(&raster.labels.labels);
+            let differ = pairs.filter(|&(&a, &b)| raster_of[a as usize] != b).count();
+            assert!(differ * 2000 <= s.map.labels.labels.len(), "seed {seed}: {differ} pixels differ");
+            assert!(s.map.regions.len() < map.regions.len(), "seed {seed}: the test wants merges");
+            for (r, a) in s.map.regions.iter().enumerate() {
+                let b = &raster.regions[raster_of[r] as usize];
+                assert_eq!((a.pixels, a.depth_p25, a.depth_p75), (b.pixels, b.depth_p25, b.depth_p75), "seed {seed}");
             }
         }
     }
