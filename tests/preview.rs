@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use serde_json::Value as Json;
 
 mod common;
-use common::watch::{Watch, save};
+use common::watch::{TUNE_GRAPH, Watch, changed_lines, save};
 
 const GRAPH: &str = r#"(
     version: 1,
@@ -359,29 +359,6 @@ fn preview_of_a_range_serves_every_frames_pictures() {
     assert_eq!(get(addr, &format!("/image/lines/{port}?frame=9")).status, 404, "a frame not drawn");
 }
 
-/// A small simplification: lines, planar map, a short optimization, thresholding, and the
-/// kept lines as a picture (what the page tunes `tau` on).
-const TUNE_GRAPH: &str = r#"(
-    version: 1,
-    nodes: {
-        "scene": (stage: "procedural", params: (seed: 1)),
-        "camera": (stage: "camera", inputs: (scene: "scene"), params: (azimuth: 30.0, width: 160, height: 90)),
-        "buffers": (stage: "render_buffers", inputs: (scene: "scene", camera: "camera")),
-        "lines": (stage: "extract_lines", inputs: (scene: "scene", camera: "camera", buffers: "buffers")),
-        "planar_map": (stage: "planar_map", inputs: (lines: "lines", buffers: "buffers")),
-        "prefilter": (stage: "prefilter", inputs: (map: "planar_map", buffers: "buffers"), params: (alpha: 6.0)),
-        // The optimization runs once; tau re-thresholds.
-        "optimize": (stage: "optimize", inputs: (map: "prefilter"), params: (alpha: 6.0, rounds: 4)),
-        "threshold": (
-            stage: "threshold",
-            inputs: (map: "prefilter", priorities: "optimize", buffers: "buffers"),
-            params: (tau: 0.1, colour_seed: 1),
-        ),
-        "kept": (stage: "simplified_image", inputs: (simplified: "threshold"), params: (picture: Lines)),
-        "kept_png": (stage: "write_png", inputs: (image: "kept"), params: (path: "out/kept.png")),
-    },
-)"#;
-
 /// A POST with the given headers (besides Host) and body.
 fn post(addr: SocketAddr, path: &str, headers: &[(&str, &str)], body: &str) -> Reply {
     let mut s = TcpStream::connect(addr).unwrap();
@@ -423,11 +400,6 @@ fn page_post(addr: SocketAddr, token: &str, path: &str, body: Json) -> (u16, Jso
 }
 
 /// The lines of two texts that differ (same number of lines).
-fn changed_lines(a: &str, b: &str) -> Vec<(String, String)> {
-    assert_eq!(a.lines().count(), b.lines().count());
-    a.lines().zip(b.lines()).filter(|(x, y)| x != y).map(|(x, y)| (x.into(), y.into())).collect()
-}
-
 #[test]
 fn page_changes_are_refused_without_the_token_the_origin_or_a_post() {
     let (dir, graph) = graph_in_tempdir();

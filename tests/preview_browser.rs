@@ -19,7 +19,7 @@
 use std::path::PathBuf;
 
 mod common;
-use common::watch::{Watch, save};
+use common::watch::{TUNE_GRAPH, Watch, changed_lines, save};
 
 use cdp::Tab;
 
@@ -367,26 +367,6 @@ fn browser_sees_edits_errors_and_fixes_live() {
     assert!(params.as_str().unwrap().contains("80.0"), "{params}");
 }
 
-/// A small simplification whose kept lines the page re-thresholds.
-const TUNE_GRAPH: &str = r#"(
-    version: 1,
-    nodes: {
-        "scene": (stage: "procedural", params: (seed: 1)),
-        "camera": (stage: "camera", inputs: (scene: "scene"), params: (azimuth: 30.0, width: 160, height: 90)),
-        "buffers": (stage: "render_buffers", inputs: (scene: "scene", camera: "camera")),
-        "lines": (stage: "extract_lines", inputs: (scene: "scene", camera: "camera", buffers: "buffers")),
-        "planar_map": (stage: "planar_map", inputs: (lines: "lines", buffers: "buffers")),
-        "prefilter": (stage: "prefilter", inputs: (map: "planar_map", buffers: "buffers"), params: (alpha: 6.0)),
-        "optimize": (stage: "optimize", inputs: (map: "prefilter"), params: (alpha: 6.0, rounds: 4)),
-        "threshold": (
-            stage: "threshold",
-            inputs: (map: "prefilter", priorities: "optimize", buffers: "buffers"),
-            params: (tau: 0.1, colour_seed: 1),
-        ),
-        "kept": (stage: "simplified_image", inputs: (simplified: "threshold"), params: (picture: Lines)),
-    },
-)"#;
-
 /// The bytes at `url`, fetched by the page, as a comma-separated string.
 fn fetched(tab: &mut Tab, url: &str) -> String {
     let js = format!(
@@ -451,10 +431,9 @@ fn browser_tunes_tau_with_a_slider_and_saves() {
         assert!(std::time::Instant::now() < deadline, "Save did not write the file");
         std::thread::sleep(std::time::Duration::from_millis(50));
     };
-    let changed: Vec<(&str, &str)> = TUNE_GRAPH.lines().zip(saved.lines()).filter(|(a, b)| a != b).collect();
-    assert_eq!(TUNE_GRAPH.lines().count(), saved.lines().count());
+    let changed = changed_lines(TUNE_GRAPH, &saved);
     assert_eq!(changed.len(), 1, "{changed:?}");
-    let (before, after) = changed[0];
+    let (before, after) = &changed[0];
     assert_eq!(before, "            params: (tau: 0.1, colour_seed: 1),");
     let tau: f64 = after
         .strip_prefix("            params: (tau: ")

@@ -105,3 +105,32 @@ pub fn save(path: &Path, text: &str) {
     std::fs::write(&tmp, text).unwrap();
     std::fs::rename(&tmp, path).unwrap();
 }
+
+/// A small simplification: lines, planar map, a short optimization, thresholding, and the
+/// kept lines as a picture (what the page tunes `tau` on).
+pub const TUNE_GRAPH: &str = r#"(
+    version: 1,
+    nodes: {
+        "scene": (stage: "procedural", params: (seed: 1)),
+        "camera": (stage: "camera", inputs: (scene: "scene"), params: (azimuth: 30.0, width: 160, height: 90)),
+        "buffers": (stage: "render_buffers", inputs: (scene: "scene", camera: "camera")),
+        "lines": (stage: "extract_lines", inputs: (scene: "scene", camera: "camera", buffers: "buffers")),
+        "planar_map": (stage: "planar_map", inputs: (lines: "lines", buffers: "buffers")),
+        "prefilter": (stage: "prefilter", inputs: (map: "planar_map", buffers: "buffers"), params: (alpha: 6.0)),
+        // The optimization runs once; tau re-thresholds.
+        "optimize": (stage: "optimize", inputs: (map: "prefilter"), params: (alpha: 6.0, rounds: 4)),
+        "threshold": (
+            stage: "threshold",
+            inputs: (map: "prefilter", priorities: "optimize", buffers: "buffers"),
+            params: (tau: 0.1, colour_seed: 1),
+        ),
+        "kept": (stage: "simplified_image", inputs: (simplified: "threshold"), params: (picture: Lines)),
+        "kept_png": (stage: "write_png", inputs: (image: "kept"), params: (path: "out/kept.png")),
+    },
+)"#;
+
+/// The lines that differ between two texts of the same line count, as (before, after).
+pub fn changed_lines(a: &str, b: &str) -> Vec<(String, String)> {
+    assert_eq!(a.lines().count(), b.lines().count());
+    a.lines().zip(b.lines()).filter(|(x, y)| x != y).map(|(x, y)| (x.into(), y.into())).collect()
+}
