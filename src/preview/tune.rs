@@ -217,13 +217,7 @@ impl Preview {
     /// Drops every override of the page (the file's values come back).
     pub fn revert(&self) {
         let wake = self.lock().wake.clone();
-        self.update(|inner| {
-            inner.state.overrides.clear();
-            inner.state.override_error = None;
-            inner.state.file_changed_while_pending = false;
-            inner.pending_base = None;
-            refresh_pending(inner);
-        });
+        self.update(drop_overrides);
         if let Some(wake) = wake {
             wake();
         }
@@ -258,14 +252,8 @@ impl Preview {
         regionink_core::context::write_atomic(path, new.as_bytes())
             .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
         let n = overrides.len();
-        self.update(|inner| {
-            // The file has them now; the watcher's reload finds everything cached.
-            inner.state.overrides.clear();
-            inner.state.override_error = None;
-            inner.state.file_changed_while_pending = false;
-            inner.pending_base = None;
-            refresh_pending(inner);
-        });
+        // The file has them now; the watcher's reload finds everything cached.
+        self.update(drop_overrides);
         Ok(n)
     }
 
@@ -276,6 +264,15 @@ impl Preview {
         }
         self.update(|inner| inner.state.file_changed_while_pending = true);
     }
+}
+
+/// Drops every page override and what hangs on them (their error, the changed-file flag).
+fn drop_overrides(inner: &mut super::Inner) {
+    inner.state.overrides.clear();
+    inner.state.override_error = None;
+    inner.state.file_changed_while_pending = false;
+    inner.pending_base = None;
+    refresh_pending(inner);
 }
 
 /// The controls' `pending` marks, from the page's overrides.

@@ -3,6 +3,7 @@
 
 use glam::{DVec2, DVec3, Vec3};
 use regionink_core::Params;
+use regionink_core::material::{linear_to_srgb, srgb_to_linear};
 use regionink_core::{Fill, Simplified, Stroke, Styled};
 use serde::{Deserialize, Serialize};
 
@@ -270,17 +271,6 @@ impl StyleParams {
         }
         out
     }
-}
-
-fn srgb_to_linear(c: u8) -> f32 {
-    let c = f32::from(c) / 255.0;
-    if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) }
-}
-
-fn linear_to_srgb(c: f32) -> u8 {
-    let c = c.clamp(0.0, 1.0);
-    let s = if c <= 0.0031308 { c * 12.92 } else { 1.055 * c.powf(1.0 / 2.4) - 0.055 };
-    (s * 255.0).round() as u8
 }
 
 /// Lambert light on `normal` from `lights` (no ambient), per colour channel, linear.
