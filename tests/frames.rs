@@ -282,6 +282,18 @@ fn a_coherent_frame_reads_the_shots_keyframes_and_is_the_same_bytes_however_the_
     let prior = priorities(3)["prior"].as_array().unwrap().clone();
     assert_eq!(prior.len(), priorities(3)["z"].as_array().unwrap().len());
     assert!(prior.iter().any(|p| p.is_number()), "frame 3 takes priors from frames 2 and 4");
+    // Keyframes 2 and 4 keep what the one before drew, frames 1 and 3 what theirs drew.
+    for f in 1..5 {
+        let p = priorities(f);
+        let (z, prior) = (p["z"].as_array().unwrap(), p["prior"].as_array().unwrap());
+        let held = z.iter().zip(prior).filter(|(_, prior)| prior.is_number()).count();
+        assert!(held > 0, "frame {f} holds nothing");
+        for (i, (z, prior)) in z.iter().zip(prior).enumerate() {
+            if prior.is_number() {
+                assert_eq!(z.as_f64(), prior.as_f64(), "frame {f}, priority {i}");
+            }
+        }
+    }
 
     std::fs::remove_dir_all(dir.path().join("out")).unwrap();
     let (out, report) = run(&graph, &["--frames", "3"]);

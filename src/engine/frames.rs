@@ -155,6 +155,8 @@ impl Engine {
             }
         }
         for run in nested {
+            // The keyframes ran before this frame's own nodes: their time is this frame's too.
+            report.seconds += run.seconds;
             report.nodes.extend(run.nodes.into_iter().filter(|n| !n.cached));
             report.reads.extend(run.reads);
             report.watched.extend(run.watched);

@@ -86,9 +86,28 @@ fn value_hash(value: &Value) -> Result<Hash, String> {
     let mut h = blake3::Hasher::new();
     h.update(b"regionink-value-v1\0");
     // postcard writes a few bytes at a time; the buffer hands blake3 large blocks (which it
-    // hashes several times faster).
-    let mut buffered = std::io::BufWriter::with_capacity(1 << 16, &mut h);
+    // hashes several times faster), and a raster's bytes in one piece (`regionink_core::pod`),
+    // which it hashes on every thread.
+    let mut buffered = std::io::BufWriter::with_capacity(1 << 16, ParallelHasher(&mut h));
     postcard::to_io(value, &mut buffered).map_err(|e| format!("cannot hash an output: {e}"))?;
     buffered.into_inner().map_err(|e| format!("cannot hash an output: {}", e.error()))?;
     Ok(*h.finalize().as_bytes())
+}
+
+/// A blake3 writer that hashes large writes with `update_rayon` (the same hash as `update`).
+struct ParallelHasher<'a>(&'a mut blake3::Hasher);
+
+impl std::io::Write for ParallelHasher<'_> {
+    fn write(&mut self, bytes: &[u8]) -> std::io::Result<usize> {
+        // Below this, splitting the work costs more than it gains (blake3's own advice: 128 KiB).
+        if bytes.len() >= 1 << 17 {
+            self.0.update_rayon(bytes);
+        } else {
+            self.0.update(bytes);
+        }
+        Ok(bytes.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
 }

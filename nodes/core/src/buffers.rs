@@ -16,21 +16,24 @@ pub struct Buffers {
     pub scale: f32,
     /// Normalized depth per pixel: object pixels run 0 (nearest) ..= 1 (farthest) over the
     /// visible object depths; background pixels are `f32::INFINITY` (see [`Buffers::is_background`]).
+    #[serde(with = "crate::pod")]
     pub depth: Vec<f32>,
     /// The camera-space distance `zc` that normalized depth 0 and 1 stand for.
     pub depth_range: [f32; 2],
     /// Unit world-space normal of the visible triangle per pixel, facing the camera; zero on background.
+    #[serde(with = "crate::pod")]
     pub normal: Vec<[f32; 3]>,
     /// Object index + 1 of the visible triangle per pixel; 0 on background.
+    #[serde(with = "crate::pod")]
     pub object: Vec<u32>,
     /// Linear RGB base colour (material factor times texture) of the visible surface per pixel;
     /// zero on background. Empty when the scene has no materials: every surface is then the
     /// default material's white ([`Buffers::albedo_at`]).
-    #[serde(default)]
+    #[serde(default, with = "crate::pod")]
     pub albedo: Vec<[f32; 3]>,
     /// Material index + 1 of the visible triangle per pixel; 0 on background and where the
     /// triangle has the default material. Empty when the scene has no materials.
-    #[serde(default)]
+    #[serde(default, with = "crate::pod")]
     pub material: Vec<u32>,
     /// The camera the buffers were rendered through (image size and projection), when known
     /// (`render_buffers` always sets it; a loaded depth pass may not carry one).

@@ -6,9 +6,9 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum ImageData {
     /// Straight (not premultiplied) RGBA, 4 bytes per pixel.
-    Rgba8(Vec<u8>),
+    Rgba8(#[serde(with = "crate::pod")] Vec<u8>),
     /// One float per pixel (depth, coverage, ...).
-    GrayF32(Vec<f32>),
+    GrayF32(#[serde(with = "crate::pod")] Vec<f32>),
 }
 
 /// A picture.

@@ -26,6 +26,7 @@ pub mod image;
 pub mod lines;
 pub mod material;
 pub mod planar;
+pub mod pod;
 pub mod registry;
 pub mod rng;
 pub mod scene;
@@ -58,7 +59,7 @@ pub use value::{Value, ValueKind};
 /// The version of the value types' serialized layout. It is part of every cache key, so a
 /// build whose `Value` layout changed never decodes an older build's cache records: bump it
 /// whenever a value type in this crate changes shape.
-pub const VALUE_SCHEMA: u32 = 9;
+pub const VALUE_SCHEMA: u32 = 10;
 
 /// A 32-byte content hash (blake3), used for cache keys and file contents.
 pub type Hash = [u8; 32];

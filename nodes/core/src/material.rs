@@ -115,6 +115,7 @@ pub struct Texture {
     /// Height in texels (>= 1).
     pub height: u32,
     /// `width * height` texels.
+    #[serde(with = "crate::pod")]
     pub texels: Vec<[u8; 4]>,
 }
 

@@ -107,6 +107,7 @@ pub struct LabelImage {
     pub scale: f32,
     /// Region per pixel, row-major from the top-left; pixel `(x, y)` is the region containing
     /// image point `((x + 0.5) / scale, (y + 0.5) / scale)`.
+    #[serde(with = "crate::pod")]
     pub labels: Vec<u32>,
 }
 

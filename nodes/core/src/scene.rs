@@ -15,6 +15,7 @@ pub struct MeshObject {
     /// Vertex positions in world space.
     pub positions: Vec<Vec3>,
     /// Triangles as indices into `positions`, counter-clockwise seen from the front.
+    #[serde(with = "crate::pod")]
     pub triangles: Vec<[u32; 3]>,
     /// Per vertex, where it is in the scene's rest pose (no animation playing: no skin, no
     /// morph, every node at its stored transform), when an animation moved it; empty when the
@@ -28,7 +29,7 @@ pub struct MeshObject {
     pub uvs: Vec<Vec2>,
     /// Per triangle, its material as an index into [`Scene::materials`]; empty when the object
     /// has no material (each triangle then has glTF's default material, white).
-    #[serde(default)]
+    #[serde(default, with = "crate::pod")]
     pub triangle_materials: Vec<u32>,
 }
 

@@ -80,8 +80,8 @@ pub struct OptimizeParams {
     #[param(min = 0.0, max = 1.0)]
     pub settle: f64,
     /// extension (sequences, SPEC 9): every keyframe_stride-th frame of the shot (0, K, 2K, ...)
-    /// is optimized alone (each keyframe pulled to the one before), the frames between hold their
-    /// keyframes' decisions (needs the `lines` input); 0: every frame alone
+    /// is optimized (each keyframe after frame 0 holding what the one before drew), the frames
+    /// between hold what their keyframes drew (needs the `lines` input); 0: every frame alone
     #[param(min = 0, max = 100000)]
     pub keyframe_stride: u32,
     /// weight w4 of the temporal term T = sum (z - zhat)^2 over the priorities a keyframe gives a prior
@@ -91,9 +91,19 @@ pub struct OptimizeParams {
     /// at it, only the others are optimized); false: they are only pulled there by the temporal term
     pub hold_between_keyframes: bool,
     /// rounds of a frame that holds its keyframes' decisions (the same schedule shape, shorter:
-    /// only curves they do not cover are left to decide)
+    /// only curves they do not cover are left to decide), keyframes after frame 0 included with
+    /// `hold_at_keyframes`
     #[param(min = 1, max = 100000)]
     pub rounds_between_keyframes: u32,
+    /// a keyframe after frame 0 keeps what the keyframe before it decided on the same mesh edges
+    /// and optimizes only the rest, on the `rounds_between_keyframes` schedule; false: it starts
+    /// there and is pulled there by the temporal term on the full schedule (on every shot measured
+    /// the two end with the same decisions, the pulled one at 4-5x the cost)
+    pub hold_at_keyframes: bool,
+    /// the tau of the `threshold` after this node: a keyframe's decisions are read as it keeps
+    /// them (priorities against tau, silhouettes before details), for the frames that follow it
+    #[param(min = 0.0, max = 1.0)]
+    pub keyframe_tau: f32,
 }
 
 /// The default weight of the temporal term.
@@ -127,6 +137,8 @@ impl Default for OptimizeParams {
             temporal_weight: DEFAULT_W4,
             hold_between_keyframes: true,
             rounds_between_keyframes: 20,
+            hold_at_keyframes: true,
+            keyframe_tau: LOW,
         }
     }
 }

@@ -28,7 +28,7 @@ impl Stage for OptimizeStage {
         "optimize"
     }
     fn version(&self) -> u32 {
-        3
+        4
     }
     fn doc(&self) -> &'static str {
         "Optimizes a keep-priority z per variable of a prefiltered planar map (SPEC 5): S = w1 R + w2 P + w3 D, \
@@ -36,9 +36,10 @@ impl Stage for OptimizeStage {
          original drawing (normalized Laplacian pyramid), D the density of oriented, blurred strokes; Adam (or \
          gradient descent), rounds x steps, intermittent thresholding after each round. Outputs the final z and \
          the terms per round. Over a shot, `keyframe_stride` keeps it coherent (SPEC 9): frame 0 is optimized \
-         alone, every other keyframe starts from and is pulled to what the keyframe before decided, and a frame \
-         between two keyframes holds what they decided on the same mesh edges (`hold_between_keyframes`), \
-         matched through the lines the curves lie on (the `lines` input)."
+         alone, every other keyframe keeps what the keyframe before it drew (`hold_at_keyframes`), and a frame \
+         between two keyframes what they drew (`hold_between_keyframes`), on the same mesh edges, matched \
+         through the lines the curves lie on (the `lines` input); only the rest is optimized there. What a \
+         keyframe drew is read as the `threshold` after it keeps it (`keyframe_tau`, silhouettes before details)."
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![
@@ -136,8 +137,9 @@ fn priors_of(
         else {
             return Err(need_lines());
         };
-        // What the keyframe decided, curve by curve (its own priors included).
-        let decided = priorities_in(&k.outputs)?.curve_values(key_map);
+        // What the keyframe decided, curve by curve (its own priors included), as the threshold
+        // after it keeps them.
+        let decided = temporal::kept_at_keyframe(key_map, priorities_in(&k.outputs)?, p.keyframe_tau)?;
         let key_pieces = temporal::curve_pieces(key_map, key_lines);
         priors.push(temporal::keyframe_prior(&pieces, &key_pieces, &decided));
         curve_priors.push(temporal::keyframe_prior(&curve_pieces, &key_pieces, &decided));
@@ -150,7 +152,10 @@ fn priors_of(
         [previous] => temporal::decided(previous),
         _ => unreachable!("chained_keyframes asks for one or two"),
     };
-    let hold = p.hold_between_keyframes && handed.len() == 2;
+    let hold = match handed.len() {
+        1 => p.hold_at_keyframes,
+        _ => p.hold_between_keyframes,
+    };
     Ok((Temporal { prior: between(&priors), hold }, between(&curve_priors)))
 }
 

@@ -13,7 +13,7 @@
 use std::collections::HashMap;
 
 use glam::{DVec2, Vec3};
-use regionink_core::{Lines, PlanarMap, PriorityIndex};
+use regionink_core::{Lines, PlanarMap, Priorities, PriorityIndex, StageError};
 
 /// A mesh edge of one object: (object, smaller welded vertex, larger welded vertex).
 pub type EdgeKey = (u32, u32, u32);
@@ -181,6 +181,18 @@ pub fn keyframe_prior(
         .collect()
 }
 
+/// What a keyframe kept, per curve of its map (1 kept, 0 deleted), as `threshold` at `tau` keeps
+/// them: its priorities against tau ([`regionink_planar::threshold::kept_curves`]), then the
+/// outlines silhouettes-before-details restores ([`regionink_planar::silhouettes`]). The frames
+/// after it are pulled to what was drawn there, not to the priorities alone: a priority the
+/// threshold restores, or one kept between tau and 0.5, would otherwise be deleted at the next
+/// frame and restored again, a flip every frame.
+pub fn kept_at_keyframe(map: &PlanarMap, priorities: &Priorities, tau: f32) -> Result<Vec<f32>, StageError> {
+    let mut keep = regionink_planar::threshold::kept_curves(map, priorities, tau)?;
+    regionink_planar::silhouettes::keep_silhouettes(map, &mut keep);
+    Ok(keep.into_iter().map(|k| if k { 1.0 } else { 0.0 }).collect())
+}
+
 /// The prior of a frame at `t` (0 at the first keyframe, 1 at the second) between two keyframes'
 /// priors: interpolated where both give one, the one that does otherwise.
 pub fn interpolate(first: &[Option<f32>], second: &[Option<f32>], t: f32) -> Vec<Option<f32>> {
@@ -277,6 +289,53 @@ mod tests {
             assert!((fd - grad[i]).abs() < 1e-3 * (1.0 + fd.abs()), "priority {i}: fd {fd} vs analytic {}", grad[i]);
         }
         assert_eq!(grad[1], 0.0, "no prior, no pull");
+    }
+
+    /// What a keyframe drew is what its threshold keeps: a priority from tau up counts as kept
+    /// (even below 0.5), and an outline below tau that silhouettes-before-details restores around
+    /// a kept line inside it counts as kept too (else the frames after would delete it and their
+    /// threshold restore it again, frame after frame).
+    #[test]
+    fn a_keyframe_drew_what_its_threshold_keeps_restored_outlines_included() {
+        let (w, h) = (200u32, 120u32);
+        let square = |x0: f64, y0: f64, x1: f64, y1: f64| {
+            let c = [DVec2::new(x0, y0), DVec2::new(x1, y0), DVec2::new(x1, y1), DVec2::new(x0, y1)];
+            (0..4).map(move |k| [c[k], c[(k + 1) % 4]])
+        };
+        // A body (outer square), a window inside it, and a lone square beside them.
+        let segs: Vec<[DVec2; 2]> = square(20.5, 20.5, 100.5, 100.5)
+            .chain(square(40.5, 40.5, 80.5, 80.5))
+            .chain(square(130.5, 30.5, 180.5, 80.5))
+            .collect();
+        let exact = regionink_planar::Tolerances { snap_tolerance: 0.0, merge_distance: 0.0, extend_tolerance: 0.0 };
+        let topo = regionink_planar::build_topology(w, h, &segs, exact).unwrap();
+        let map = regionink_planar::labels::finish(topo, &crate::testutil::fake_buffers(w, h)).unwrap();
+        let curve_at = |x: f64, y: f64| {
+            let near = |c: &regionink_core::planar::Curve| {
+                c.vertices.iter().any(|&v| map.vertices[v as usize].distance(DVec2::new(x, y)) < 1.0)
+            };
+            map.curves.iter().position(near).expect("a curve there")
+        };
+        let (body, window, lone) = (curve_at(20.5, 20.5), curve_at(40.5, 40.5), curve_at(130.5, 30.5));
+        let mut z = vec![0.0f32; map.variables.len()];
+        z[map.curves[window].variable as usize] = 0.3;
+        z[map.curves[lone].variable as usize] = 0.05;
+        let priorities = Priorities {
+            index: PriorityIndex::Variables,
+            z,
+            history: Vec::new(),
+            weights: [1.0; 3],
+            prior: Vec::new(),
+            curve_prior: Vec::new(),
+        };
+        let drew = kept_at_keyframe(&map, &priorities, 0.1).unwrap();
+        assert_eq!(drew[window], 1.0, "kept from tau up, though below 0.5");
+        assert_eq!(drew[body], 1.0, "the body's outline, restored around its kept window");
+        assert_eq!(drew[lone], 0.0, "below tau, nothing inside it: deleted");
+        assert_eq!(priorities.curve_values(&map)[body], 0.0, "the priority alone says deleted");
+        // At a higher tau the window goes, and the body's outline with it.
+        let drew = kept_at_keyframe(&map, &priorities, 0.5).unwrap();
+        assert_eq!((drew[window], drew[body]), (0.0, 0.0));
     }
 
     /// Two frames of the same lines, the second moved by a pixel: each variable finds the
