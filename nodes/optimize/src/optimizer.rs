@@ -136,7 +136,7 @@ impl Default for OptimizeParams {
             keyframe_stride: 0,
             temporal_weight: DEFAULT_W4,
             hold_between_keyframes: true,
-            rounds_between_keyframes: 20,
+            rounds_between_keyframes: 10,
             hold_at_keyframes: true,
             keyframe_tau: LOW,
         }
