@@ -14,6 +14,10 @@
 //! presses Save and checks the file changed in that value's line alone; then the large picture
 //! zooms with the wheel and shows 1:1, and the compare view lists the pictures.
 //!
+//! The scrubber test draws a three-frame shot and moves the frame slider with the mouse: each
+//! picture then shows that frame (the bytes the run wrote for it), and no node is left showing
+//! as computing once the shot is drawn.
+//!
 //! `REGIONINK_PREVIEW_SCREENSHOT=DIR` keeps screenshots of each step there.
 
 use std::path::PathBuf;
@@ -474,4 +478,82 @@ fn browser_tunes_tau_with_a_slider_and_saves() {
          return [a, b, a.slice(a.lastIndexOf('(')) === b.slice(b.lastIndexOf('('))]; })()",
     );
     assert_eq!(sizes[2], true, "{sizes}");
+}
+
+/// A shot of three frames, the camera turning 25 degrees a frame.
+const SHOT: &str = r#"(
+    version: 1,
+    frames: "0..3",
+    nodes: {
+        "scene": (stage: "procedural", params: (seed: 1)),
+        "camera": (
+            stage: "camera",
+            inputs: (scene: "scene"),
+            params: (azimuth: Expr("30 + 25 * frame"), width: 240, height: 135),
+        ),
+        "buffers": (stage: "render_buffers", inputs: (scene: "scene", camera: "camera"), params: (depth_scale: 1.0)),
+        "lines": (stage: "extract_lines", inputs: (scene: "scene", camera: "camera", buffers: "buffers")),
+        "lines_png": (stage: "write_png", inputs: (image: "lines"), params: (path: "out/lines_{frame:04}.png")),
+    },
+)"#;
+
+/// The frame scrubber of a range: once the shot is drawn it lists every frame, and moving it with
+/// the mouse shows each picture at that frame: the bytes the run wrote for that frame, different
+/// from the first frame's.
+#[test]
+fn browser_scrubs_through_the_frames_of_a_shot() {
+    let chromium = chromium();
+    let why = "no Chromium found (install Debian's chromium, or set CHROMIUM)";
+    if common::skip("browser", chromium.is_none().then(|| why.to_string())) {
+        return;
+    }
+    let chromium = chromium.unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let graph = dir.path().join("shot.ron");
+    std::fs::write(&graph, SHOT).unwrap();
+    let mut w = Watch::start_with(&graph, &["--serve", "--port", "0"]);
+    let url = w.expect("[watch] preview: http://").split_whitespace().last().unwrap().to_string();
+    w.expect("[watch] run 1: frames 0..3: ok; 3 of 3");
+
+    let mut tab = Tab::launch(&chromium, 1400, 900);
+    let tab = &mut tab;
+    tab.navigate(&url);
+    let shown = tab.wait_for(
+        "the scrubber over three frames",
+        "(() => { const b = document.getElementById('scrubber'); const v = document.getElementById('frame-value').textContent; \
+         return !b.hidden && v.includes('3 drawn') ? v : null; })()",
+    );
+    assert!(shown.as_str().unwrap().starts_with("frame 0"), "{shown}");
+    // Every node is done with the shot: none still shows as computing.
+    let states = tab.wait_for(
+        "every node done",
+        "(() => { const s = [...document.querySelectorAll('#dag g.node')].map((g) => g.dataset.state); \
+         return s.length === 5 && !s.includes('computing') ? s.join(',') : null; })()",
+    );
+    assert!(states.as_str().unwrap().contains("computed"), "{states}");
+    let first = thumb(tab, "lines", "the first frame's lines", "true");
+    screenshot(tab, "scrub-1-first");
+
+    // To the last frame, with the mouse at the slider's right end.
+    tab.click_at_fraction("#frame", 0.99);
+    let last = thumb(tab, "lines", "the lines at frame 2", "img.getAttribute('src').includes('frame=2')");
+    assert_eq!(tab.eval("document.getElementById('frame-value').textContent"), "frame 2 (3 drawn)");
+    screenshot(tab, "scrub-2-last");
+    let on_disk = |f: u32| {
+        std::fs::read(dir.path().join(format!("out/lines_{f:04}.png")))
+            .unwrap()
+            .iter()
+            .map(u8::to_string)
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    let (shown_first, shown_last) = (fetched(tab, &first), fetched(tab, &last));
+    assert_ne!(shown_first, shown_last, "frame 2's picture is not frame 0's");
+    // The page shows what the run wrote for those frames (the PNG the sink wrote is the same
+    // picture, encoded by the same code).
+    assert_eq!(shown_last, on_disk(2), "the picture at frame 2 is frame 2's");
+    assert_eq!(shown_first, on_disk(0), "the first picture is frame 0's");
+    // And back to the middle frame.
+    tab.click_at_fraction("#frame", 0.5);
+    thumb(tab, "lines", "the lines at frame 1", "img.getAttribute('src').includes('frame=1')");
 }

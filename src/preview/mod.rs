@@ -307,6 +307,12 @@ impl Preview {
             if !inner.state.frames.contains(&frame) {
                 inner.state.frames.push(frame);
             }
+            // The nodes the frame ran are done with it (they showed as computing while it ran).
+            for n in &mut inner.state.nodes {
+                if let Some(r) = report.nodes.iter().find(|r| r.frame == frame && r.name == n.name) {
+                    (n.state, n.error) = state_of(&r.status);
+                }
+            }
             for (name, port, url, png) in pictures {
                 if let Some(view) = inner
                     .state
@@ -433,13 +439,7 @@ impl Preview {
                     n.images.clear();
                     continue;
                 };
-                let (state, error) = match &r.status {
-                    Status::Ran => (NodeState::Computed, None),
-                    Status::Cached => (NodeState::Cached, None),
-                    Status::Failed(e) => (NodeState::Failed, Some(e.clone())),
-                    Status::Skipped(by) => (NodeState::Skipped, Some(format!("not run: input `{by}` failed"))),
-                    Status::Cancelled => (NodeState::Cancelled, None),
-                };
+                let (state, error) = state_of(&r.status);
                 n.state = state;
                 n.error = error;
                 n.seconds = r.seconds;
@@ -503,6 +503,17 @@ fn encode(value: &Value) -> Option<Png> {
 }
 
 /// The picture of output `port` under cache key `key`, encoded unless `encoded` has it already.
+/// How a node's status in a run shows on the page, and its message.
+fn state_of(status: &Status) -> (NodeState, Option<String>) {
+    match status {
+        Status::Ran => (NodeState::Computed, None),
+        Status::Cached => (NodeState::Cached, None),
+        Status::Failed(e) => (NodeState::Failed, Some(e.clone())),
+        Status::Skipped(by) => (NodeState::Skipped, Some(format!("not run: input `{by}` failed"))),
+        Status::Cancelled => (NodeState::Cancelled, None),
+    }
+}
+
 fn encode_once(encoded: &mut HashMap<(Hash, String), Png>, key: Hash, port: &str, value: &Value) -> Option<Png> {
     let id = (key, port.to_string());
     if let Some(png) = encoded.get(&id) {
