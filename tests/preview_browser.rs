@@ -270,6 +270,33 @@ fn chromium() -> Option<PathBuf> {
     candidates.into_iter().find(|p| p.is_file())
 }
 
+/// `regionink watch --serve` on a graph file in a new folder, and its page in a headless Chromium.
+struct Preview {
+    tab: Tab,
+    _watch: Watch,
+    graph: PathBuf,
+    dir: tempfile::TempDir,
+}
+
+/// The watch of graph file `name` holding `text` in a new folder, its page open once the watch
+/// printed `ready`; `None` (the test then passes) without a Chromium, except under CI.
+fn open_preview(name: &str, text: &str, ready: &str) -> Option<Preview> {
+    let chromium = chromium();
+    let why = "no Chromium found (install Debian's chromium, or set CHROMIUM)";
+    if common::skip("browser", chromium.is_none().then(|| why.to_string())) {
+        return None;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let graph = dir.path().join(name);
+    std::fs::write(&graph, text).unwrap();
+    let mut watch = Watch::start_with(&graph, &["--serve", "--port", "0"]);
+    let url = watch.expect("[watch] preview: http://").split_whitespace().last().unwrap().to_string();
+    watch.expect(ready);
+    let mut tab = Tab::launch(&chromium?, 1400, 900);
+    tab.navigate(&url);
+    Some(Preview { tab, _watch: watch, graph, dir })
+}
+
 /// The address of a node's thumbnail once it is loaded and `pred_js` (on `img`) holds.
 fn thumb(tab: &mut Tab, node: &str, what: &str, pred_js: &str) -> String {
     let js = format!(
@@ -288,22 +315,8 @@ fn screenshot(tab: &mut Tab, name: &str) {
 
 #[test]
 fn browser_sees_edits_errors_and_fixes_live() {
-    let chromium = chromium();
-    let why = "no Chromium found (install Debian's chromium, or set CHROMIUM)";
-    if common::skip("browser", chromium.is_none().then(|| why.to_string())) {
-        return;
-    }
-    let chromium = chromium.unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    let graph = dir.path().join("g.ron");
-    std::fs::write(&graph, GRAPH).unwrap();
-    let mut w = Watch::start_with(&graph, &["--serve", "--port", "0"]);
-    let url = w.expect("[watch] preview: http://").split_whitespace().last().unwrap().to_string();
-    w.expect("[watch] run 1: ok");
-
-    let mut tab = Tab::launch(&chromium, 1400, 900);
-    let tab = &mut tab;
-    tab.navigate(&url);
+    let Some(mut preview) = open_preview("g.ron", GRAPH, "[watch] run 1: ok") else { return };
+    let Preview { graph, tab, .. } = &mut preview;
 
     // The first run's pictures and the graph.
     let first_normals = thumb(tab, "normals", "the normals picture", "img.naturalWidth === 240");
@@ -384,22 +397,8 @@ fn fetched(tab: &mut Tab, url: &str) -> String {
 /// the new kept lines shown, Save writing that one value into the file.
 #[test]
 fn browser_tunes_tau_with_a_slider_and_saves() {
-    let chromium = chromium();
-    let why = "no Chromium found (install Debian's chromium, or set CHROMIUM)";
-    if common::skip("browser", chromium.is_none().then(|| why.to_string())) {
-        return;
-    }
-    let chromium = chromium.unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    let graph = dir.path().join("g.ron");
-    std::fs::write(&graph, TUNE_GRAPH).unwrap();
-    let mut w = Watch::start_with(&graph, &["--serve", "--port", "0"]);
-    let url = w.expect("[watch] preview: http://").split_whitespace().last().unwrap().to_string();
-    w.expect("[watch] run 1: ok");
-
-    let mut tab = Tab::launch(&chromium, 1400, 900);
-    let tab = &mut tab;
-    tab.navigate(&url);
+    let Some(mut preview) = open_preview("g.ron", TUNE_GRAPH, "[watch] run 1: ok") else { return };
+    let Preview { graph, tab, .. } = &mut preview;
     let first = thumb(tab, "kept", "the kept lines", "true");
     let first_bytes = fetched(tab, &first);
 
@@ -502,22 +501,8 @@ const SHOT: &str = r#"(
 /// from the first frame's.
 #[test]
 fn browser_scrubs_through_the_frames_of_a_shot() {
-    let chromium = chromium();
-    let why = "no Chromium found (install Debian's chromium, or set CHROMIUM)";
-    if common::skip("browser", chromium.is_none().then(|| why.to_string())) {
-        return;
-    }
-    let chromium = chromium.unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    let graph = dir.path().join("shot.ron");
-    std::fs::write(&graph, SHOT).unwrap();
-    let mut w = Watch::start_with(&graph, &["--serve", "--port", "0"]);
-    let url = w.expect("[watch] preview: http://").split_whitespace().last().unwrap().to_string();
-    w.expect("[watch] run 1: frames 0..3: ok; 3 of 3");
-
-    let mut tab = Tab::launch(&chromium, 1400, 900);
-    let tab = &mut tab;
-    tab.navigate(&url);
+    let Some(mut preview) = open_preview("shot.ron", SHOT, "[watch] run 1: frames 0..3: ok; 3 of 3") else { return };
+    let Preview { dir, tab, .. } = &mut preview;
     let shown = tab.wait_for(
         "the scrubber over three frames",
         "(() => { const b = document.getElementById('scrubber'); const v = document.getElementById('frame-value').textContent; \
