@@ -23,20 +23,13 @@ import time
 import urllib.request
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from watch_edit import graph_text, write_atomically  # noqa: E402
+from watch_edit import graph_text, parse_args, write_atomically  # noqa: E402
 
 REPORT = re.compile(r"\[watch\] run (\d+): (\w+); recomputed \d+ node\(s\): \[([^\]]*)\];.*; ([0-9.]+) s$")
 
 
 def main():
-    args = [a for a in sys.argv[1:] if not a.startswith("--")]
-    edits = 5
-    if "--edits" in sys.argv:
-        edits = int(sys.argv[sys.argv.index("--edits") + 1])
-        args = [a for a in args if a != str(edits)]
-    if not args:
-        sys.exit(__doc__)
-    binary, model = os.path.abspath(args[0]), (args[1] if len(args) > 1 else None)
+    binary, model, edits = parse_args(__doc__)
     folder = tempfile.mkdtemp(prefix="regionink-tune-bench-")
     graph = os.path.join(folder, "graph.ron")
     write_atomically(graph, graph_text(model))

@@ -43,15 +43,21 @@ def write_atomically(path, text):
     os.replace(tmp, path)
 
 
-def main():
+def parse_args(usage):
+    """BINARY [MODEL] [--edits N] from the command line: the binary's absolute path, the model
+    (None: the procedural scene) and N (default 5); `usage` printed and exit without a binary."""
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
     edits = 5
     if "--edits" in sys.argv:
         edits = int(sys.argv[sys.argv.index("--edits") + 1])
         args = [a for a in args if a != str(edits)]
     if not args:
-        sys.exit(__doc__)
-    binary, model = os.path.abspath(args[0]), (args[1] if len(args) > 1 else None)
+        sys.exit(usage)
+    return os.path.abspath(args[0]), (args[1] if len(args) > 1 else None), edits
+
+
+def main():
+    binary, model, edits = parse_args(__doc__)
     folder = tempfile.mkdtemp(prefix="regionink-watch-bench-")
     graph = os.path.join(folder, "graph.ron")
     text = graph_text(model)

@@ -184,20 +184,7 @@ mod cdp {
 
         /// Clicks the middle of the element `selector` names with the mouse, once it exists.
         pub fn click(&mut self, selector: &str) {
-            let js = format!(
-                "(() => {{ const e = document.querySelector({}); if (!e) return null; \
-                 e.scrollIntoView({{block: 'center'}}); const r = e.getBoundingClientRect(); \
-                 return [r.x + r.width / 2, r.y + r.height / 2]; }})()",
-                json!(selector)
-            );
-            let at = self.wait_for(&format!("an element {selector}"), &js);
-            let (x, y) = (at[0].as_f64().unwrap(), at[1].as_f64().unwrap());
-            for kind in ["mouseMoved", "mousePressed", "mouseReleased"] {
-                self.call(
-                    "Input.dispatchMouseEvent",
-                    json!({ "type": kind, "x": x, "y": y, "button": "left", "clickCount": 1 }),
-                );
-            }
+            self.click_at_fraction(selector, 0.5);
         }
 
         /// Clicks at `fraction` (0 to 1) of the width of the element `selector` names, at its
