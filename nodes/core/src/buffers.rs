@@ -35,11 +35,19 @@ pub struct Buffers {
     /// triangle has the default material. Empty when the scene has no materials.
     #[serde(default, with = "crate::pod")]
     pub material: Vec<u32>,
+    /// Scene triangle id of the visible triangle per pixel (objects in order, each object's
+    /// triangles in order, counted over the whole scene; [`NO_TRIANGLE`] on background). Empty
+    /// when unknown (a loaded depth pass).
+    #[serde(default, with = "crate::pod")]
+    pub triangle: Vec<u32>,
     /// The camera the buffers were rendered through (image size and projection), when known
     /// (`render_buffers` always sets it; a loaded depth pass may not carry one).
     #[serde(default)]
     pub camera: Option<crate::Camera>,
 }
+
+/// [`Buffers::triangle`] on background.
+pub const NO_TRIANGLE: u32 = u32::MAX;
 
 impl Buffers {
     /// Whether buffer pixel `i` shows no object.

@@ -39,7 +39,7 @@ pub mod value;
 
 pub mod buffers;
 
-pub use buffers::Buffers;
+pub use buffers::{Buffers, NO_TRIANGLE};
 pub use camera::Camera;
 pub use context::{Context, FileRecord, ProgressSink, Records, RunInputs, WriteScope};
 pub use error::StageError;
@@ -59,7 +59,7 @@ pub use value::{Value, ValueKind};
 /// The version of the value types' serialized layout. It is part of every cache key, so a
 /// build whose `Value` layout changed never decodes an older build's cache records: bump it
 /// whenever a value type in this crate changes shape.
-pub const VALUE_SCHEMA: u32 = 10;
+pub const VALUE_SCHEMA: u32 = 11;
 
 /// A 32-byte content hash (blake3), used for cache keys and file contents.
 pub type Hash = [u8; 32];

@@ -110,6 +110,12 @@ pub struct Lines {
     /// 0 when unknown.
     #[serde(default)]
     pub rest_units_per_px: f64,
+    /// Per scene triangle id (as [`crate::Buffers::triangle`] counts them), the surface patch it
+    /// belongs to, named by the smallest triangle id in it. A patch is a connected piece of one
+    /// object's surface bounded by its boundaries, creases and material (or colour) boundaries:
+    /// it does not depend on the view. Empty when unknown.
+    #[serde(default, with = "crate::pod")]
+    pub patches: Vec<u32>,
 }
 
 impl Lines {

@@ -99,8 +99,12 @@ pub struct SimplifiedRegion {
     pub depth_p75: f32,
     /// Mean world-space normal of its object pixels, unit length (zero when it has none).
     pub mean_normal: [f32; 3],
-    /// The colour transferred from its largest original region (sRGB).
+    /// The colour transferred from its largest original region (sRGB), or from its key.
     pub colour: [u8; 3],
+    /// What its colour is keyed to when that persists from frame to frame (`threshold`'s
+    /// `colours` BySurface or ByPatch): region styles that choose colours (`Palette`) follow it.
+    #[serde(default)]
+    pub key: Option<u32>,
     /// Mean linear base colour (the buffers' albedo) of its object pixels, each pixel weighing
     /// its area; `None` when it has no object pixel.
     #[serde(default)]

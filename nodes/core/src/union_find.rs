@@ -1,6 +1,7 @@
 //! The one union-find: disjoint sets of `0..n` with path halving, whose representative is always
 //! the smallest index of its set (so the result never depends on the order of unions). Used to
-//! merge regions across deleted curves (thresholding) and to find the optimizer's components.
+//! merge regions across deleted curves (thresholding), to find the optimizer's components and
+//! to gather surface patches (line extraction).
 
 /// Disjoint sets over `0..n`.
 #[derive(Clone, Debug)]

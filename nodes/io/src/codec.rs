@@ -49,7 +49,7 @@ pub(crate) fn check_buffers(b: &Buffers) -> Result<(), String> {
             return Err(format!("buffers `{name}` has {len} pixels, expected {pixels} ({} x {})", b.width, b.height));
         }
     }
-    for (name, len) in [("albedo", b.albedo.len()), ("material", b.material.len())] {
+    for (name, len) in [("albedo", b.albedo.len()), ("material", b.material.len()), ("triangle", b.triangle.len())] {
         if len != 0 && len != pixels {
             return Err(format!(
                 "buffers `{name}` has {len} pixels, expected {pixels} ({} x {}) or none",
@@ -210,6 +210,8 @@ struct BuffersJson {
     #[serde(default)]
     material: Vec<u32>,
     #[serde(default)]
+    triangle: Vec<u32>,
+    #[serde(default)]
     camera: Option<regionink_core::Camera>,
 }
 
@@ -278,6 +280,7 @@ pub(crate) fn value_from_json(kind: ValueKind, bytes: &[u8]) -> Result<Value, St
                 object: b.object,
                 albedo: b.albedo,
                 material: b.material,
+                triangle: b.triangle,
                 camera: b.camera,
             };
             check_buffers(&buffers)?;

@@ -105,6 +105,7 @@ mod tests {
             width: 40,
             height: 20,
             rest_units_per_px: 0.0,
+            patches: Vec::new(),
             polylines: vec![
                 Polyline {
                     kind: LineKind::Contour,

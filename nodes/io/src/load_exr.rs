@@ -287,7 +287,7 @@ pub fn load_exr_buffers(bytes: &[u8], p: &LoadExrParams) -> Result<LoadedExr, St
         },
     };
     let buffers =
-        Buffers { width, height, scale, depth: normalized, depth_range, normal, object, albedo, material, camera };
+        Buffers { width, height, scale, depth: normalized, depth_range, normal, object, albedo, material, triangle: Vec::new(), camera };
     Ok(LoadedExr { buffers, warnings })
 }
 

@@ -159,7 +159,7 @@ pub fn parse_svg_lines(bytes: &[u8], p: &LoadSvgParams) -> Result<Lines, String>
     let (width, height) = (side(size.width(), "width")?, side(size.height(), "height")?);
     let mut out = Flattener { tolerance: p.tolerance, kind: p.kind, polylines: Vec::new(), vertices: 0 };
     out.group(tree.root())?;
-    Ok(Lines { width, height, polylines: out.polylines, rest_units_per_px: 0.0 })
+    Ok(Lines { width, height, polylines: out.polylines, rest_units_per_px: 0.0, ..Default::default() })
 }
 
 /// Collects the polylines of a tree's paths.

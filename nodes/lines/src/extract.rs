@@ -3,7 +3,7 @@
 //!
 //! Per object, objects in parallel and their results kept in scene order: weld
 //! ([`crate::weld`]), per-triangle facing from the eye and normals, edge adjacency and
-//! classification ([`crate::topology`]). Then every feature edge of
+//! classification, surface patches ([`crate::topology`]). Then every feature edge of
 //! every object, in parallel chunks whose results are concatenated in order: clip, sample,
 //! depth-test, split ([`crate::segments`], [`crate::visibility`]). Then chaining
 //! ([`crate::chain`]). Every step is either sequential or a rayon map collected in input order,
@@ -16,7 +16,7 @@ use regionink_core::{Buffers, Camera, Context, LineKind, Lines, MeshEdge, Scene,
 use crate::params::ExtractLinesParams;
 use crate::polylines::{Tagged, chain};
 use crate::segments::{EdgeGeom, Piece, View, visible_pieces};
-use crate::topology::{Classify, FaceSurface, FeatureEdge, feature_edges, triangles};
+use crate::topology::{Classify, FaceSurface, FeatureEdge, feature_edges, surface_patches, triangles};
 use crate::visibility::Probe;
 use crate::weld::weld;
 
@@ -57,7 +57,7 @@ pub fn extract_with_stats(
     }
     let view = view_of(scene, camera)?;
     check_buffers(camera, buffers)?;
-    let mut lines = Lines { width: camera.width, height: camera.height, polylines: Vec::new(), rest_units_per_px: 0.0 };
+    let mut lines = Lines { width: camera.width, height: camera.height, ..Default::default() };
     let mut stats = Stats::default();
     let Some((lo, hi)) = scene.bounds() else {
         return Ok((lines, stats));
@@ -73,7 +73,7 @@ pub fn extract_with_stats(
 
     // 1. Topology per object, objects in parallel (each collected in scene order).
     ctx.progress_length(scene.objects.len() as u64);
-    let per_object: Vec<(Vec<FeatureEdge>, Vec<DVec3>)> = scene
+    let per_object: Vec<(Vec<FeatureEdge>, Vec<DVec3>, Vec<u32>)> = scene
         .objects
         .par_iter()
         .map(|object| {
@@ -85,15 +85,20 @@ pub fn extract_with_stats(
             ctx.check_cancelled()?;
             let surface = FaceSurface::of(scene, object, p);
             let found = feature_edges(object.positions.len(), &tris, rules, &surface);
+            let patches = surface_patches(object.positions.len(), &tris, rules.cos_crease, &surface);
             ctx.progress_inc(1);
-            Ok::<_, StageError>((found, tris.iter().map(|t| t.normal).collect()))
+            Ok::<_, StageError>((found, tris.iter().map(|t| t.normal).collect(), patches))
         })
         .collect::<Result<_, _>>()?;
     let mut edges: Vec<(u32, FeatureEdge)> = Vec::with_capacity(per_object.iter().map(|o| o.0.len()).sum());
     let mut tri_normals: Vec<Vec<DVec3>> = Vec::with_capacity(scene.objects.len());
-    for (oi, (found, normals)) in per_object.into_iter().enumerate() {
+    lines.patches.reserve(scene.triangle_count());
+    for (oi, (found, normals, patches)) in per_object.into_iter().enumerate() {
         edges.extend(found.into_iter().map(|e| (oi as u32, e)));
         tri_normals.push(normals);
+        // Scene triangle ids: the objects' triangles counted in order.
+        let first = lines.patches.len() as u32;
+        lines.patches.extend(patches.into_iter().map(|t| first + t));
     }
     for (_, e) in &edges {
         stats.candidates[kind_index(e.kind)] += 1;

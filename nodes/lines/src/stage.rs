@@ -19,13 +19,15 @@ impl Stage for ExtractLines {
     }
 
     fn version(&self) -> u32 {
-        1
+        2
     }
 
     fn doc(&self) -> &'static str {
         "Finds the visible occluding contours, boundaries and creases of the scene's meshes (vertices welded \
          by position first), tests them against the depth buffer, splits them where visibility changes, clips \
-         them to the image and chains them into polylines at degree-2 vertices."
+         them to the image and chains them into polylines at degree-2 vertices. Also each triangle's surface \
+         patch (its piece of surface between boundaries, creases and material boundaries: what region \
+         colours keyed `ByPatch` follow)."
     }
 
     fn validate(&self, p: &Self::Params) -> Vec<ParamIssue> {

@@ -35,6 +35,7 @@
 use glam::{DVec3, Vec2, Vec3};
 use rayon::prelude::*;
 use regionink_core::material::linear_to_srgb;
+use regionink_core::union_find::UnionFind;
 use regionink_core::{LineKind, MeshObject, Scene};
 
 use crate::params::ExtractLinesParams;
@@ -171,6 +172,56 @@ struct Half {
 
 /// The feature edges of one object, in order of `(a, b)`.
 pub fn feature_edges(vertex_count: usize, tris: &[Tri], rules: Classify, surface: &FaceSurface) -> Vec<FeatureEdge> {
+    per_edge(vertex_count, tris, |a, group, out| {
+        if let Some(e) = classify(a, group, tris, rules, surface) {
+            out.push(e);
+        }
+    })
+}
+
+/// Per triangle of one object, the surface patch it belongs to, named by its smallest triangle
+/// index: triangles joined across every edge that two non-degenerate triangles share smoothly
+/// (normals, made consistent, at most the crease angle apart) with one material and one colour
+/// (as [`FaceSurface`] sees them), and copies of one face joined to it. Boundaries, creases,
+/// non-manifold edges and material or colour boundaries split patches; contours do not (they
+/// depend on the eye, a patch does not: it is the same at every frame). A degenerate or
+/// dropped triangle is a patch of its own.
+pub fn surface_patches(vertex_count: usize, tris: &[Tri], cos_crease: f64, surface: &FaceSurface) -> Vec<u32> {
+    let joins = per_edge(vertex_count, tris, |_, group, out| {
+        let mut distinct: Vec<Half> = Vec::with_capacity(group.len());
+        for h in group.iter() {
+            match distinct.iter().find(|d| d.third == h.third) {
+                Some(d) => out.push((d.tri, h.tri)),
+                None => distinct.push(*h),
+            }
+        }
+        let solid: Vec<&Half> = distinct.iter().filter(|h| !tris[h.tri as usize].degenerate).collect();
+        let [h1, h2] = solid[..] else { return };
+        let (i1, i2) = (h1.tri as usize, h2.tri as usize);
+        let flip = if h1.forward != h2.forward { 1.0 } else { -1.0 };
+        let smooth = tris[i1].normal.dot(tris[i2].normal) * flip >= cos_crease;
+        let one_material = surface.material.as_ref().is_none_or(|m| m.get(i1) == m.get(i2));
+        let one_colour = surface.colour.as_ref().is_none_or(|(colours, threshold)| {
+            match (colours.get(i1), colours.get(i2)) {
+                (Some(c1), Some(c2)) => (0..3).all(|k| (c1[k] - c2[k]).abs() <= *threshold),
+                _ => true,
+            }
+        });
+        if smooth && one_material && one_colour {
+            out.push((h1.tri, h2.tri));
+        }
+    });
+    let mut sets = UnionFind::new(tris.len());
+    for (a, b) in joins {
+        sets.union(a, b);
+    }
+    (0..tris.len() as u32).map(|t| sets.find(t)).collect()
+}
+
+/// Calls `visit(a, group, out)` for every edge `(a, b)` of the valid triangles, `group` its
+/// half-edges sorted (by `b`, then triangle), edges in order of `(a, b)`; vertices in parallel
+/// chunks whose outputs are concatenated in order.
+fn per_edge<T: Send>(vertex_count: usize, tris: &[Tri], visit: impl Fn(u32, &mut [Half], &mut Vec<T>) + Sync) -> Vec<T> {
     // Counting sort of the half-edges by their smaller vertex.
     let mut offsets = vec![0u32; vertex_count + 1];
     for t in tris.iter().filter(|t| t.valid) {
@@ -195,7 +246,7 @@ pub fn feature_edges(vertex_count: usize, tris: &[Tri], rules: Classify, surface
     }
     drop(fill);
     const CHUNK: usize = 4096;
-    let chunks: Vec<Vec<FeatureEdge>> = (0..vertex_count.div_ceil(CHUNK))
+    let chunks: Vec<Vec<T>> = (0..vertex_count.div_ceil(CHUNK))
         .into_par_iter()
         .map(|c| {
             let mut out = Vec::new();
@@ -214,9 +265,7 @@ pub fn feature_edges(vertex_count: usize, tris: &[Tri], rules: Classify, surface
                     while j < bucket.len() && bucket[j].b == bucket[i].b {
                         j += 1;
                     }
-                    if let Some(e) = classify(a as u32, &mut bucket[i..j], tris, rules, surface) {
-                        out.push(e);
-                    }
+                    visit(a as u32, &mut bucket[i..j], &mut out);
                     i = j;
                 }
             }
@@ -313,6 +362,40 @@ mod tests {
         // A crease wins over a material boundary.
         let folded = [p[0], p[1], p[2], Vec3::new(0.0, 1.0, 1.0)];
         assert_eq!(diagonal(&run_with(&folded, &t, eye, &two_materials)), Some(LineKind::Crease));
+    }
+
+    fn patches_with(p: &[Vec3], t: &[[u32; 3]], eye: DVec3, surface: &FaceSurface) -> Vec<u32> {
+        let rep = crate::weld::weld(p, 1e-6);
+        surface_patches(p.len(), &triangles(p, t, &rep, eye), rules().cos_crease, surface)
+    }
+
+    #[test]
+    fn surface_patches_end_at_creases_boundaries_and_materials_not_at_contours() {
+        // A unit cube, two triangles a face: six patches, each named by its first triangle.
+        let p: Vec<Vec3> = (0..8).map(|i| Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, (i >> 2) as f32)).collect();
+        let faces = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]];
+        let t: Vec<[u32; 3]> = faces.iter().flat_map(|f| [[f[0], f[1], f[2]], [f[0], f[2], f[3]]]).collect();
+        let eye = DVec3::new(2.0, 3.0, 4.0);
+        let cube = patches_with(&p, &t, eye, &FaceSurface::default());
+        assert_eq!(cube, vec![0, 0, 2, 2, 4, 4, 6, 6, 8, 8, 10, 10]);
+        // From anywhere else: the same patches (they do not depend on the eye), though the
+        // contours moved.
+        assert_eq!(patches_with(&p, &t, DVec3::new(-3.0, 0.5, 0.2), &FaceSurface::default()), cube);
+        // A gentle fold (10 degrees) is one patch, a crease (90) two; a second material splits it.
+        let fold = |deg: f32| {
+            let a = deg.to_radians();
+            [Vec3::ZERO, Vec3::X, Vec3::new(0.0, 1.0, 0.0), Vec3::new(1.0, -a.cos(), a.sin())]
+        };
+        let hinge = [[0, 1, 2], [1, 0, 3]];
+        assert_eq!(patches_with(&fold(10.0), &hinge, eye, &FaceSurface::default()), vec![0, 0]);
+        assert_eq!(patches_with(&fold(90.0), &hinge, eye, &FaceSurface::default()), vec![0, 1]);
+        let two = FaceSurface { material: Some(vec![0, 1]), colour: None };
+        assert_eq!(patches_with(&fold(10.0), &hinge, eye, &two), vec![0, 1]);
+        // A copy of a face (a double-sided sheet) joins it; a degenerate triangle stands alone.
+        let sheet = [[0, 1, 2], [0, 2, 1], [1, 0, 3]];
+        assert_eq!(patches_with(&fold(10.0), &sheet, eye, &FaceSurface::default()), vec![0, 0, 0]);
+        let flat = [Vec3::ZERO, Vec3::X, Vec3::new(0.0, 1.0, 0.0), Vec3::new(2.0, 0.0, 0.0)];
+        assert_eq!(patches_with(&flat, &[[0, 1, 2], [0, 3, 1]], eye, &FaceSurface::default()), vec![0, 1]);
     }
 
     #[test]

@@ -351,7 +351,7 @@ mod tests {
             if third {
                 polylines.push(line(2, &[(10.0 + dx, 70.5), (110.0 + dx, 70.5)], 50));
             }
-            Lines { width: w, height: h, polylines, rest_units_per_px: 0.0 }
+            Lines { width: w, height: h, polylines, rest_units_per_px: 0.0, ..Default::default() }
         };
         let map_of = |lines: &Lines| {
             let segs = regionink_planar::segments_of(lines);

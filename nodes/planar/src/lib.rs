@@ -37,7 +37,7 @@ pub use prefilter::{PrefilterParams, initial_z, prefilter};
 pub use silhouettes::{Restored, keep_silhouettes};
 pub use simplified::{SimplifiedImageStage, ThresholdStage};
 pub use stage::{PlanarImageStage, PlanarMapParams, PlanarMapStage, PrefilterStage, WritePlanarSvgStage, planar_map};
-pub use threshold::{RegionColours, colour_by_surface, rebuild, surface_keys, threshold, threshold_with, unsimplified};
+pub use threshold::{RegionColours, colour_by_patch, colour_by_surface, patch_keys, rebuild, surface_keys, threshold, threshold_with, unsimplified};
 
 /// Registers `planar_map`, `prefilter`, `planar_image`, `write_planar_svg`, `threshold` and
 /// `simplified_image`.

@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use regionink_core::stage::{outputs, typed_input};
 use regionink_core::{
-    Context, Image, ImageData, Inputs, Outputs, Params, PortSpec, Priorities, Simplified, Stage, StageError, Value,
+    Buffers, Context, Image, ImageData, Inputs, Lines, Outputs, Params, PortSpec, Priorities, Simplified, Stage, StageError, Value,
     ValueKind,
 };
 use serde::{Deserialize, Serialize};
@@ -13,7 +13,7 @@ use tiny_skia::Pixmap;
 
 use crate::debug::stroke_curves;
 use crate::stage::{buffers_in, map_in};
-use crate::threshold::{RegionColours, TAU, colour_by_surface, threshold_with};
+use crate::threshold::{RegionColours, TAU, colour_by_patch, colour_by_surface, threshold_with};
 
 /// The input `priorities`.
 pub fn priorities_in(inputs: &Inputs) -> Result<&Arc<Priorities>, StageError> {
@@ -37,6 +37,7 @@ pub struct ThresholdParams {
     pub silhouettes: bool,
     /// how region colours are keyed: ByRegion (each region of the frame its own) | BySurface (by
     /// the object and the way its surface faces, so a region keeps its colour from frame to frame)
+    /// | ByPatch (by the surface patch it shows most, steadier still; needs the `lines` input)
     pub colours: RegionColours,
 }
 
@@ -55,7 +56,7 @@ impl Stage for ThresholdStage {
         "threshold"
     }
     fn version(&self) -> u32 {
-        2
+        3
     }
     fn doc(&self) -> &'static str {
         "Thresholds optimized priorities (SPEC 6): deletes every variable below tau, merges the regions a deleted \
@@ -70,6 +71,8 @@ impl Stage for ThresholdStage {
             PortSpec::new("map", ValueKind::PlanarMap, "the map the priorities were optimized on"),
             PortSpec::new("priorities", ValueKind::Priorities, "the optimized priorities"),
             PortSpec::new("buffers", ValueKind::Buffers, "the buffers the map was built with (depths, normals)"),
+            PortSpec::new("lines", ValueKind::Lines, "the lines the map was built from (their surface patches: `colours: ByPatch`)")
+                .optional(),
         ]
     }
     fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
@@ -77,12 +80,35 @@ impl Stage for ThresholdStage {
     }
     fn run(&self, _ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
         let (map, priorities, buffers) = (map_in(inputs)?, priorities_in(inputs)?, buffers_in(inputs)?);
+        let patches = if p.colours == RegionColours::ByPatch { Some(patches_in(inputs, buffers)?) } else { None };
         let mut s = threshold_with(map, priorities, buffers, p.tau, p.colour_seed, p.silhouettes)?;
-        if p.colours == RegionColours::BySurface {
-            colour_by_surface(map, &mut s, buffers);
+        match (p.colours, patches) {
+            (RegionColours::BySurface, _) => colour_by_surface(map, &mut s, buffers),
+            (RegionColours::ByPatch, Some(patches)) => colour_by_patch(map, &mut s, buffers, patches),
+            _ => {}
         }
         Ok(outputs([("simplified", Value::Simplified(Arc::new(s)))]))
     }
+}
+
+/// The surface patches `colours: ByPatch` reads: the `lines` input's, with buffers that name
+/// their triangles.
+fn patches_in<'a>(inputs: &'a Inputs, buffers: &Buffers) -> Result<&'a [u32], StageError> {
+    let lines: &Arc<Lines> = typed_input(inputs, "lines").map_err(|_| {
+        StageError::param(
+            "colours",
+            "ByPatch colours regions by the surface patches of the lines: connect the `lines` input (the lines the \
+             map was built from)",
+        )
+    })?;
+    if lines.patches.is_empty() || buffers.triangle.is_empty() {
+        return Err(StageError::param(
+            "colours",
+            "ByPatch needs the surface patches of `extract_lines` and buffers with triangle ids from `render_buffers` \
+             (loaded buffers and lines carry none): use BySurface",
+        ));
+    }
+    Ok(&lines.patches)
 }
 
 /// What `simplified_image` draws.

@@ -59,7 +59,7 @@ pub fn busy_drawing_with(rows: usize, cols: usize, strokes: usize) -> (Lines, Bu
         let d = DVec2::new(rnd() - 0.5, rnd() - 0.5) * 30.0;
         polylines.push(polyline(vec![p, p + d * 0.5, p + d]));
     }
-    let lines = Lines { width: 1920, height: 1080, polylines, rest_units_per_px: 0.0 };
+    let lines = Lines { width: 1920, height: 1080, polylines, rest_units_per_px: 0.0, ..Default::default() };
     let (bw, bh) = (3840u32, 2160u32);
     let n = (bw * bh) as usize;
     let mut depth = vec![f32::INFINITY; n];

@@ -26,7 +26,9 @@ use glam::DVec2;
 use rayon::prelude::*;
 use regionink_core::planar::Triangle;
 use regionink_core::union_find::UnionFind;
-use regionink_core::{Buffers, PlanarMap, Priorities, PriorityIndex, Simplified, SimplifiedRegion, StageError};
+use regionink_core::{
+    Buffers, NO_TRIANGLE, PlanarMap, Priorities, PriorityIndex, Simplified, SimplifiedRegion, StageError,
+};
 use serde::{Deserialize, Serialize};
 
 /// SPEC 6's threshold: priorities below it are deleted (the `threshold` stage's default tau, and
@@ -295,6 +297,12 @@ pub enum RegionColours {
     /// colour while the camera or the object moves (a sequence's fills do not flicker); regions
     /// of one object facing the same way share a colour.
     BySurface,
+    /// By the surface patch the region shows most (a piece of one object's surface between its
+    /// boundaries, creases and material boundaries, as `extract_lines` finds them: the same at
+    /// every frame); a merged region takes the patch covering most of its parts' area. Needs the
+    /// lines and the buffers' triangle ids. Steadier than `BySurface` in a sequence (no mean
+    /// normal to round); the regions of one smooth patch share a colour.
+    ByPatch,
 }
 
 /// The 26 directions a surface key rounds a normal to: the cube's face centres, edge midpoints
@@ -363,6 +371,65 @@ pub fn colour_by_surface(map: &PlanarMap, s: &mut Simplified, buffers: &Buffers)
     for region in &mut s.regions {
         if let Some(Some(key)) = keys.get(region.largest_part as usize) {
             region.colour = colour(s.colour_seed, *key);
+            region.key = Some(*key);
+        }
+    }
+}
+
+/// Per original region of `map`, the key [`RegionColours::ByPatch`] colours it by: the surface
+/// patch (`lines.patches`, through the buffers' triangle ids) under most of its label pixels;
+/// `None` for a region most of whose pixels show none (background). All `None` when the buffers carry no triangle ids
+/// or do not match the map's labels.
+pub fn patch_keys(map: &PlanarMap, buffers: &Buffers, patches: &[u32]) -> Vec<Option<u32>> {
+    let n = map.regions.len();
+    let labels = &map.labels.labels;
+    if labels.len() != buffers.triangle.len() {
+        return vec![None; n];
+    }
+    let mut counts: Vec<Vec<(u32, u64)>> = vec![Vec::new(); n];
+    let mut last: Option<(u32, u32, usize)> = None;
+    for (&l, &t) in labels.iter().zip(&buffers.triangle) {
+        // Pixels that show no patch count too (as NO_TRIANGLE): the background shows none.
+        let patch = patches.get(t as usize).copied().unwrap_or(NO_TRIANGLE);
+        let Some(region) = counts.get_mut(l as usize) else { continue };
+        // Runs of one region over one patch are the common case along a row.
+        let slot = match last {
+            Some((lr, lp, k)) if lr == l && lp == patch => k,
+            _ => match region.iter().position(|c| c.0 == patch) {
+                Some(k) => k,
+                None => {
+                    region.push((patch, 0));
+                    region.len() - 1
+                }
+            },
+        };
+        region[slot].1 += 1;
+        last = Some((l, patch, slot));
+    }
+    counts
+        .iter()
+        .map(|c| c.iter().max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0))).map(|c| c.0).filter(|&p| p != NO_TRIANGLE))
+        .collect()
+}
+
+/// Recolours `s` (thresholded from `map`) by [`RegionColours::ByPatch`]: each region takes the
+/// colour of the patch key whose original regions cover most of its area.
+pub fn colour_by_patch(map: &PlanarMap, s: &mut Simplified, buffers: &Buffers, patches: &[u32]) {
+    let keys = patch_keys(map, buffers, patches);
+    for region in &mut s.regions {
+        let mut area: Vec<(u32, f64)> = Vec::new();
+        for &part in &region.parts {
+            let (Some(Some(key)), Some(r)) = (keys.get(part as usize), map.regions.get(part as usize)) else {
+                continue;
+            };
+            match area.iter_mut().find(|a| a.0 == *key) {
+                Some(a) => a.1 += r.area,
+                None => area.push((*key, r.area)),
+            }
+        }
+        if let Some(&(key, _)) = area.iter().max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0))) {
+            region.colour = colour(s.colour_seed, key);
+            region.key = Some(key);
         }
     }
 }
@@ -595,6 +662,57 @@ mod tests {
         assert_eq!((ca[0].0, ca[1].0), (cb[0].0, cb[1].0), "same surfaces, same colours");
         assert_ne!(ca[0].1, ca[1].1, "faces facing +z and +x have different keys");
         assert!(ca[0].1.is_some() && ca[1].1.is_some());
+    }
+
+    /// Patch keys follow the triangles under a region, not its number; a merged region takes
+    /// the patch covering most of its parts' area, not its largest part's.
+    #[test]
+    fn colours_by_patch_follow_the_surface_under_most_of_a_region() {
+        let (w, h) = (160u32, 96u32);
+        let mut buffers = fake_buffers(w, h);
+        // Triangles 3 and 4 form patch 3, below y = 44 left of x = 100; triangle 9 is patch 9,
+        // on the right and above y = 44.
+        buffers.triangle = (0..w * h)
+            .map(|i| match (buffers.object[i as usize], i % w, i / w) {
+                (0, _, _) => regionink_core::NO_TRIANGLE,
+                (_, x, y) if x < 100 && y >= 44 => 3 + u32::from(x >= 50),
+                _ => 9,
+            })
+            .collect();
+        let patches: Vec<u32> = (0..10).map(|t| if t == 4 { 3 } else { t }).collect();
+        let mut segs = crate::synthetic::random_segments(0, w, h, 0);
+        segs.push([DVec2::new(100.0, 0.0), DVec2::new(100.0, 96.0)]);
+        segs.push([DVec2::new(0.0, 44.0), DVec2::new(100.0, 44.0)]);
+        let build = |segs: &[[DVec2; 2]]| {
+            let tol = Tolerances { snap_tolerance: 0.5, merge_distance: 0.05, extend_tolerance: 0.0 };
+            crate::labels::finish(build_topology(w, h, segs, tol).unwrap(), &buffers).unwrap()
+        };
+        let a = build(&segs);
+        let b = build(&segs.iter().rev().copied().collect::<Vec<_>>());
+        let region_at = |map: &PlanarMap, x: u32, y: u32| map.labels.labels[(y * w + x) as usize] as usize;
+        let colour_at = |map: &PlanarMap, x: u32, y: u32| {
+            let mut s = unsimplified(map, &buffers, 7).unwrap();
+            colour_by_patch(map, &mut s, &buffers, &patches);
+            let region = &s.regions[s.region_of[region_at(map, x, y)] as usize];
+            (region.colour, region.key)
+        };
+        for (x, y, patch) in [(40, 20, 9), (40, 60, 3), (70, 60, 3), (120, 48, 9)] {
+            assert_eq!(colour_at(&a, x, y), (colour(7, patch), Some(patch)), "({x}, {y}) in a");
+            assert_eq!(colour_at(&b, x, y), colour_at(&a, x, y), "({x}, {y}): same surface, same colour in b");
+        }
+        assert_eq!(patch_keys(&a, &buffers, &patches)[region_at(&a, 2, 2)], None, "the background shows no patch");
+        // All three merged: the region below y = 44 is the largest part, but patch 9 covers more.
+        let (top, bottom, right) = (region_at(&a, 40, 20), region_at(&a, 40, 60), region_at(&a, 120, 48));
+        let area = |r: usize| a.regions[r].area;
+        assert!(area(bottom) > area(top).max(area(right)) && area(top) + area(right) > area(bottom));
+        let mut s = unsimplified(&a, &buffers, 7).unwrap();
+        s.regions.truncate(1);
+        s.regions[0].parts = vec![top as u32, bottom as u32, right as u32];
+        colour_by_patch(&a, &mut s, &buffers, &patches);
+        assert_eq!((s.regions[0].colour, s.regions[0].key), (colour(7, 9), Some(9)));
+        s.regions[0].parts = vec![bottom as u32, right as u32];
+        colour_by_patch(&a, &mut s, &buffers, &patches);
+        assert_eq!(s.regions[0].key, Some(3));
     }
 
     #[test]

@@ -17,7 +17,7 @@
 //!    index, then lowest triangle index), so the result does not depend on scheduling:
 //!    the bytes are deterministic.
 //! 6. Resolve (per band, while it is in cache, then one normalizing pass): depth normalized to 0..1 over the visible `zc` range (background
-//!    `f32::INFINITY`), object index + 1 (0 on background), unit world-space face normal flipped
+//!    `f32::INFINITY`), object index + 1 (0 on background), the scene triangle id, unit world-space face normal flipped
 //!    to face the eye (zero on background). When the scene has materials, the albedo (linear
 //!    base colour: factor times texture, the texture read where the pixel centre's ray meets the
 //!    triangle, so perspective-correct; its `min` filter where the triangle has more texels than
@@ -29,7 +29,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 use regionink_core::stage::{outputs, typed_input};
 use regionink_core::{
-    Buffers, Camera, Context, Inputs, Outputs, ParamIssue, Params, PortSpec, Scene, Stage, StageError, Value, ValueKind,
+    Buffers, Camera, Context, NO_TRIANGLE, Inputs, Outputs, ParamIssue, Params, PortSpec, Scene, Stage, StageError, Value, ValueKind,
 };
 use serde::{Deserialize, Serialize};
 
@@ -65,12 +65,13 @@ impl Stage for RenderBuffers {
     }
 
     fn version(&self) -> u32 {
-        2
+        3
     }
 
     fn doc(&self) -> &'static str {
         "Rasterizes the scene on the CPU at depth_scale times the camera's image size: normalized \
          depth (background = infinity), world-space normals facing the eye, object ids (index + 1), \
+         scene triangle ids, \
          and when the scene has materials the albedo (linear base colour) and material ids (index + 1)."
     }
 
@@ -515,6 +516,7 @@ pub fn rasterize_scene(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32
     // All three rasters start as zero bytes, which the allocator hands out without a fill.
     let mut depth = vec![0.0f32; width * height];
     let mut object = vec![0u32; width * height];
+    let mut triangle = vec![NO_TRIANGLE; width * height];
     let mut normal = vec![[0.0f32; 3]; width * height];
     // Albedo and material ids only when the scene has materials (else every surface is white).
     let surfaces = scene.has_materials().then(|| Surfaces { scene, view: &view, offsets: &offsets });
@@ -527,15 +529,17 @@ pub fn rasterize_scene(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32
         (0..bands).map(|_| None).collect()
     };
     // Each band is rasterized, then resolved while it is in cache: 1/zc becomes zc, the
-    // triangle id becomes object index + 1, and the normal (and albedo, material) is filled in.
+    // triangle id moves to the triangle buffer and becomes object index + 1, and the normal (and
+    // albedo, material) is filled in.
     let (zmin, zmax) = depth
         .par_chunks_mut(BAND * width)
         .zip(object.par_chunks_mut(BAND * width))
+        .zip(triangle.par_chunks_mut(BAND * width))
         .zip(normal.par_chunks_mut(BAND * width))
         .zip(bins.par_iter())
         .zip(surface_chunks.into_par_iter())
         .enumerate()
-        .map(|(band, ((((wb, ib), nb), bin), mut surface_band))| {
+        .map(|(band, (((((wb, ib), tb), nb), bin), mut surface_band))| {
             ctx.check_cancelled()?;
             let rows = wb.len() / width;
             for &t in bin {
@@ -546,7 +550,9 @@ pub fn rasterize_scene(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32
             let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
             let mut cache: (u32, [f32; 3], u32) = (NONE, [0.0; 3], 0);
             let mut surface_cache: Option<Surface> = None;
-            for (i, ((w, id), n)) in wb.iter_mut().zip(ib.iter_mut()).zip(nb.iter_mut()).enumerate() {
+            for (i, (((w, id), tri), n)) in
+                wb.iter_mut().zip(ib.iter_mut()).zip(tb.iter_mut()).zip(nb.iter_mut()).enumerate()
+            {
                 if *w <= 0.0 {
                     *w = f32::INFINITY;
                     continue;
@@ -569,6 +575,7 @@ pub fn rasterize_scene(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32
                 hi = hi.max(z);
                 *w = z;
                 *n = cache.1;
+                *tri = *id;
                 *id = cache.2;
             }
             ctx.progress_inc(1);
@@ -596,6 +603,7 @@ pub fn rasterize_scene(ctx: &Context, scene: &Scene, camera: &Camera, scale: f32
         object,
         albedo,
         material,
+        triangle,
         camera: Some(camera.clone()),
     })
 }

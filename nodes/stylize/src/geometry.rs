@@ -342,7 +342,7 @@ mod tests {
                     .collect::<Vec<_>>(),
             })
             .collect();
-        regionink_core::Lines { width: 400, height: 300, polylines, rest_units_per_px: 0.01 }
+        regionink_core::Lines { width: 400, height: 300, polylines, rest_units_per_px: 0.01, ..Default::default() }
     }
 
     /// No shower door: a drawing that moves on screen (a camera pan) takes its surface-space

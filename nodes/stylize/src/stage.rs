@@ -41,7 +41,7 @@ impl Stage for StylizeStage {
         "stylize"
     }
     fn version(&self) -> u32 {
-        2
+        3
     }
     fn doc(&self) -> &'static str {
         "Stylizes a drawing (SPEC 7): kept curves chained through junctions into strokes, the stroke modifiers \

@@ -5,6 +5,7 @@ use glam::{DVec2, DVec3, Vec3};
 use regionink_core::Params;
 use regionink_core::material::{linear_to_srgb, srgb_to_linear};
 use regionink_core::{Fill, Simplified, Stroke, Styled};
+use regionink_core::rng::SplitMix64;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{CurveLine, NoiseAt, NoiseField, append_joined, curve_lines, normals, smooth, wobble_at};
@@ -316,10 +317,19 @@ fn region_colours(s: &Simplified, style: &RegionStyle) -> Vec<Option<[u8; 3]>> {
         RegionStyle::Transferred => s.regions.iter().map(|r| Some(r.colour)).collect(),
         RegionStyle::Material => (0..n).map(material).collect(),
         RegionStyle::Palette(palette) => {
-            // Greedy colouring, largest regions first: the first palette colour no coloured
-            // neighbour has; when every colour is taken, the one fewest neighbours have.
+            // Greedy colouring: the first palette colour no coloured neighbour has; when every
+            // colour is taken, the one fewest neighbours have. Regions whose colours are keyed to
+            // what persists (threshold's BySurface, ByPatch) go in key order, each starting from
+            // a colour its key picks, so a region keeps its colour from frame to frame while its
+            // neighbours do not claim it; the others go largest first, from the first colour.
+            let keyed = s.regions.iter().any(|r| r.key.is_some());
             let mut order: Vec<usize> = (0..n).collect();
-            order.sort_by(|&a, &b| s.regions[b].area.total_cmp(&s.regions[a].area).then(a.cmp(&b)));
+            if keyed {
+                order.sort_by_key(|&r| (s.regions[r].key.is_none(), s.regions[r].key, r));
+            } else {
+                order.sort_by(|&a, &b| s.regions[b].area.total_cmp(&s.regions[a].area).then(a.cmp(&b)));
+            }
+            let len = palette.len().max(1);
             let mut chosen: Vec<Option<usize>> = vec![None; n];
             for r in order {
                 let mut count = vec![0usize; palette.len()];
@@ -328,7 +338,8 @@ fn region_colours(s: &Simplified, style: &RegionStyle) -> Vec<Option<[u8; 3]>> {
                         count[c] += 1;
                     }
                 }
-                let pick = (0..palette.len()).min_by_key(|&c| (count[c], c)).unwrap_or(0);
+                let start = s.regions[r].key.map_or(0, |k| (SplitMix64(u64::from(k)).next_u64() % len as u64) as usize);
+                let pick = (0..palette.len()).map(|i| (start + i) % len).min_by_key(|&c| count[c]).unwrap_or(0);
                 chosen[r] = Some(pick);
             }
             chosen.into_iter().map(|c| c.map(|c| palette[c])).collect()

@@ -127,6 +127,7 @@ mod tests {
             width: 200,
             height: 100,
             rest_units_per_px: 0.01,
+            patches: Vec::new(),
             polylines: vec![Polyline {
                 kind: LineKind::Contour,
                 object: 0,

@@ -31,7 +31,7 @@ pub fn lines_of(width: u32, height: u32, segs: &[[(f64, f64); 2]]) -> Lines {
             vertices: vec![vertex(DVec2::new(s[0].0, s[0].1)), vertex(DVec2::new(s[1].0, s[1].1))],
         })
         .collect();
-    Lines { width, height, polylines, rest_units_per_px: 0.0 }
+    Lines { width, height, polylines, rest_units_per_px: 0.0, ..Default::default() }
 }
 
 /// Buffers at `scale` with an object (depth = x / width) where `object(x, y)` in image pixels.
