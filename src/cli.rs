@@ -97,7 +97,8 @@ enum Command {
     /// Print the man page (roff) to stdout: `regionink manpage > regionink.1`.
     Manpage,
     /// Flicker of a drawn sequence: how much its kept lines change from frame to frame,
-    /// against how much its extracted lines do (1 = no flicker of its own).
+    /// against how much its extracted lines do (1 = no flicker of its own), and with --fills how
+    /// much of its fills' area changes colour.
     Flicker(FlickerArgs),
     /// Trust folders: graphs in them (or below) may run programs (`exec` nodes) without
     /// --allow-exec. Adds them to the trust file; with no folder, lists the trusted ones.
@@ -209,11 +210,18 @@ fn parse_shard(text: &str) -> Result<crate::batch::Shard, String> {
 #[derive(Args, Clone)]
 struct FlickerArgs {
     /// The extracted lines per frame, a path with {frame} or {frame:04}.
-    #[arg(long, value_name = "PATTERN")]
-    lines: String,
+    #[arg(long, value_name = "PATTERN", requires = "kept", required_unless_present = "fills")]
+    lines: Option<String>,
     /// The kept (simplified) lines per frame, a path with {frame} or {frame:04}.
+    #[arg(long, value_name = "PATTERN", requires = "lines")]
+    kept: Option<String>,
+    /// Filled pictures per frame (styled frames or regions pictures), a path with {frame} or
+    /// {frame:04}: also measure how much of the fills' area changes colour between frames.
     #[arg(long, value_name = "PATTERN")]
-    kept: String,
+    fills: Option<String>,
+    /// The smallest fill counted by --fills (px, its interior).
+    #[arg(long, default_value_t = 200)]
+    min_fill_area: usize,
     /// The frames, A..B (at least two).
     #[arg(long, value_name = "A..B", value_parser = parse_frames)]
     frames: FrameRange,
@@ -517,34 +525,54 @@ fn flicker(args: &FlickerArgs) -> u8 {
         }
         args.frames.frames().map(|f| graph::frames::fill_frame(pattern, f).map(PathBuf::from)).collect()
     };
-    let measured = paths(&args.lines)
-        .and_then(|p| crate::flicker::changes(&p, args.tolerance))
-        .and_then(|lines| Ok((lines, crate::flicker::changes(&paths(&args.kept)?, args.tolerance)?)));
-    let (lines, kept) = match measured {
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let measured = (|| -> Result<_, String> {
+        let lines = match (&args.lines, &args.kept) {
+            (Some(lines), Some(kept)) => Some((
+                crate::flicker::changes(&paths(lines)?, args.tolerance)?,
+                crate::flicker::changes(&paths(kept)?, args.tolerance)?,
+            )),
+            _ => None,
+        };
+        let fills = match &args.fills {
+            Some(fills) => Some(crate::flicker::fill_changes(&paths(fills)?, args.min_fill_area)?),
+            None => None,
+        };
+        Ok((lines, fills))
+    })();
+    let (lines, fills) = match measured {
         Ok(m) => m,
         Err(e) => {
             eprintln!("error: {e}");
             return EXIT_INVALID;
         }
     };
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-    let ratio = crate::flicker::ratio(&kept, &lines);
     if args.json {
-        let o = serde_json::json!({
-            "frames": [args.frames.start, args.frames.end],
-            "tolerance": args.tolerance,
-            "lines_change": lines,
-            "kept_change": kept,
-            "lines_mean": mean(&lines),
-            "kept_mean": mean(&kept),
-            "ratio": ratio,
-        });
+        let mut o = serde_json::json!({ "frames": [args.frames.start, args.frames.end] });
+        if let Some((lines, kept)) = &lines {
+            o["tolerance"] = args.tolerance.into();
+            o["lines_change"] = lines.clone().into();
+            o["kept_change"] = kept.clone().into();
+            o["lines_mean"] = mean(lines).into();
+            o["kept_mean"] = mean(kept).into();
+            o["ratio"] = crate::flicker::ratio(kept, lines).into();
+        }
+        if let Some(fills) = &fills {
+            o["min_fill_area"] = args.min_fill_area.into();
+            o["fill_change"] = fills.clone().into();
+            o["fill_mean"] = mean(fills).into();
+        }
         outln!("{}", serde_json::to_string_pretty(&o).unwrap_or_default());
     } else {
-        outln!("frames {}: {} pairs, within {} px", args.frames, lines.len(), args.tolerance);
-        outln!("extracted lines: mean change {:.4}", mean(&lines));
-        outln!("kept lines:      mean change {:.4}", mean(&kept));
-        outln!("flicker ratio:   {ratio:.3}");
+        if let Some((lines, kept)) = &lines {
+            outln!("frames {}: {} pairs, within {} px", args.frames, lines.len(), args.tolerance);
+            outln!("extracted lines: mean change {:.4}", mean(lines));
+            outln!("kept lines:      mean change {:.4}", mean(kept));
+            outln!("flicker ratio:   {:.3}", crate::flicker::ratio(kept, lines));
+        }
+        if let Some(fills) = &fills {
+            outln!("fills: mean share of area changing colour {:.4} (fills of {} px or more)", mean(fills), args.min_fill_area);
+        }
     }
     0
 }

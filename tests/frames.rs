@@ -340,3 +340,74 @@ fn coherence_without_the_lines_input_fails_naming_the_parameter() {
     assert!(dir.path().join("out/after_0000.png").is_file(), "frame 0 needs no keyframe");
     assert!(!dir.path().join("out/after_0001.png").exists());
 }
+
+/// The coherent shot with its regions coloured by surface patch, and their picture per frame.
+fn patch_coloured_shot() -> String {
+    let text = COHERENT
+        .replace(
+            r#""threshold": (stage: "threshold", inputs: (map: "prefilter", priorities: "optimize", buffers: "buffers")),"#,
+            r#""threshold": (
+            stage: "threshold",
+            inputs: (map: "prefilter", priorities: "optimize", buffers: "buffers", lines: "lines"),
+            params: (colours: ByPatch),
+        ),
+        "regions": (stage: "simplified_image", inputs: (simplified: "threshold"), params: (picture: Regions)),
+        "regions_png": (stage: "write_png", inputs: (image: "regions"), params: (path: "out/regions_{frame:04}.png")),"#,
+        );
+    assert!(text.contains("ByPatch"));
+    text
+}
+
+/// Pixels per fill colour of a frame's regions picture.
+fn fill_areas(path: &Path) -> std::collections::BTreeMap<[u8; 3], u32> {
+    let picture = image::open(path).unwrap().to_rgb8();
+    let mut areas = std::collections::BTreeMap::new();
+    for p in picture.pixels() {
+        *areas.entry(p.0).or_insert(0) += 1;
+    }
+    areas
+}
+
+/// A region keeps its fill colour while the camera turns: the regions over 1 % of the picture,
+/// the background's included, keep their colours and about their areas at every frame of the
+/// shot, and by the project's own measure no fill changes colour. (A region of a few dozen
+/// pixels may still grow or shrink with a line the frames between keyframes decide otherwise.)
+#[test]
+fn regions_coloured_by_patch_keep_their_colours_from_frame_to_frame() {
+    let (dir, graph) = coherent_shot(&patch_coloured_shot());
+    let (out, _) = run(&graph, &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let frames: Vec<_> = (0..5).map(|f| fill_areas(&dir.path().join(format!("out/regions_{f:04}.png")))).collect();
+    let large = |f: usize| frames[f].iter().filter(|&(_, &area)| area >= 640).map(|(c, _)| *c).collect::<Vec<_>>();
+    assert!(large(0).len() >= 3, "the background, the base and more: {:?}", frames[0]);
+    for f in 1..5 {
+        assert_eq!(large(f), large(f - 1), "frame {f}");
+        for colour in large(f) {
+            let (before, area) = (f64::from(frames[f - 1][&colour]), f64::from(frames[f][&colour]));
+            assert!((area - before).abs() < 0.15 * before, "frame {f}: {colour:?} {before} -> {area}");
+        }
+    }
+    // The project's own measure says the same: no fill changes colour.
+    let out = common::regionink()
+        .args(["flicker", "--json", "--frames", "0..5", "--min-fill-area", "50", "--fills"])
+        .arg(dir.path().join("out/regions_{frame:04}.png"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let o: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(o["fill_change"].as_array().unwrap().len(), 4, "{o}");
+    assert_eq!(o["fill_mean"].as_f64(), Some(0.0), "{o}");
+    assert!(o.get("ratio").is_none(), "no lines given: {o}");
+}
+
+/// Patch colours need the lines the map was built from: without them the frame fails, naming
+/// the parameter.
+#[test]
+fn colours_by_patch_without_the_lines_input_fail_naming_the_parameter() {
+    let text = patch_coloured_shot().replace(r#"buffers: "buffers", lines: "lines"),"#, r#"buffers: "buffers"),"#);
+    let (_dir, graph) = coherent_shot(&text);
+    let (out, _) = run(&graph, &["--frames", "0"]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(err.contains("colours") && err.contains("`lines`"), "{err}");
+}

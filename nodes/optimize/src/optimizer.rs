@@ -79,6 +79,12 @@ pub struct OptimizeParams {
     /// the largest change of any z over a round that counts as settled
     #[param(min = 0.0, max = 1.0)]
     pub settle: f64,
+    /// with `stop_when_done` and `decide`: before the thresholds move, once the total S changed
+    /// by less than this (relative) over each of the last `SETTLED_ROUNDS` rounds, the rounds left
+    /// before they move are skipped (z cycles between the fixed thresholds there without changing
+    /// S); 0: never
+    #[param(min = 0.0, max = 1.0)]
+    pub settle_total: f64,
     /// extension (sequences, SPEC 9): every keyframe_stride-th frame of the shot (0, K, 2K, ...)
     /// is optimized (each keyframe after frame 0 holding what the one before drew), the frames
     /// between hold what their keyframes drew (needs the `lines` input); 0: every frame alone
@@ -133,6 +139,7 @@ impl Default for OptimizeParams {
             decide_from: 0.5,
             stop_when_done: true,
             settle: 1e-3,
+            settle_total: 1e-3,
             keyframe_stride: 0,
             temporal_weight: DEFAULT_W4,
             hold_between_keyframes: true,
@@ -294,18 +301,36 @@ fn next_round(
     stepped: &[f32],
     thresholded: &[f32],
     frozen: &[bool],
+    totals: &[f64],
 ) -> u32 {
+    let moving_from = (p.decide_from.clamp(0.0, 1.0) * f64::from(p.rounds)).floor() as u32;
     let settled = start.iter().zip(stepped).all(|(a, b)| f64::from((a - b).abs()) <= p.settle);
     let decided_nothing = stepped == thresholded;
     if !(settled && decided_nothing) {
+        if p.decide && round + 1 < moving_from && total_settled(totals, p.settle_total) {
+            return moving_from;
+        }
         return round + 1;
     }
     let open = thresholded.iter().zip(frozen).any(|(&z, &f)| !f && z > 0.0 && z < 1.0);
     if !open || !p.decide {
         return p.rounds;
     }
-    let moving_from = (p.decide_from.clamp(0.0, 1.0) * f64::from(p.rounds)).floor() as u32;
     (round + 1).max(moving_from)
+}
+
+/// Rounds over which the total must have settled for `settle_total`.
+pub const SETTLED_ROUNDS: usize = 3;
+
+/// Whether the total changed by less than `tolerance` (relative) over each of the last
+/// [`SETTLED_ROUNDS`] rounds (`totals`: the total at the end of every round so far).
+fn total_settled(totals: &[f64], tolerance: f64) -> bool {
+    if tolerance <= 0.0 || totals.len() <= SETTLED_ROUNDS {
+        return false;
+    }
+    totals[totals.len() - SETTLED_ROUNDS - 1..]
+        .windows(2)
+        .all(|w| (w[1] - w[0]).abs() <= tolerance * w[0].abs().max(w[1].abs()).max(f64::MIN_POSITIVE))
 }
 
 /// Runs the optimization of `map`. `on_round` is called after every round with its record (for
@@ -358,6 +383,7 @@ pub fn run_with_prior(
     let mut frozen: Vec<bool> = (0..n).map(|i| prior.hold && prior.prior.get(i).is_some_and(Option::is_some)).collect();
     // The next round to run, and the rounds run so far (the last one's number + 1).
     let (mut round, mut ran) = (0, 0);
+    let mut totals = Vec::with_capacity(p.rounds as usize);
     while round < p.rounds {
         let start_of_round = z.clone();
         for step in 0..p.steps {
@@ -397,7 +423,12 @@ pub fn run_with_prior(
         // The terms of the round's last step, with the counts after thresholding.
         on_round(&record(round + 1, &last, &z))?;
         ran = round + 1;
-        round = if p.stop_when_done { next_round(p, round, &start_of_round, &before, &z, &frozen) } else { round + 1 };
+        totals.push(last.total);
+        round = if p.stop_when_done {
+            next_round(p, round, &start_of_round, &before, &z, &frozen, &totals)
+        } else {
+            round + 1
+        };
     }
     let mut terms = objective.evaluate(&z, None);
     terms.total += p.temporal_weight * prior.evaluate(&z, p.temporal_weight, None);
@@ -520,6 +551,9 @@ mod tests {
         let p = OptimizeParams { rounds: 80, decide_from: 0.5, ..Default::default() };
         let open = [0.4f32, 1.0];
         let none_frozen = [false; 2];
+        let next_round = |p: &OptimizeParams, round, start: &[f32], stepped: &[f32], thresholded: &[f32], frozen: &[bool]| {
+            next_round(p, round, start, stepped, thresholded, frozen, &[])
+        };
         assert_eq!(next_round(&p, 3, &open, &open, &open, &none_frozen), 40);
         assert_eq!(next_round(&p, 50, &open, &open, &open, &none_frozen), 51);
         let moved = [0.41f32, 1.0];
@@ -530,6 +564,22 @@ mod tests {
         assert_eq!(next_round(&p, 50, &open, &open, &open, &[true, false]), 80, "frozen is decided");
         let fixed = OptimizeParams { decide: false, ..p };
         assert_eq!(next_round(&fixed, 3, &open, &open, &open, &none_frozen), 80);
+    }
+
+    /// A round still moving z skips to the moving thresholds once the total has settled over
+    /// the last rounds, before they move only, and not without `settle_total`.
+    #[test]
+    fn a_settled_total_skips_the_cycling_rounds() {
+        let p = OptimizeParams { rounds: 80, decide_from: 0.5, ..Default::default() };
+        let (start, moved, none_frozen) = ([0.4f32, 1.0], [0.6f32, 1.0], [false; 2]);
+        let next = |p: &OptimizeParams, round, totals: &[f64]| next_round(p, round, &start, &moved, &moved, &none_frozen, totals);
+        let settled = [10.0, 5.0, 4.0, 4.001, 3.9995, 4.0];
+        assert_eq!(next(&p, 5, &settled), 40);
+        assert_eq!(next(&p, 5, &settled[..5]), 6, "the change of 4.0 -> 4.001 is 2.5e-4, but 5 -> 4 is not settled");
+        assert_eq!(next(&p, 5, &[10.0, 5.0, 4.0, 4.1, 4.0, 4.0]), 6, "one round moved S by 2.5 %");
+        assert_eq!(next(&p, 45, &settled), 46, "the thresholds already move");
+        assert_eq!(next(&OptimizeParams { settle_total: 0.0, ..p.clone() }, 5, &settled), 6);
+        assert_eq!(next(&OptimizeParams { decide: false, ..p }, 5, &settled), 6);
     }
 
     #[test]

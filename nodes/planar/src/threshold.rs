@@ -378,7 +378,8 @@ pub fn colour_by_surface(map: &PlanarMap, s: &mut Simplified, buffers: &Buffers)
 
 /// Per original region of `map`, the key [`RegionColours::ByPatch`] colours it by: the surface
 /// patch (`lines.patches`, through the buffers' triangle ids) under most of its label pixels;
-/// `None` for a region most of whose pixels show none (background). All `None` when the buffers carry no triangle ids
+/// [`BACKGROUND_KEY`] for a region most of whose pixels show none (the background, which
+/// persists from frame to frame like a patch). All `None` when the buffers carry no triangle ids
 /// or do not match the map's labels.
 pub fn patch_keys(map: &PlanarMap, buffers: &Buffers, patches: &[u32]) -> Vec<Option<u32>> {
     let n = map.regions.len();
@@ -408,9 +409,12 @@ pub fn patch_keys(map: &PlanarMap, buffers: &Buffers, patches: &[u32]) -> Vec<Op
     }
     counts
         .iter()
-        .map(|c| c.iter().max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0))).map(|c| c.0).filter(|&p| p != NO_TRIANGLE))
+        .map(|c| c.iter().max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0))).map(|c| c.0))
         .collect()
 }
+
+/// The key [`patch_keys`] gives the background (a patch key is a triangle id, never this).
+pub const BACKGROUND_KEY: u32 = NO_TRIANGLE;
 
 /// Recolours `s` (thresholded from `map`) by [`RegionColours::ByPatch`]: each region takes the
 /// colour of the patch key whose original regions cover most of its area.
@@ -700,7 +704,11 @@ mod tests {
             assert_eq!(colour_at(&a, x, y), (colour(7, patch), Some(patch)), "({x}, {y}) in a");
             assert_eq!(colour_at(&b, x, y), colour_at(&a, x, y), "({x}, {y}): same surface, same colour in b");
         }
-        assert_eq!(patch_keys(&a, &buffers, &patches)[region_at(&a, 2, 2)], None, "the background shows no patch");
+        assert_eq!(
+            patch_keys(&a, &buffers, &patches)[region_at(&a, 2, 2)],
+            Some(BACKGROUND_KEY),
+            "the background shows no patch: its own key, whatever its region's number"
+        );
         // All three merged: the region below y = 44 is the largest part, but patch 9 covers more.
         let (top, bottom, right) = (region_at(&a, 40, 20), region_at(&a, 40, 60), region_at(&a, 120, 48));
         let area = |r: usize| a.regions[r].area;
