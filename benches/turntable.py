@@ -14,6 +14,7 @@ keyframe 12 included, over 11). With --alone, the shot again with every frame si
 20 %), worst and mean.
 
     cargo build --release && python3 benches/turntable.py target/release/regionink [MODEL ...] [--alone]
+        [--set NODE.PARAM=VALUE ...] [--keep DIR]
 
 MODEL is a folder name of ../shared/models (all that have a mesh when none is given).
 """
@@ -90,6 +91,7 @@ def main():
     args.add_argument("binary")
     args.add_argument("models", nargs="*")
     args.add_argument("--alone", action="store_true", help="also run every frame alone and compare kept curves")
+    args.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE", help="passed to every run")
     args.add_argument("--keep", metavar="DIR", help="write the pictures under DIR (kept) instead of a temporary folder")
     a = args.parse_args()
     if not MODELS.is_dir():
@@ -103,12 +105,12 @@ def main():
             model = model_file(name)
             if model is None:
                 sys.exit(f"no mesh in {MODELS / name}")
-            report, seconds, peak = shot(binary, model, root / name, [])
+            report, seconds, peak = shot(binary, model, root / name, a.set)
             f = flicker(binary, root / name)
             row = [name, f"{f['lines_mean']:.4f}", f"{f['kept_mean']:.4f}", f"{f['ratio']:.2f}", f"{f['fill_mean']:.4f}"]
             row += [f"{seconds:.1f} s", f"{per_frame(report):.2f} s", f"{peak:.0f} MB"]
             if a.alone:
-                alone, _, _ = shot(binary, model, root / f"{name}-alone", ["optimize.keyframe_stride=0"])
+                alone, _, _ = shot(binary, model, root / f"{name}-alone", a.set + ["optimize.keyframe_stride=0"])
                 coherent, solo = kept_curves(report), kept_curves(alone)
                 diffs = [(coherent[k] - solo[k]) / solo[k] for k in coherent if solo.get(k)]
                 worst = max(diffs, key=abs) if diffs else 0.0

@@ -6,7 +6,7 @@
 //! extracted lines it was built from. Two frames' variables correspond through the edges they
 //! share, weighted by the length along them. A keyframe gives a variable the length-weighted
 //! mean of the keyframe priorities on its edges, when at least [`MIN_SHARED`] of its length is on
-//! edges the keyframe drew; the prior zhat of an in-between frame interpolates its two keyframes'
+//! edges the keyframe drew (and it is at least [`MIN_PRIOR_PX`] long); the prior zhat of an in-between frame interpolates its two keyframes'
 //! by frame distance (one keyframe alone gives its own). Then
 //! T(z) = sum over variables with a prior of (z_i - zhat_i)^2, weighted by `temporal_weight`.
 
@@ -25,6 +25,10 @@ pub const PIECE_PX: f64 = 2.0;
 /// The share of a variable's length that must lie on edges a keyframe drew for it to take that
 /// keyframe's prior.
 pub const MIN_SHARED: f64 = 0.5;
+/// A priority whose pieces on lines are shorter than this (px) takes no prior: it is one lookup
+/// at a junction, where the lines that meet all pass within reach, so the edge it finds may be
+/// another line's (one a keyframe deleted), and holding it there opens the regions it closes.
+pub const MIN_PRIOR_PX: f64 = PIECE_PX;
 
 /// The extracted lines' segments in a uniform grid, to find the one nearest a point.
 struct SegmentGrid {
@@ -146,7 +150,7 @@ pub fn curve_pieces(map: &PlanarMap, lines: &Lines) -> Vec<Vec<Piece>> {
 /// What one keyframe says of a frame's priorities: per priority of the frame, the
 /// length-weighted mean over its pieces of the keyframe priority of the piece nearest in the world
 /// on the same mesh edge (`None` where less than [`MIN_SHARED`] of its length lies on edges the
-/// keyframe drew).
+/// keyframe drew, or its pieces are shorter than [`MIN_PRIOR_PX`]).
 pub fn keyframe_prior(
     frame_pieces: &[Vec<Piece>],
     keyframe_pieces: &[Vec<Piece>],
@@ -176,7 +180,7 @@ pub fn keyframe_prior(
                     shared += piece.length;
                 }
             }
-            (total > 0.0 && shared >= MIN_SHARED * total).then(|| (num / shared) as f32)
+            (total >= MIN_PRIOR_PX && shared >= MIN_SHARED * total).then(|| (num / shared) as f32)
         })
         .collect()
 }
@@ -377,6 +381,11 @@ mod tests {
             }
         }
         assert!(prior.iter().any(Option::is_none) && prior.iter().any(Option::is_some));
+        // A priority of one piece shorter than MIN_PRIOR_PX (a junction's sliver of a curve) takes
+        // none, though its edge is the keyframe's; one that long does.
+        let piece = |length: f64| vec![Piece { length, ..key_edges[0][0] }];
+        let short = keyframe_prior(&[piece(0.5 * MIN_PRIOR_PX), piece(MIN_PRIOR_PX)], &key_edges, &key_z);
+        assert_eq!(short, vec![None, Some(key_z[0])]);
         // Interpolation by frame distance, and one keyframe alone.
         assert_eq!(
             interpolate(&[Some(0.0), None, None], &[Some(1.0), Some(0.4), None], 0.25),
