@@ -411,3 +411,45 @@ fn colours_by_patch_without_the_lines_input_fail_naming_the_parameter() {
     let err = stderr(&out);
     assert!(err.contains("colours") && err.contains("`lines`"), "{err}");
 }
+
+/// The skinned walk (graphs/animation.ron, the Fox of ../shared/models): the body keeps its fill
+/// colour while the legs bend its folds past the crease angle and back (patches are found on
+/// the rest pose). Needs ../shared/models/Fox.
+#[test]
+fn the_walking_fox_keeps_its_fill_colours() {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let fox = repo.join("../shared/models/Fox/Fox.glb");
+    if common::skip("walking fox", (!fox.is_file()).then(|| format!("{} is missing", fox.display()))) {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = |name: &str| format!("{}", dir.path().join(name).display());
+    let sets = [
+        format!("styled.png={}", out("styled_{frame:04}.png")),
+        format!("styled.svg={}", out("styled_{frame:04}.svg")),
+        format!("shot.path={}", out("shot.png")),
+        format!("lines_png.path={}", out("lines_{frame:04}.png")),
+        format!("after_lines_png.path={}", out("after_lines_{frame:04}.png")),
+    ];
+    let mut args: Vec<&str> = vec!["--frames", "0..3"];
+    for s in &sets {
+        args.extend(["--set", s]);
+    }
+    let run_out = common::regionink()
+        .arg("run")
+        .arg(repo.join("graphs/animation.ron"))
+        .args(["--quiet", "--no-cache"])
+        .args(&args)
+        .output()
+        .unwrap();
+    assert!(run_out.status.success(), "{}", stderr(&run_out));
+    let measured = common::regionink()
+        .args(["flicker", "--json", "--frames", "0..3", "--fills"])
+        .arg(out("styled_{frame:04}.png"))
+        .output()
+        .unwrap();
+    assert!(measured.status.success(), "{}", stderr(&measured));
+    let o: serde_json::Value = serde_json::from_slice(&measured.stdout).unwrap();
+    let changes: Vec<f64> = o["fill_change"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    assert!(changes.iter().all(|&c| c < 0.02), "share of the fills' area changing colour per pair: {changes:?}");
+}

@@ -112,8 +112,9 @@ pub struct Lines {
     pub rest_units_per_px: f64,
     /// Per scene triangle id (as [`crate::Buffers::triangle`] counts them), the surface patch it
     /// belongs to, named by the smallest triangle id in it. A patch is a connected piece of one
-    /// object's surface bounded by its boundaries, creases and material (or colour) boundaries:
-    /// it does not depend on the view. Empty when unknown.
+    /// object's surface bounded by its boundaries, creases and material (or colour) boundaries,
+    /// found on the rest pose: it depends neither on the view nor on the animation's pose.
+    /// Empty when unknown.
     #[serde(default, with = "crate::pod")]
     pub patches: Vec<u32>,
 }

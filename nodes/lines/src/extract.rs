@@ -81,11 +81,18 @@ pub fn extract_with_stats(
             let rep = weld(&object.positions, weld_tol);
             ctx.check_cancelled()?;
             let tris = triangles(&object.positions, &object.triangles, &rep, view.eye);
-            drop(rep);
             ctx.check_cancelled()?;
             let surface = FaceSurface::of(scene, object, p);
             let found = feature_edges(object.positions.len(), &tris, rules, &surface);
-            let patches = surface_patches(object.positions.len(), &tris, rules.cos_crease, &surface);
+            // Patches are the rest pose's: a skinned or morphed surface bends its folds past
+            // the crease angle and back as it moves, and its patches must not change with it.
+            let patches = if object.rest.len() == object.positions.len() {
+                let rest = triangles(&object.rest, &object.triangles, &rep, view.eye);
+                surface_patches(object.positions.len(), &rest, rules.cos_crease, &surface)
+            } else {
+                surface_patches(object.positions.len(), &tris, rules.cos_crease, &surface)
+            };
+            drop(rep);
             ctx.progress_inc(1);
             Ok::<_, StageError>((found, tris.iter().map(|t| t.normal).collect(), patches))
         })

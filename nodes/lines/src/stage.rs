@@ -19,7 +19,7 @@ impl Stage for ExtractLines {
     }
 
     fn version(&self) -> u32 {
-        2
+        3
     }
 
     fn doc(&self) -> &'static str {

@@ -256,3 +256,20 @@ fn output_does_not_depend_on_the_thread_count() {
     assert_eq!(one, three);
     assert!(json_bytes(&one) == json_bytes(&three), "the same values, but not bit for bit");
 }
+
+/// Surface patches are the rest pose's: a hinge of two triangles, flat at rest and folded by
+/// 90 degrees in the pose an animation gave it (a crease in that pose, drawn as one), is one
+/// patch; folded at rest as well, two.
+#[test]
+fn surface_patches_follow_the_rest_pose_not_the_animated_one() {
+    let folded = vec![Vec3::ZERO, Vec3::X, Vec3::new(0.0, 1.0, 0.0), Vec3::new(1.0, 0.0, 1.0)];
+    let flat = vec![Vec3::ZERO, Vec3::X, Vec3::new(0.0, 1.0, 0.0), Vec3::new(1.0, -1.0, 0.0)];
+    let hinge = vec![[0, 1, 2], [1, 0, 3]];
+    let cam = look_at([2.0, 1.5, 4.0], [0.5, 0.2, 0.3], 320, 240);
+    let animated = regionink_core::MeshObject { rest: flat, ..object("hinge", folded.clone(), hinge.clone()) };
+    let l = lines(&scene(vec![animated]), &cam);
+    assert!(l.count(LineKind::Crease) > 0, "the pose is folded: its crease is drawn");
+    assert_eq!(l.patches, vec![0, 0], "one patch, as at rest");
+    let still = lines(&scene(vec![object("hinge", folded, hinge)]), &cam);
+    assert_eq!(still.patches, vec![0, 1]);
+}
