@@ -90,14 +90,24 @@ pub fn change(a: &Ink, b: &Ink, tolerance: f64) -> Result<f64, String> {
 
 /// The changes between consecutive frames of a sequence of pictures.
 pub fn changes(frames: &[PathBuf], tolerance: f64) -> Result<Vec<f64>, String> {
+    pairwise(frames, Ink::read, |a, b| change(a, b, tolerance))
+}
+
+/// `compare` of each two consecutive pictures of `frames`, each read once by `read`; an error
+/// of a comparison names the second picture.
+fn pairwise<T>(
+    frames: &[PathBuf],
+    read: impl Fn(&Path) -> Result<T, String>,
+    compare: impl Fn(&T, &T) -> Result<f64, String>,
+) -> Result<Vec<f64>, String> {
     let mut out = Vec::new();
-    let mut previous: Option<Ink> = None;
+    let mut previous: Option<T> = None;
     for path in frames {
-        let ink = Ink::read(path)?;
+        let picture = read(path)?;
         if let Some(p) = &previous {
-            out.push(change(p, &ink, tolerance).map_err(|e| format!("{}: {e}", path.display()))?);
+            out.push(compare(p, &picture).map_err(|e| format!("{}: {e}", path.display()))?);
         }
-        previous = Some(ink);
+        previous = Some(picture);
     }
     Ok(out)
 }
@@ -205,16 +215,7 @@ pub fn fill_change(a: &Fills, b: &Fills, min_area: usize) -> Result<f64, String>
 
 /// The fill changes between consecutive frames of a sequence of pictures.
 pub fn fill_changes(frames: &[PathBuf], min_area: usize) -> Result<Vec<f64>, String> {
-    let mut out = Vec::new();
-    let mut previous: Option<Fills> = None;
-    for path in frames {
-        let fills = Fills::read(path)?;
-        if let Some(p) = &previous {
-            out.push(fill_change(p, &fills, min_area).map_err(|e| format!("{}: {e}", path.display()))?);
-        }
-        previous = Some(fills);
-    }
-    Ok(out)
+    pairwise(frames, Fills::read, |a, b| fill_change(a, b, min_area))
 }
 
 /// The flicker ratio of kept lines against extracted lines, from their per-pair changes.
