@@ -338,7 +338,7 @@ pub fn surface_keys(map: &PlanarMap, buffers: &Buffers) -> Vec<Option<u32>> {
     if labels.labels.len() != buffers.object.len() {
         return vec![None; n];
     }
-    let mut objects: Vec<Vec<(u32, u64)>> = vec![Vec::new(); n];
+    let mut objects: Vec<Tally> = vec![Tally::default(); n];
     let mut normals = vec![[0.0f64; 3]; n];
     for (i, &l) in labels.labels.iter().enumerate() {
         let object = buffers.object[i];
@@ -346,10 +346,7 @@ pub fn surface_keys(map: &PlanarMap, buffers: &Buffers) -> Vec<Option<u32>> {
         if object == 0 {
             continue;
         }
-        match counts.iter_mut().find(|(o, _)| *o == object) {
-            Some(c) => c.1 += 1,
-            None => counts.push((object, 1)),
-        }
+        counts.add(object, 1.0);
         for (sum, v) in normals[l as usize].iter_mut().zip(buffers.normal[i]) {
             *sum += f64::from(v);
         }
@@ -357,10 +354,7 @@ pub fn surface_keys(map: &PlanarMap, buffers: &Buffers) -> Vec<Option<u32>> {
     objects
         .iter()
         .zip(&normals)
-        .map(|(counts, &normal)| {
-            let &(object, _) = counts.iter().max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)))?;
-            Some(object.wrapping_mul(32).wrapping_add(surface_direction(normal)))
-        })
+        .map(|(counts, &normal)| Some(counts.most()?.wrapping_mul(32).wrapping_add(surface_direction(normal))))
         .collect()
 }
 
@@ -387,30 +381,43 @@ pub fn patch_keys(map: &PlanarMap, buffers: &Buffers, patches: &[u32]) -> Vec<Op
     if labels.len() != buffers.triangle.len() {
         return vec![None; n];
     }
-    let mut counts: Vec<Vec<(u32, u64)>> = vec![Vec::new(); n];
-    let mut last: Option<(u32, u32, usize)> = None;
+    let mut counts: Vec<Tally> = vec![Tally::default(); n];
     for (&l, &t) in labels.iter().zip(&buffers.triangle) {
         // Pixels that show no patch count too (as NO_TRIANGLE): the background shows none.
         let patch = patches.get(t as usize).copied().unwrap_or(NO_TRIANGLE);
-        let Some(region) = counts.get_mut(l as usize) else { continue };
-        // Runs of one region over one patch are the common case along a row.
-        let slot = match last {
-            Some((lr, lp, k)) if lr == l && lp == patch => k,
-            _ => match region.iter().position(|c| c.0 == patch) {
+        if let Some(region) = counts.get_mut(l as usize) {
+            region.add(patch, 1.0);
+        }
+    }
+    counts.iter().map(Tally::most).collect()
+}
+
+/// Weights per key (pixels or area), for a region's most shown key. A region shows a few keys,
+/// so a list; runs of one key (along a row) add to the last one touched without a search.
+#[derive(Clone, Default)]
+struct Tally {
+    weights: Vec<(u32, f64)>,
+    last: usize,
+}
+
+impl Tally {
+    fn add(&mut self, key: u32, weight: f64) {
+        if self.weights.get(self.last).is_none_or(|w| w.0 != key) {
+            self.last = match self.weights.iter().position(|w| w.0 == key) {
                 Some(k) => k,
                 None => {
-                    region.push((patch, 0));
-                    region.len() - 1
+                    self.weights.push((key, 0.0));
+                    self.weights.len() - 1
                 }
-            },
-        };
-        region[slot].1 += 1;
-        last = Some((l, patch, slot));
+            };
+        }
+        self.weights[self.last].1 += weight;
     }
-    counts
-        .iter()
-        .map(|c| c.iter().max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0))).map(|c| c.0))
-        .collect()
+
+    /// The key of the most weight, ties to the smaller key.
+    fn most(&self) -> Option<u32> {
+        self.weights.iter().max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0))).map(|w| w.0)
+    }
 }
 
 /// The key [`patch_keys`] gives the background (a patch key is a triangle id, never this).
@@ -421,17 +428,13 @@ pub const BACKGROUND_KEY: u32 = NO_TRIANGLE;
 pub fn colour_by_patch(map: &PlanarMap, s: &mut Simplified, buffers: &Buffers, patches: &[u32]) {
     let keys = patch_keys(map, buffers, patches);
     for region in &mut s.regions {
-        let mut area: Vec<(u32, f64)> = Vec::new();
+        let mut area = Tally::default();
         for &part in &region.parts {
-            let (Some(Some(key)), Some(r)) = (keys.get(part as usize), map.regions.get(part as usize)) else {
-                continue;
-            };
-            match area.iter_mut().find(|a| a.0 == *key) {
-                Some(a) => a.1 += r.area,
-                None => area.push((*key, r.area)),
+            if let (Some(Some(key)), Some(r)) = (keys.get(part as usize), map.regions.get(part as usize)) {
+                area.add(*key, r.area);
             }
         }
-        if let Some(&(key, _)) = area.iter().max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0))) {
+        if let Some(key) = area.most() {
             region.colour = colour(s.colour_seed, key);
             region.key = Some(key);
         }
