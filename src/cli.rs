@@ -571,7 +571,11 @@ fn flicker(args: &FlickerArgs) -> u8 {
             outln!("flicker ratio:   {:.3}", crate::flicker::ratio(kept, lines));
         }
         if let Some(fills) = &fills {
-            outln!("fills: mean share of area changing colour {:.4} (fills of {} px or more)", mean(fills), args.min_fill_area);
+            outln!(
+                "fills: mean share of area changing colour {:.4} (fills of {} px or more)",
+                mean(fills),
+                args.min_fill_area
+            );
         }
     }
     0

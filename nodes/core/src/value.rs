@@ -202,7 +202,7 @@ impl Value {
             }
             Self::Priorities(p) => {
                 let last = p.history.last().copied().unwrap_or_default();
-                json!({
+                let mut m = json!({
                     "z": p.z.len(),
                     "rounds": last.round,
                     "zeros": last.zeros,
@@ -212,7 +212,12 @@ impl Value {
                     "region": significant4(last.region),
                     "perceptual": significant4(last.perceptual),
                     "density": significant4(last.density),
-                })
+                });
+                // Frames of a coherent shot: how many priorities took their keyframes' decision.
+                if !p.prior.is_empty() {
+                    m["with_prior"] = json!(p.prior.iter().filter(|z| !z.is_nan()).count());
+                }
+                m
             }
             Self::Simplified(s) => {
                 let mut m = json!({

@@ -286,8 +286,19 @@ pub fn load_exr_buffers(bytes: &[u8], p: &LoadExrParams) -> Result<LoadedExr, St
             None => vec![[0.0; 3]; n],
         },
     };
-    let buffers =
-        Buffers { width, height, scale, depth: normalized, depth_range, normal, object, albedo, material, triangle: Vec::new(), camera };
+    let buffers = Buffers {
+        width,
+        height,
+        scale,
+        depth: normalized,
+        depth_range,
+        normal,
+        object,
+        albedo,
+        material,
+        triangle: Vec::new(),
+        camera,
+    };
     Ok(LoadedExr { buffers, warnings })
 }
 

@@ -201,12 +201,11 @@ pub fn surface_patches(vertex_count: usize, tris: &[Tri], cos_crease: f64, surfa
         let flip = if h1.forward != h2.forward { 1.0 } else { -1.0 };
         let smooth = tris[i1].normal.dot(tris[i2].normal) * flip >= cos_crease;
         let one_material = surface.material.as_ref().is_none_or(|m| m.get(i1) == m.get(i2));
-        let one_colour = surface.colour.as_ref().is_none_or(|(colours, threshold)| {
-            match (colours.get(i1), colours.get(i2)) {
+        let one_colour =
+            surface.colour.as_ref().is_none_or(|(colours, threshold)| match (colours.get(i1), colours.get(i2)) {
                 (Some(c1), Some(c2)) => (0..3).all(|k| (c1[k] - c2[k]).abs() <= *threshold),
                 _ => true,
-            }
-        });
+            });
         if smooth && one_material && one_colour {
             out.push((h1.tri, h2.tri));
         }
@@ -221,7 +220,11 @@ pub fn surface_patches(vertex_count: usize, tris: &[Tri], cos_crease: f64, surfa
 /// Calls `visit(a, group, out)` for every edge `(a, b)` of the valid triangles, `group` its
 /// half-edges sorted (by `b`, then triangle), edges in order of `(a, b)`; vertices in parallel
 /// chunks whose outputs are concatenated in order.
-fn per_edge<T: Send>(vertex_count: usize, tris: &[Tri], visit: impl Fn(u32, &mut [Half], &mut Vec<T>) + Sync) -> Vec<T> {
+fn per_edge<T: Send>(
+    vertex_count: usize,
+    tris: &[Tri],
+    visit: impl Fn(u32, &mut [Half], &mut Vec<T>) + Sync,
+) -> Vec<T> {
     // Counting sort of the half-edges by their smaller vertex.
     let mut offsets = vec![0u32; vertex_count + 1];
     for t in tris.iter().filter(|t| t.valid) {

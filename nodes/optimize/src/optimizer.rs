@@ -551,9 +551,10 @@ mod tests {
         let p = OptimizeParams { rounds: 80, decide_from: 0.5, ..Default::default() };
         let open = [0.4f32, 1.0];
         let none_frozen = [false; 2];
-        let next_round = |p: &OptimizeParams, round, start: &[f32], stepped: &[f32], thresholded: &[f32], frozen: &[bool]| {
-            next_round(p, round, start, stepped, thresholded, frozen, &[])
-        };
+        let next_round =
+            |p: &OptimizeParams, round, start: &[f32], stepped: &[f32], thresholded: &[f32], frozen: &[bool]| {
+                next_round(p, round, start, stepped, thresholded, frozen, &[])
+            };
         assert_eq!(next_round(&p, 3, &open, &open, &open, &none_frozen), 40);
         assert_eq!(next_round(&p, 50, &open, &open, &open, &none_frozen), 51);
         let moved = [0.41f32, 1.0];
@@ -572,7 +573,9 @@ mod tests {
     fn a_settled_total_skips_the_cycling_rounds() {
         let p = OptimizeParams { rounds: 80, decide_from: 0.5, ..Default::default() };
         let (start, moved, none_frozen) = ([0.4f32, 1.0], [0.6f32, 1.0], [false; 2]);
-        let next = |p: &OptimizeParams, round, totals: &[f64]| next_round(p, round, &start, &moved, &moved, &none_frozen, totals);
+        let next = |p: &OptimizeParams, round, totals: &[f64]| {
+            next_round(p, round, &start, &moved, &moved, &none_frozen, totals)
+        };
         let settled = [10.0, 5.0, 4.0, 4.001, 3.9995, 4.0];
         assert_eq!(next(&p, 5, &settled), 40);
         assert_eq!(next(&p, 5, &settled[..5]), 6, "the change of 4.0 -> 4.001 is 2.5e-4, but 5 -> 4 is not settled");

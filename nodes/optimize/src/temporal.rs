@@ -1,107 +1,18 @@
-//! Coherence across frames (SPEC 9, keyframes with priors): what persists between two frames of
-//! a shot, the priors it gives, and the temporal term T that pulls a frame's priorities to them.
+//! Coherence across frames (SPEC 9, keyframes with priors) in the optimization: the priors a
+//! keyframe gives a frame's priorities, and the temporal term T that pulls them there.
 //!
-//! A curve of the planar map lies on mesh edges of the scene ([`EdgeKey`]: the object and the
-//! edge's welded ends), found by looking up where each short piece of the curve lies among the
-//! extracted lines it was built from. Two frames' variables correspond through the edges they
-//! share, weighted by the length along them. A keyframe gives a variable the length-weighted
-//! mean of the keyframe priorities on its edges, when at least [`MIN_SHARED`] of its length is on
-//! edges the keyframe drew (and it is at least [`MIN_PRIOR_PX`] long); the prior zhat of an in-between frame interpolates its two keyframes'
-//! by frame distance (one keyframe alone gives its own). Then
-//! T(z) = sum over variables with a prior of (z_i - zhat_i)^2, weighted by `temporal_weight`.
+//! Curves correspond between frames through the mesh edges they lie on
+//! ([`regionink_planar::correspond`], re-exported here). A keyframe gives a variable the
+//! length-weighted mean of what it drew on the variable's edges, when at least [`MIN_SHARED`] of
+//! its length is on edges the keyframe drew (and it is at least [`MIN_PRIOR_PX`] long); the prior
+//! zhat of an in-between frame interpolates its two keyframes' by frame distance (one keyframe
+//! alone gives its own). Then T(z) = sum over variables with a prior of (z_i - zhat_i)^2,
+//! weighted by `temporal_weight`.
 
-use std::collections::HashMap;
-
-use glam::{DVec2, Vec3};
 use regionink_core::{Lines, PlanarMap, Priorities, PriorityIndex, StageError};
-
-/// A mesh edge of one object: (object, smaller welded vertex, larger welded vertex).
-pub type EdgeKey = (u32, u32, u32);
-
-/// A curve piece lies on a line when the line passes within this many pixels of its middle.
-pub const REACH_PX: f64 = 1.5;
-/// Curves are looked up in pieces at most this long (px).
-pub const PIECE_PX: f64 = 2.0;
-/// The share of a variable's length that must lie on edges a keyframe drew for it to take that
-/// keyframe's prior.
-pub const MIN_SHARED: f64 = 0.5;
-/// A priority whose pieces on lines are shorter than this (px) takes no prior: it is one lookup
-/// at a junction, where the lines that meet all pass within reach, so the edge it finds may be
-/// another line's (one a keyframe deleted), and holding it there opens the regions it closes.
-pub const MIN_PRIOR_PX: f64 = PIECE_PX;
-
-/// The extracted lines' segments in a uniform grid, to find the one nearest a point.
-struct SegmentGrid {
-    cell: f64,
-    cells: HashMap<(i64, i64), Vec<u32>>,
-    segments: Vec<([DVec2; 2], [Vec3; 2], EdgeKey)>,
-}
-
-/// A short piece of a curve: the mesh edge it lies on, the world point it shows and its length (px).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Piece {
-    /// The mesh edge.
-    pub edge: EdgeKey,
-    /// The world-space point under its middle.
-    pub point: Vec3,
-    /// Its length in pixels.
-    pub length: f64,
-}
-
-impl SegmentGrid {
-    fn new(lines: &Lines) -> Self {
-        let mut segments = Vec::new();
-        for p in &lines.polylines {
-            let n = p.vertices.len();
-            let count = if p.closed && n > 2 { n } else { n.saturating_sub(1) };
-            for k in 0..count {
-                let (a, b) = (&p.vertices[k], &p.vertices[(k + 1) % n]);
-                // A segment lies on the edge of the vertex that ends it (see `LineVertex::edge`).
-                let edge = if k + 1 < n { b.edge } else { a.edge };
-                segments.push(([a.pos, b.pos], [a.point, b.point], (b.object, edge.a, edge.b)));
-            }
-        }
-        let cell = 4.0;
-        let mut cells: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
-        for (i, (s, _, _)) in segments.iter().enumerate() {
-            let (lo, hi) = (s[0].min(s[1]) - DVec2::splat(REACH_PX), s[0].max(s[1]) + DVec2::splat(REACH_PX));
-            if !lo.is_finite() || !hi.is_finite() {
-                continue;
-            }
-            let (x0, y0) = ((lo.x / cell).floor() as i64, (lo.y / cell).floor() as i64);
-            let (x1, y1) = ((hi.x / cell).floor() as i64, (hi.y / cell).floor() as i64);
-            // A segment longer than the whole picture is clipped to what can matter.
-            if (x1 - x0) * (y1 - y0) > 1 << 20 {
-                continue;
-            }
-            for x in x0..=x1 {
-                for y in y0..=y1 {
-                    cells.entry((x, y)).or_default().push(i as u32);
-                }
-            }
-        }
-        Self { cell, cells, segments }
-    }
-
-    /// The edge of the segment nearest `p` within [`REACH_PX`] (ties to the lower index), and
-    /// the world point there.
-    fn edge_near(&self, p: DVec2) -> Option<(EdgeKey, Vec3)> {
-        let key = ((p.x / self.cell).floor() as i64, (p.y / self.cell).floor() as i64);
-        let mut best: Option<(f64, u32, f64)> = None;
-        for &i in self.cells.get(&key)? {
-            let ([a, b], _, _) = self.segments[i as usize];
-            let (t, q) = regionink_planar::build::closest(a, b, p);
-            let d = p.distance(q);
-            if d <= REACH_PX && best.is_none_or(|(bd, bi, _)| d < bd || (d == bd && i < bi)) {
-                best = Some((d, i, t));
-            }
-        }
-        best.map(|(_, i, t)| {
-            let (_, [pa, pb], edge) = self.segments[i as usize];
-            (edge, pa.lerp(pb, t as f32))
-        })
-    }
-}
+pub use regionink_planar::correspond::{
+    EdgeKey, MIN_PRIOR_PX, MIN_SHARED, PIECE_PX, Piece, REACH_PX, curve_pieces, decided, interpolate, keyframe_prior,
+};
 
 /// Per priority (variable, or curve for per-curve priorities) of `map`: the pieces of its curves
 /// that lie on lines, in curve order.
@@ -124,67 +35,6 @@ pub fn by_variable(map: &PlanarMap, per_curve: &[Vec<Piece>]) -> Vec<Vec<Piece>>
     out
 }
 
-/// Per curve of `map`: the pieces of it that lie on lines.
-pub fn curve_pieces(map: &PlanarMap, lines: &Lines) -> Vec<Vec<Piece>> {
-    let grid = SegmentGrid::new(lines);
-    let mut out: Vec<Vec<Piece>> = vec![Vec::new(); map.curves.len()];
-    for (curve, bag) in map.curves.iter().zip(&mut out) {
-        let points = map.curve_points(curve);
-        let n = points.len();
-        let count = if curve.closed && n > 2 { n } else { n.saturating_sub(1) };
-        for k in 0..count {
-            let (a, b) = (points[k], points[(k + 1) % n]);
-            let length = a.distance(b);
-            let pieces = (length / PIECE_PX).ceil().max(1.0);
-            for j in 0..pieces as usize {
-                let middle = a.lerp(b, (j as f64 + 0.5) / pieces);
-                if let Some((edge, point)) = grid.edge_near(middle) {
-                    bag.push(Piece { edge, point, length: length / pieces });
-                }
-            }
-        }
-    }
-    out
-}
-
-/// What one keyframe says of a frame's priorities: per priority of the frame, the
-/// length-weighted mean over its pieces of the keyframe priority of the piece nearest in the world
-/// on the same mesh edge (`None` where less than [`MIN_SHARED`] of its length lies on edges the
-/// keyframe drew, or its pieces are shorter than [`MIN_PRIOR_PX`]).
-pub fn keyframe_prior(
-    frame_pieces: &[Vec<Piece>],
-    keyframe_pieces: &[Vec<Piece>],
-    keyframe_z: &[f32],
-) -> Vec<Option<f32>> {
-    let mut on_edge: HashMap<EdgeKey, Vec<(Vec3, f32)>> = HashMap::new();
-    for (i, pieces) in keyframe_pieces.iter().enumerate() {
-        let Some(&z) = keyframe_z.get(i) else { continue };
-        for piece in pieces {
-            on_edge.entry(piece.edge).or_default().push((piece.point, z));
-        }
-    }
-    frame_pieces
-        .iter()
-        .map(|pieces| {
-            let total: f64 = pieces.iter().map(|p| p.length).sum();
-            let (mut num, mut shared) = (0.0, 0.0);
-            for piece in pieces {
-                let Some(there) = on_edge.get(&piece.edge) else { continue };
-                let nearest = there
-                    .iter()
-                    .map(|&(point, z)| (point.distance_squared(piece.point), z))
-                    .min_by(|a, b| a.0.total_cmp(&b.0))
-                    .map(|(_, z)| z);
-                if let Some(z) = nearest {
-                    num += piece.length * f64::from(z);
-                    shared += piece.length;
-                }
-            }
-            (total >= MIN_PRIOR_PX && shared >= MIN_SHARED * total).then(|| (num / shared) as f32)
-        })
-        .collect()
-}
-
 /// What a keyframe kept, per curve of its map (1 kept, 0 deleted), as `threshold` at `tau` keeps
 /// them: its priorities against tau ([`regionink_planar::threshold::kept_curves`]), then the
 /// outlines silhouettes-before-details restores ([`regionink_planar::silhouettes`]). The frames
@@ -195,27 +45,6 @@ pub fn kept_at_keyframe(map: &PlanarMap, priorities: &Priorities, tau: f32) -> R
     let mut keep = regionink_planar::threshold::kept_curves(map, priorities, tau)?;
     regionink_planar::silhouettes::keep_silhouettes(map, &mut keep);
     Ok(keep.into_iter().map(|k| if k { 1.0 } else { 0.0 }).collect())
-}
-
-/// The prior of a frame at `t` (0 at the first keyframe, 1 at the second) between two keyframes'
-/// priors: interpolated where both give one, the one that does otherwise.
-pub fn interpolate(first: &[Option<f32>], second: &[Option<f32>], t: f32) -> Vec<Option<f32>> {
-    first
-        .iter()
-        .zip(second)
-        .map(|(&a, &b)| match (a, b) {
-            (Some(a), Some(b)) => Some(a + (b - a) * t),
-            (a, b) => a.or(b),
-        })
-        .collect()
-}
-
-/// A prior as a decision: 1 from 0.5 up (kept by most of what it corresponds to, or by the nearer
-/// keyframe), else 0. Priors left between 0 and 1 would leave those variables to be decided
-/// afresh at every frame, which is the flicker coherence is for; decided ones flip once, where
-/// their keyframes disagree, half way between them.
-pub fn decided(prior: &[Option<f32>]) -> Vec<Option<f32>> {
-    prior.iter().map(|p| p.map(|z| if z >= 0.5 { 1.0 } else { 0.0 })).collect()
 }
 
 /// The temporal term: T = sum over priorities with a prior of (z_i - zhat_i)^2.
@@ -253,6 +82,7 @@ impl Temporal {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::DVec2;
     use regionink_core::{LineKind, LineVertex, MeshEdge, Polyline};
 
     fn line(object: u32, points: &[(f64, f64)], first_vertex: u32) -> Polyline {

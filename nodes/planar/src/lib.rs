@@ -6,6 +6,8 @@
 //!   spade's constrained Delaunay triangulation, regions, curves, variables.
 //! - [`labels`]: the region-label image at depth-buffer resolution, background flags and depth
 //!   percentiles.
+//! - [`correspond`]: curves of two frames matched through the mesh edges they lie on (SPEC 9),
+//!   and the priors a keyframe's decisions give another frame.
 //! - [`prefilter`]: short interior curves, small islands and (extension) sub-pixel slivers
 //!   removed until nothing changes; the initial z.
 //! - [`threshold`]: the map rebuilt from the curves kept (below tau deleted, or any keep-set),
@@ -23,6 +25,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod build;
+pub mod correspond;
 pub mod debug;
 pub mod labels;
 pub mod prefilter;
@@ -37,7 +40,10 @@ pub use prefilter::{PrefilterParams, initial_z, prefilter};
 pub use silhouettes::{Restored, keep_silhouettes};
 pub use simplified::{SimplifiedImageStage, ThresholdStage};
 pub use stage::{PlanarImageStage, PlanarMapParams, PlanarMapStage, PrefilterStage, WritePlanarSvgStage, planar_map};
-pub use threshold::{RegionColours, colour_by_patch, colour_by_surface, patch_keys, rebuild, surface_keys, threshold, threshold_with, unsimplified};
+pub use threshold::{
+    RegionColours, colour_by_patch, colour_by_surface, patch_keys, rebuild, surface_keys, threshold, threshold_with,
+    unsimplified,
+};
 
 /// Registers `planar_map`, `prefilter`, `planar_image`, `write_planar_svg`, `threshold` and
 /// `simplified_image`.

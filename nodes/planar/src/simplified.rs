@@ -5,8 +5,8 @@ use std::sync::Arc;
 
 use regionink_core::stage::{outputs, typed_input};
 use regionink_core::{
-    Buffers, Context, Image, ImageData, Inputs, Lines, Outputs, Params, PortSpec, Priorities, Simplified, Stage, StageError, Value,
-    ValueKind,
+    Buffers, Context, Image, ImageData, Inputs, Lines, Outputs, Params, PortSpec, Priorities, Simplified, Stage,
+    StageError, Value, ValueKind,
 };
 use serde::{Deserialize, Serialize};
 use tiny_skia::Pixmap;
@@ -71,8 +71,12 @@ impl Stage for ThresholdStage {
             PortSpec::new("map", ValueKind::PlanarMap, "the map the priorities were optimized on"),
             PortSpec::new("priorities", ValueKind::Priorities, "the optimized priorities"),
             PortSpec::new("buffers", ValueKind::Buffers, "the buffers the map was built with (depths, normals)"),
-            PortSpec::new("lines", ValueKind::Lines, "the lines the map was built from (their surface patches: `colours: ByPatch`)")
-                .optional(),
+            PortSpec::new(
+                "lines",
+                ValueKind::Lines,
+                "the lines the map was built from (their surface patches: `colours: ByPatch`)",
+            )
+            .optional(),
         ]
     }
     fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {

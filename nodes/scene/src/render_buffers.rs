@@ -29,7 +29,8 @@ use glam::DVec3;
 use rayon::prelude::*;
 use regionink_core::stage::{outputs, typed_input};
 use regionink_core::{
-    Buffers, Camera, Context, NO_TRIANGLE, Inputs, Outputs, ParamIssue, Params, PortSpec, Scene, Stage, StageError, Value, ValueKind,
+    Buffers, Camera, Context, Inputs, NO_TRIANGLE, Outputs, ParamIssue, Params, PortSpec, Scene, Stage, StageError,
+    Value, ValueKind,
 };
 use serde::{Deserialize, Serialize};
 

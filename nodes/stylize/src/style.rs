@@ -4,8 +4,8 @@
 use glam::{DVec2, DVec3, Vec3};
 use regionink_core::Params;
 use regionink_core::material::{linear_to_srgb, srgb_to_linear};
-use regionink_core::{Fill, Simplified, Stroke, Styled};
 use regionink_core::rng::SplitMix64;
+use regionink_core::{Fill, Simplified, Stroke, Styled};
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{CurveLine, NoiseAt, NoiseField, append_joined, curve_lines, normals, smooth, wobble_at};
