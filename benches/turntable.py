@@ -10,7 +10,7 @@ Per model: the extracted and kept lines' mean change, the flicker ratio, the fil
 change, the whole shot's wall clock and peak memory (the `regionink run` process's own, from
 wait4), and the cost per frame after the first (the report's node seconds at frames 1..12,
 keyframe 12 included, over 11). With --alone, the shot again with every frame simplified alone
-(`optimize.keyframe_stride=0`), and threshold's kept curves per frame against it (the bar: within
+(`optimize.keyframe_stride=0`, `prefilter.keyframe_stride=0`), and threshold's kept curves per frame against it (the bar: within
 20 %), worst and mean.
 
     cargo build --release && python3 benches/turntable.py target/release/regionink [MODEL ...] [--alone]
@@ -110,7 +110,7 @@ def main():
             row = [name, f"{f['lines_mean']:.4f}", f"{f['kept_mean']:.4f}", f"{f['ratio']:.2f}", f"{f['fill_mean']:.4f}"]
             row += [f"{seconds:.1f} s", f"{per_frame(report):.2f} s", f"{peak:.0f} MB"]
             if a.alone:
-                alone, _, _ = shot(binary, model, root / f"{name}-alone", a.set + ["optimize.keyframe_stride=0"])
+                alone, _, _ = shot(binary, model, root / f"{name}-alone", a.set + ["optimize.keyframe_stride=0", "prefilter.keyframe_stride=0"])
                 coherent, solo = kept_curves(report), kept_curves(alone)
                 diffs = [(coherent[k] - solo[k]) / solo[k] for k in coherent if solo.get(k)]
                 worst = max(diffs, key=abs) if diffs else 0.0

@@ -227,7 +227,8 @@ fn flicker_compares_a_shots_kept_lines_with_its_extracted_lines() {
     assert_eq!(flicker(&dir.path().join("out/lines_0000.png"), "0..3").status.code(), Some(2));
 }
 
-/// A simplified shot kept coherent by keyframes (`optimize.keyframe_stride`).
+/// A simplified shot kept coherent by keyframes (`prefilter.keyframe_stride`,
+/// `optimize.keyframe_stride`).
 const COHERENT: &str = r#"(
     version: 1,
     frames: "0..5",
@@ -241,7 +242,11 @@ const COHERENT: &str = r#"(
         "buffers": (stage: "render_buffers", inputs: (scene: "scene", camera: "camera")),
         "lines": (stage: "extract_lines", inputs: (scene: "scene", camera: "camera", buffers: "buffers")),
         "planar_map": (stage: "planar_map", inputs: (lines: "lines", buffers: "buffers")),
-        "prefilter": (stage: "prefilter", inputs: (map: "planar_map", buffers: "buffers"), params: (alpha: 12.0)),
+        "prefilter": (
+            stage: "prefilter",
+            inputs: (map: "planar_map", buffers: "buffers", lines: "lines"),
+            params: (alpha: 12.0, keyframe_stride: 2),
+        ),
         "optimize": (
             stage: "optimize",
             inputs: (map: "prefilter", lines: "lines"),
@@ -339,6 +344,17 @@ fn coherence_without_the_lines_input_fails_naming_the_parameter() {
     assert!(err.contains("keyframe_stride") && err.contains("`lines`"), "{err}");
     assert!(dir.path().join("out/after_0000.png").is_file(), "frame 0 needs no keyframe");
     assert!(!dir.path().join("out/after_0001.png").exists());
+    // The prefilter's coherence likewise.
+    let text = COHERENT.replace(
+        r#"inputs: (map: "planar_map", buffers: "buffers", lines: "lines")"#,
+        r#"inputs: (map: "planar_map", buffers: "buffers")"#,
+    );
+    assert_ne!(text, COHERENT);
+    let (_dir, graph) = coherent_shot(&text);
+    let (out, _) = run(&graph, &["--frames", "0..2"]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(err.contains("prefilter") && err.contains("keyframe_stride") && err.contains("`lines`"), "{err}");
 }
 
 /// The coherent shot with its regions coloured by surface patch, and their picture per frame.

@@ -71,9 +71,16 @@ impl Engine {
         }
         let mut complete = true;
         let mut memo = KeyframeMemo::default();
+        // What the frame before made stays in memory while this frame fetches its keyframes: the
+        // frame before is often one of them (frame 1 reads frame 0), and one keyframe's run must
+        // not age the results another node reads there out of memory.
+        let mut last_frame: Vec<Hash> = Vec::new();
         for graph in &sequence.graphs {
             bar.start(graph.frame.frame);
-            let report = match self.run_frame_with(sequence, graph, &per_frame, &mut memo) {
+            let held = self.store.pin_new(&last_frame);
+            let report = self.run_frame_with(sequence, graph, &per_frame, &mut memo);
+            self.store.unpin(&held);
+            let report = match report {
                 Ok(r) => r,
                 Err(e) => {
                     self.unpin_all(&mut memo);
@@ -82,6 +89,7 @@ impl Engine {
                 }
             };
             bar.done();
+            last_frame = report.nodes.iter().filter(|e| e.frame == graph.frame.frame).filter_map(|e| e.key).collect();
             let mut stop = report.failed() || report.cancelled() || !go_on(&report, self);
             if !stop {
                 for g in &mut gathering {

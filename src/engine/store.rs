@@ -198,6 +198,13 @@ impl Store {
         self.memory().pinned.extend(keys.iter().copied());
     }
 
+    /// Pins the entries of `keys` not pinned yet, and returns those (for [`Store::unpin`] to let
+    /// them, and only them, age again).
+    pub fn pin_new(&self, keys: &[Hash]) -> Vec<Hash> {
+        let mut memory = self.memory();
+        keys.iter().copied().filter(|k| memory.pinned.insert(*k)).collect()
+    }
+
     /// Lets the entries of `keys` age again.
     pub fn unpin(&self, keys: &[Hash]) {
         let mut memory = self.memory();

@@ -36,7 +36,7 @@ pub mod synthetic;
 pub mod threshold;
 
 pub use build::{Tolerances, Topology, build_topology, segments_of};
-pub use prefilter::{PrefilterParams, initial_z, prefilter};
+pub use prefilter::{Coherence, PrefilterParams, initial_z, prefilter, prefilter_coherent};
 pub use silhouettes::{Restored, keep_silhouettes};
 pub use simplified::{SimplifiedImageStage, ThresholdStage};
 pub use stage::{PlanarImageStage, PlanarMapParams, PlanarMapStage, PrefilterStage, WritePlanarSvgStage, planar_map};

@@ -11,9 +11,18 @@
 //!
 //! Then the map is rebuilt with its label image, and one z per variable is drawn uniformly in
 //! [0.1, 0.2] from the seed (SplitMix64, in variable order).
+//!
+//! *Extension (sequences, SPEC 9):* over a shot with `keyframe_stride`, every frame but frame 0
+//! reads what its keyframes deleted ([`Coherence`]: the keyframes chained from frame 0 as
+//! `optimize` reads them, curves matched through the mesh edges they lie on,
+//! [`crate::correspond`]) and each rule applies with hysteresis around it: a curve the keyframes
+//! kept goes only below `1 - hysteresis` times the rule's length (or, for an island, area bound),
+//! one they deleted already below `1 + hysteresis` times it; a sliver merges into the neighbour
+//! the keyframes merged it with when they did. A curve a little over or under the bound stays
+//! as the keyframes decided instead of coming and going from frame to frame.
 
-use regionink_core::Params;
-use std::collections::HashMap;
+use regionink_core::{Lines, Params};
+use std::collections::{HashMap, HashSet};
 
 use glam::DVec2;
 use regionink_core::planar::{Curve, PlanarMap, PrefilterStats};
@@ -21,6 +30,7 @@ use regionink_core::{Buffers, StageError};
 use serde::{Deserialize, Serialize};
 
 use crate::build::{Tolerances, build_topology};
+use crate::correspond::{EdgeKey, Piece, SegmentGrid, decided, interpolate, keyframe_prior, pieces_of};
 use crate::labels::finish;
 
 /// Parameters of `prefilter`.
@@ -35,11 +45,83 @@ pub struct PrefilterParams {
     /// px^2; regions smaller than this are slivers and merge into a neighbour (0 is off)
     #[param(min = 0.0, max = 1e6)]
     pub sliver_area: f64,
+    /// extension (sequences, SPEC 9): every frame but frame 0 of a shot decides with hysteresis
+    /// around what its keyframes (0, K, 2K, ..., chained as `optimize` chains them) deleted
+    /// (needs the `lines` input); 0: every frame alone
+    #[param(min = 0, max = 100000)]
+    pub keyframe_stride: u32,
+    /// with `keyframe_stride`: a curve the keyframes kept goes only below (1 - this) times a
+    /// rule's bound, one they deleted already below (1 + this) times it
+    #[param(min = 0.0, max = 0.9)]
+    pub hysteresis: f64,
 }
 
 impl Default for PrefilterParams {
     fn default() -> Self {
-        Self { alpha: 35.0, seed: 0, sliver_area: 1.0 }
+        Self { alpha: 35.0, seed: 0, sliver_area: 1.0, keyframe_stride: 0, hysteresis: 0.25 }
+    }
+}
+
+/// What the keyframes of a shot deleted, as priors for the curves of another frame.
+pub struct Coherence {
+    /// This frame's lines, to find the mesh edges under its curves.
+    grid: SegmentGrid,
+    /// Per keyframe: the pieces of its input map's curves and whether it kept each (1) or
+    /// deleted it (0).
+    keyframes: Vec<(Vec<Vec<Piece>>, Vec<f32>)>,
+    /// Where this frame lies between two keyframes (0 at the first), when it has two.
+    between: f32,
+}
+
+impl Coherence {
+    /// The priors of a frame drawn with `lines` from its keyframes, each given by its input map,
+    /// the lines that map was built from and its prefiltered map; `between` is where the frame
+    /// lies between two keyframes (0 at the first).
+    pub fn new(lines: &Lines, keyframes: &[(&PlanarMap, &Lines, &PlanarMap)], between: f32) -> Self {
+        let keyframes =
+            keyframes.iter().map(|&(input, lines, output)| kept_at_keyframe(input, lines, output)).collect();
+        Self { grid: SegmentGrid::new(lines), keyframes, between }
+    }
+
+    /// Per curve: whether the keyframes kept what it lies on (`None`: no correspondence).
+    fn kept(&self, vertices: &[DVec2], curves: &[Curve]) -> Vec<Option<bool>> {
+        let pieces = pieces_of(&self.grid, vertices, curves);
+        let priors: Vec<Vec<Option<f32>>> =
+            self.keyframes.iter().map(|(key_pieces, kept)| keyframe_prior(&pieces, key_pieces, kept)).collect();
+        let prior = match priors.as_slice() {
+            [first, second] => decided(&interpolate(first, second, self.between)),
+            [one] => decided(one),
+            _ => vec![None; curves.len()],
+        };
+        prior.into_iter().map(|p| p.map(|z| z >= 0.5)).collect()
+    }
+}
+
+/// Per curve of a keyframe's input map: 1 where its prefiltered map still has a curve on most of
+/// its length's mesh edges, else 0; with the pieces of those curves.
+fn kept_at_keyframe(input: &PlanarMap, lines: &Lines, output: &PlanarMap) -> (Vec<Vec<Piece>>, Vec<f32>) {
+    let grid = SegmentGrid::new(lines);
+    let pieces = pieces_of(&grid, &input.vertices, &input.curves);
+    let kept_edges: HashSet<EdgeKey> =
+        pieces_of(&grid, &output.vertices, &output.curves).iter().flatten().map(|p| p.edge).collect();
+    let kept = pieces
+        .iter()
+        .map(|bag| {
+            let total: f64 = bag.iter().map(|p| p.length).sum();
+            let on: f64 = bag.iter().filter(|p| kept_edges.contains(&p.edge)).map(|p| p.length).sum();
+            if total > 0.0 && on >= 0.5 * total { 1.0 } else { 0.0 }
+        })
+        .collect();
+    (pieces, kept)
+}
+
+/// A rule's bound for a curve (or island) the keyframes kept (`Some(true)`), deleted
+/// (`Some(false)`) or have nothing on (`None`): the bound times `1 -+ h`.
+fn hysteresis_scale(kept: Option<bool>, h: f64) -> f64 {
+    match kept {
+        Some(true) => 1.0 - h,
+        Some(false) => 1.0 + h,
+        None => 1.0,
     }
 }
 
@@ -52,17 +134,21 @@ pub fn initial_z(variables: usize, seed: u64) -> Vec<f32> {
 }
 
 /// Which curves one pass deletes, with the per-rule counts added to `stats`.
+/// `kept`: per curve, what the keyframes did with it (empty: no keyframes).
 fn pass(
     curves: &[Curve],
     areas: &[f64],
     neighbours: &[Vec<u32>],
     p: &PrefilterParams,
+    kept: &[Option<bool>],
     stats: &mut PrefilterStats,
 ) -> Vec<bool> {
     let mut delete = vec![false; curves.len()];
     let min_len = p.alpha.sqrt();
+    let h = p.hysteresis;
+    let kept_of = |i: usize| kept.get(i).copied().flatten();
     for (i, c) in curves.iter().enumerate() {
-        if c.is_interior() && c.length < min_len {
+        if c.is_interior() && c.length < min_len * hysteresis_scale(kept_of(i), h) {
             delete[i] = true;
             stats.short_interior_curves += 1;
         }
@@ -77,9 +163,21 @@ fn pass(
             }
         }
     }
+    // An island's keyframe decision: what most of its outline's length (among the curves the
+    // keyframes have) was.
+    let island_kept = |r: usize| {
+        let (mut on, mut with) = (0.0, 0.0);
+        for &c in &touching[r] {
+            if let Some(k) = kept_of(c as usize) {
+                with += curves[c as usize].length;
+                on += if k { curves[c as usize].length } else { 0.0 };
+            }
+        }
+        (with > 0.0).then_some(on >= 0.5 * with)
+    };
     let mut island = vec![false; n];
     for r in 0..n {
-        if neighbours[r].len() == 1 && areas[r] < p.alpha {
+        if neighbours[r].len() == 1 && areas[r] < p.alpha * hysteresis_scale(island_kept(r), h).powi(2) {
             island[r] = true;
             stats.islands += 1;
             for &c in &touching[r] {
@@ -95,16 +193,26 @@ fn pass(
             if island[r] || areas[r] >= p.sliver_area || neighbours[r].is_empty() {
                 continue;
             }
-            let mut shared: HashMap<u32, f64> = HashMap::new();
-            for &c in &touching[r] {
-                let c = &curves[c as usize];
+            // Per neighbour: the shared length the keyframes deleted, and all of it. The
+            // neighbour the keyframes merged the sliver with comes first, then the longest.
+            let mut shared: HashMap<u32, (f64, f64)> = HashMap::new();
+            for &ci in &touching[r] {
+                let c = &curves[ci as usize];
                 if c.is_interior() {
                     continue;
                 }
                 let other = if c.left == r as u32 { c.right } else { c.left };
-                *shared.entry(other).or_default() += c.length;
+                let entry = shared.entry(other).or_default();
+                if kept_of(ci as usize) == Some(false) {
+                    entry.0 += c.length;
+                }
+                entry.1 += c.length;
             }
-            let Some((&best, _)) = shared.iter().max_by(|a, b| a.1.total_cmp(b.1).then(b.0.cmp(a.0))) else {
+            let rank = |a: &(f64, f64)| (a.0 > 0.0, a.1);
+            let Some((&best, _)) = shared.iter().max_by(|a, b| {
+                let (ra, rb) = (rank(a.1), rank(b.1));
+                ra.0.cmp(&rb.0).then(ra.1.total_cmp(&rb.1)).then(b.0.cmp(a.0))
+            }) else {
                 continue;
             };
             stats.slivers += 1;
@@ -137,6 +245,18 @@ pub fn prefilter(
     p: &PrefilterParams,
     cancelled: &dyn Fn() -> Result<(), StageError>,
 ) -> Result<PlanarMap, StageError> {
+    prefilter_coherent(map, buffers, p, None, cancelled)
+}
+
+/// [`prefilter`] with, over a shot, hysteresis around what the keyframes deleted.
+pub fn prefilter_coherent(
+    map: &PlanarMap,
+    buffers: &Buffers,
+    p: &PrefilterParams,
+    coherence: Option<&Coherence>,
+    cancelled: &dyn Fn() -> Result<(), StageError>,
+) -> Result<PlanarMap, StageError> {
+    let kept = |vertices: &[DVec2], curves: &[Curve]| coherence.map_or(Vec::new(), |c| c.kept(vertices, curves));
     let mut stats = PrefilterStats {
         alpha: p.alpha,
         seed: p.seed,
@@ -149,14 +269,14 @@ pub fn prefilter(
     let exact = Tolerances { snap_tolerance: 0.0, merge_distance: 0.0, extend_tolerance: 0.0 };
     let areas: Vec<f64> = map.regions.iter().map(|r| r.area).collect();
     let neighbours: Vec<Vec<u32>> = map.regions.iter().map(|r| r.neighbours.clone()).collect();
-    let mut delete = pass(&map.curves, &areas, &neighbours, p, &mut stats);
+    let mut delete = pass(&map.curves, &areas, &neighbours, p, &kept(&map.vertices, &map.curves), &mut stats);
     stats.passes = 1;
     let build_stats = map.stats.clone();
     let mut topo = build_topology(map.width, map.height, &kept_segments(&map.vertices, &map.curves, &delete), exact)?;
     // Every pass deletes at least one curve, so this ends; the bound is a guard.
     while delete.iter().any(|&d| d) && stats.passes <= map.curves.len() + 1 {
         cancelled()?;
-        delete = pass(&topo.curves, &topo.areas, &topo.neighbours, p, &mut stats);
+        delete = pass(&topo.curves, &topo.areas, &topo.neighbours, p, &kept(&topo.vertices, &topo.curves), &mut stats);
         stats.passes += 1;
         if delete.iter().any(|&d| d) {
             topo = build_topology(map.width, map.height, &kept_segments(&topo.vertices, &topo.curves, &delete), exact)?;
@@ -172,4 +292,82 @@ pub fn prefilter(
     out.z = initial_z(out.variables.len(), p.seed);
     out.prefilter = Some(stats);
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::build::segments_of;
+    use crate::synthetic::fake_buffers;
+    use regionink_core::{LineKind, LineVertex, MeshEdge, Polyline};
+
+    /// A line on consecutive mesh vertices from `first_vertex` of `object`.
+    fn line(object: u32, points: &[(f64, f64)], first_vertex: u32, closed: bool) -> Polyline {
+        let vertices = points
+            .iter()
+            .enumerate()
+            .map(|(k, &(x, y))| {
+                let v = first_vertex + k as u32;
+                let point = glam::Vec3::new(x as f32, y as f32, 0.0);
+                LineVertex {
+                    pos: DVec2::new(x, y),
+                    point,
+                    depth: 0.5,
+                    edge: MeshEdge { a: v.saturating_sub(1), b: v.max(1) },
+                    object,
+                    rest: point,
+                }
+            })
+            .collect();
+        Polyline { kind: LineKind::Crease, object, closed, vertices }
+    }
+
+    /// A frame: a box with a line `length` px long inside it (an interior curve), on the same
+    /// mesh edges whatever its length.
+    fn frame(length: f64) -> (Lines, PlanarMap) {
+        let (w, h) = (120u32, 80u32);
+        let polylines = vec![
+            line(0, &[(20.5, 20.5), (100.5, 20.5), (100.5, 60.5), (20.5, 60.5)], 10, true),
+            line(1, &[(40.5, 40.5), (40.5 + length, 40.5)], 30, false),
+        ];
+        let lines = Lines { width: w, height: h, polylines, ..Default::default() };
+        let exact = Tolerances { snap_tolerance: 0.0, merge_distance: 0.0, extend_tolerance: 0.0 };
+        let topo = build_topology(w, h, &segments_of(&lines), exact).unwrap();
+        let map = finish(topo, &fake_buffers(w, h)).unwrap();
+        (lines, map)
+    }
+
+    fn keeps_the_line(map: &PlanarMap, coherence: Option<&Coherence>, p: &PrefilterParams) -> bool {
+        let out = prefilter_coherent(map, &fake_buffers(map.width, map.height), p, coherence, &|| Ok(())).unwrap();
+        out.curves.iter().any(Curve::is_interior)
+    }
+
+    /// Rule 1 at sqrt(35) = 5.9 px: alone, a 5.5 px line goes and a 6.5 px one stays; after a
+    /// keyframe that kept it the 5.5 px line stays (the bound is 0.75 of it), after one that
+    /// deleted it the 6.5 px line goes (1.25 of it); a line well under the bound goes whatever
+    /// the keyframe did, and without hysteresis every frame decides alone.
+    #[test]
+    fn a_curve_near_the_bound_stays_as_its_keyframe_decided() {
+        let p = PrefilterParams::default();
+        let (short_lines, short) = frame(5.5);
+        let (long_lines, long) = frame(6.5);
+        assert!(!keeps_the_line(&short, None, &p) && keeps_the_line(&long, None, &p));
+        let kept_at_key = prefilter(&long, &fake_buffers(120, 80), &p, &|| Ok(())).unwrap();
+        let deleted_at_key = prefilter(&short, &fake_buffers(120, 80), &p, &|| Ok(())).unwrap();
+        let after_kept = Coherence::new(&short_lines, &[(&long, &long_lines, &kept_at_key)], 0.0);
+        assert!(keeps_the_line(&short, Some(&after_kept), &p), "kept at the keyframe: stays");
+        let after_deleted = Coherence::new(&long_lines, &[(&short, &short_lines, &deleted_at_key)], 0.0);
+        assert!(!keeps_the_line(&long, Some(&after_deleted), &p), "deleted at the keyframe: goes");
+        let (tiny_lines, tiny) = frame(4.0);
+        let after_kept_tiny = Coherence::new(&tiny_lines, &[(&long, &long_lines, &kept_at_key)], 0.0);
+        assert!(!keeps_the_line(&tiny, Some(&after_kept_tiny), &p), "4 px is under 0.75 of the bound");
+        let none = PrefilterParams { hysteresis: 0.0, ..p.clone() };
+        assert!(
+            !keeps_the_line(&short, Some(&after_kept), &none) && keeps_the_line(&long, Some(&after_deleted), &none)
+        );
+        // Between two keyframes that disagree, the nearer one decides.
+        let both = [(&long, &long_lines, &kept_at_key), (&short, &short_lines, &deleted_at_key)];
+        assert!(keeps_the_line(&short, Some(&Coherence::new(&short_lines, &both, 0.25)), &p));
+        assert!(!keeps_the_line(&short, Some(&Coherence::new(&short_lines, &both, 0.75)), &p));
+    }
 }

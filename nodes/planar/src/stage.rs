@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use crate::build::{Tolerances, build_topology, segments_of};
 use crate::debug::{Picture, picture, svg};
 use crate::labels::finish;
-use crate::prefilter::{PrefilterParams, prefilter};
+use crate::prefilter::{Coherence, PrefilterParams, prefilter_coherent};
 
 /// Parameters of `planar_map`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Params)]
@@ -132,19 +132,30 @@ impl Stage for PrefilterStage {
         "prefilter"
     }
     fn version(&self) -> u32 {
-        1
+        2
     }
     fn doc(&self) -> &'static str {
         "Simplifies a planar map before optimization (SPEC 4, paper 3.5): deletes interior curves shorter than \
          sqrt(alpha), islands with area below alpha (with the curves around them) and, as an extension, \
          sub-pixel slivers (merged into the neighbour they share the longest boundary with), until nothing \
-         changes; rebuilds the map and draws one z per variable uniformly in [0.1, 0.2] from the seed."
+         changes; rebuilds the map and draws one z per variable uniformly in [0.1, 0.2] from the seed. Over a \
+         shot, `keyframe_stride` keeps it coherent (SPEC 9): every frame but frame 0 decides with hysteresis \
+         around what its keyframes deleted on the same mesh edges (matched through the `lines` input)."
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![
             PortSpec::new("map", ValueKind::PlanarMap, "the planar map"),
             PortSpec::new("buffers", ValueKind::Buffers, "the depth buffer (for the rebuilt map's labels)"),
+            PortSpec::new(
+                "lines",
+                ValueKind::Lines,
+                "the lines the map was built from (what `keyframe_stride` matches)",
+            )
+            .optional(),
         ]
+    }
+    fn keyframes(&self, p: &Self::Params, frame: i64) -> Vec<i64> {
+        if p.keyframe_stride == 0 { Vec::new() } else { regionink_core::chained_keyframes(frame, p.keyframe_stride) }
     }
     fn outputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![PortSpec::new("map", ValueKind::PlanarMap, "the prefiltered map, with its initial z")]
@@ -152,9 +163,49 @@ impl Stage for PrefilterStage {
     fn run(&self, ctx: &Context, inputs: &Inputs, p: &Self::Params) -> Result<Outputs, StageError> {
         let (map, buffers) = (map_in(inputs)?, buffers_in(inputs)?);
         check_sizes(map.width, map.height, buffers)?;
-        let out = prefilter(map, buffers, p, &|| ctx.check_cancelled())?;
+        let coherence = coherence_of(ctx, inputs, p)?;
+        let out = prefilter_coherent(map, buffers, p, coherence.as_ref(), &|| ctx.check_cancelled())?;
         Ok(outputs([("map", Value::PlanarMap(Arc::new(out)))]))
     }
+}
+
+/// What this frame's keyframes deleted, for its prefilter (none at frame 0 or without
+/// `keyframe_stride`).
+fn coherence_of(ctx: &Context, inputs: &Inputs, p: &PrefilterParams) -> Result<Option<Coherence>, StageError> {
+    let frame = ctx.frame().frame;
+    let asked = PrefilterStage.keyframes(p, frame);
+    if asked.is_empty() {
+        return Ok(None);
+    }
+    let need_lines = || {
+        StageError::param(
+            "keyframe_stride",
+            "coherence across frames matches curves through the mesh edges they lie on: connect the `lines` input \
+             (the lines the planar map was built from)",
+        )
+    };
+    let lines: &Arc<Lines> = typed_input(inputs, "lines").map_err(|_| need_lines())?;
+    let keyframes = ctx.keyframes();
+    let handed: Vec<i64> = keyframes.iter().map(|k| k.frame).collect();
+    if handed != asked {
+        return Err(StageError::new(format!(
+            "frame {frame} reads keyframes {asked:?}, but {handed:?} were handed over (is this a sequence run?)"
+        )));
+    }
+    let mut seen = Vec::with_capacity(keyframes.len());
+    for k in keyframes {
+        let input = typed_input::<PlanarMap>(&k.inputs, "map")?;
+        let key_lines = typed_input::<Lines>(&k.inputs, "lines").map_err(|_| need_lines())?;
+        let Some(Value::PlanarMap(output)) = k.outputs.get("map") else {
+            return Err(StageError::new(format!("keyframe {} gave no prefiltered map", k.frame)));
+        };
+        seen.push((input.as_ref(), key_lines.as_ref(), output.as_ref()));
+    }
+    let between = match handed.as_slice() {
+        [first, second] => (frame - first) as f32 / (second - first) as f32,
+        _ => 0.0,
+    };
+    Ok(Some(Coherence::new(lines, &seen, between)))
 }
 
 /// Parameters of `planar_image`.

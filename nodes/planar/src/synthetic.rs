@@ -145,6 +145,6 @@ pub fn random_map(seed: u64, width: u32, height: u32, lines: usize) -> PlanarMap
     )
     .expect("random drawing triangulates");
     let map = crate::labels::finish(topo, &buffers).expect("labels");
-    let p = PrefilterParams { alpha: 4.0, seed, sliver_area: 1.0 };
+    let p = PrefilterParams { alpha: 4.0, seed, sliver_area: 1.0, ..PrefilterParams::default() };
     crate::prefilter(&map, &buffers, &p, &|| Ok(())).expect("prefilter")
 }
