@@ -151,7 +151,8 @@ pub struct PrefilterStats {
     pub islands: usize,
     /// Curves removed around (and inside) those islands.
     pub island_curves: usize,
-    /// Sub-pixel slivers (area below `sliver_area`) merged into their longest-shared neighbour.
+    /// Sub-pixel slivers (area below `sliver_area`, or mean width below `sliver_width`) merged
+    /// into their longest-shared neighbour.
     pub slivers: usize,
     /// Curves removed to merge those slivers.
     pub sliver_curves: usize,

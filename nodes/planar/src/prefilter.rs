@@ -4,10 +4,15 @@
 //! 1. interior curves (same region on both sides) shorter than `sqrt(alpha)` are deleted;
 //! 2. islands (exactly one neighbour) with area below `alpha` are deleted by deleting every
 //!    curve that bounds them or lies inside them: they merge into their one neighbour;
-//! 3. *extension:* sub-pixel slivers (area below `sliver_area`, 1 px^2 by default), which are
-//!    everywhere between near-duplicate lines in real drawings, are merged into the neighbour
-//!    they share the longest boundary with (ties: the lower region index), by deleting the
-//!    curves between the two.
+//! 3. *extension:* sub-pixel slivers, which are everywhere between near-duplicate lines in real
+//!    drawings, are merged into the neighbour they share the longest boundary with (ties: the
+//!    lower region index), by deleting the curves between the two. A sliver is a region with an
+//!    area below `sliver_area` (1 px^2 by default) or a mean width (2 area / outline) below
+//!    `sliver_width` (0.5 px): at a 1 px stroke its two sides draw as one line. A sliver that
+//!    neighbour lies on both sides of (it holds over 3/4 of the sliver's outline) lies between a
+//!    line and its near-duplicate inside that neighbour: its longest side stays (the line, now
+//!    inside the neighbour, for rule 1 to judge) and only the others go, since deleting them all
+//!    would cut a gap into the line. For the same reason a sliver is never an island.
 //!
 //! Then the map is rebuilt with its label image, and one z per variable is drawn uniformly in
 //! [0.1, 0.2] from the seed (SplitMix64, in variable order).
@@ -45,6 +50,10 @@ pub struct PrefilterParams {
     /// px^2; regions smaller than this are slivers and merge into a neighbour (0 is off)
     #[param(min = 0.0, max = 1e6)]
     pub sliver_area: f64,
+    /// px; regions whose mean width (2 area / outline) is below this are slivers too: a line
+    /// and its near-duplicate (0 is off)
+    #[param(min = 0.0, max = 100.0)]
+    pub sliver_width: f64,
     /// extension (sequences, SPEC 9): every frame but frame 0 of a shot decides with hysteresis
     /// around what its keyframes (0, K, 2K, ..., chained as `optimize` chains them) deleted
     /// (needs the `lines` input); 0: every frame alone
@@ -58,7 +67,7 @@ pub struct PrefilterParams {
 
 impl Default for PrefilterParams {
     fn default() -> Self {
-        Self { alpha: 35.0, seed: 0, sliver_area: 1.0, keyframe_stride: 0, hysteresis: 0.25 }
+        Self { alpha: 35.0, seed: 0, sliver_area: 1.0, sliver_width: 0.5, keyframe_stride: 0, hysteresis: 0.25 }
     }
 }
 
@@ -134,6 +143,9 @@ pub fn initial_z(variables: usize, seed: u64) -> Vec<f32> {
 }
 
 /// Which curves one pass deletes, with the per-rule counts added to `stats`.
+/// A sliver's neighbour that holds more than this share of its outline lies on both sides of it.
+const BOTH_SIDES: f64 = 0.75;
+
 /// `kept`: per curve, what the keyframes did with it (empty: no keyframes).
 fn pass(
     curves: &[Curve],
@@ -175,9 +187,17 @@ fn pass(
         }
         (with > 0.0).then_some(on >= 0.5 * with)
     };
+    let outline: Vec<f64> = (0..n)
+        .map(|r| touching[r].iter().map(|&c| &curves[c as usize]).filter(|c| !c.is_interior()).map(|c| c.length).sum())
+        .collect();
+    let slivers_on = p.sliver_area > 0.0 || p.sliver_width > 0.0;
+    let is_sliver = |r: usize| {
+        slivers_on && (areas[r] < p.sliver_area || (outline[r] > 0.0 && 2.0 * areas[r] / outline[r] < p.sliver_width))
+    };
     let mut island = vec![false; n];
     for r in 0..n {
-        if neighbours[r].len() == 1 && areas[r] < p.alpha * hysteresis_scale(island_kept(r), h).powi(2) {
+        if !is_sliver(r) && neighbours[r].len() == 1 && areas[r] < p.alpha * hysteresis_scale(island_kept(r), h).powi(2)
+        {
             island[r] = true;
             stats.islands += 1;
             for &c in &touching[r] {
@@ -188,9 +208,9 @@ fn pass(
             }
         }
     }
-    if p.sliver_area > 0.0 {
+    if slivers_on {
         for r in 0..n {
-            if island[r] || areas[r] >= p.sliver_area || neighbours[r].is_empty() {
+            if island[r] || !is_sliver(r) || neighbours[r].is_empty() {
                 continue;
             }
             // Per neighbour: the shared length the keyframes deleted, and all of it. The
@@ -216,10 +236,26 @@ fn pass(
                 continue;
             };
             stats.slivers += 1;
-            for &ci in &touching[r] {
-                let c = &curves[ci as usize];
-                let other = if c.left == r as u32 { c.right } else { c.left };
-                if other == best && !delete[ci as usize] {
+            let between: Vec<u32> = touching[r]
+                .iter()
+                .copied()
+                .filter(|&ci| {
+                    let c = &curves[ci as usize];
+                    !c.is_interior() && (if c.left == r as u32 { c.right } else { c.left }) == best
+                })
+                .collect();
+            // A doubled line inside `best`: its longest side stays.
+            let both_sides = shared[&best].1 > BOTH_SIDES * outline[r];
+            let stays = if both_sides && between.len() > 1 {
+                between
+                    .iter()
+                    .copied()
+                    .max_by(|&a, &b| curves[a as usize].length.total_cmp(&curves[b as usize].length).then(b.cmp(&a)))
+            } else {
+                None
+            };
+            for ci in between {
+                if Some(ci) != stays && !delete[ci as usize] {
                     delete[ci as usize] = true;
                     stats.sliver_curves += 1;
                 }
@@ -340,6 +376,33 @@ mod tests {
     fn keeps_the_line(map: &PlanarMap, coherence: Option<&Coherence>, p: &PrefilterParams) -> bool {
         let out = prefilter_coherent(map, &fake_buffers(map.width, map.height), p, coherence, &|| Ok(())).unwrap();
         out.curves.iter().any(Curve::is_interior)
+    }
+
+    /// A 60 px line inside a box, its middle 40 px drawn twice (0.4 px apart at most): the thin
+    /// region between the two is a sliver the box lies on both sides of, so one of the two stays
+    /// and the line is whole. Taken as an island (area 8 px^2 < alpha, as it was before slivers
+    /// had a width) it went with both its sides: a 40 px gap in the line.
+    #[test]
+    fn a_line_drawn_twice_inside_a_region_stays_once() {
+        let (w, h) = (120u32, 80u32);
+        let polylines = vec![
+            line(0, &[(20.5, 20.5), (100.5, 20.5), (100.5, 60.5), (20.5, 60.5)], 10, true),
+            line(1, &[(30.5, 40.5), (40.5, 40.5), (60.5, 40.5), (80.5, 40.5), (90.5, 40.5)], 30, false),
+            line(2, &[(40.5, 40.5), (60.5, 40.9), (80.5, 40.5)], 50, false),
+        ];
+        let lines = Lines { width: w, height: h, polylines, ..Default::default() };
+        let exact = Tolerances { snap_tolerance: 0.0, merge_distance: 0.0, extend_tolerance: 0.0 };
+        let map = finish(build_topology(w, h, &segments_of(&lines), exact).unwrap(), &fake_buffers(w, h)).unwrap();
+        assert_eq!(map.regions.len(), 3, "outside, the box, the thin region between the two lines");
+        let interior = |p: &PrefilterParams| {
+            let out = prefilter(&map, &fake_buffers(w, h), p, &|| Ok(())).unwrap();
+            (out.curves.iter().filter(|c| c.is_interior()).map(|c| c.length).sum::<f64>(), out.prefilter.unwrap())
+        };
+        let (length, stats) = interior(&PrefilterParams::default());
+        assert!((length - 60.0).abs() < 0.1, "the line stays whole: {length} px");
+        assert_eq!((stats.slivers, stats.sliver_curves, stats.islands), (1, 1, 0));
+        let (gone, _) = interior(&PrefilterParams { sliver_width: 0.0, ..PrefilterParams::default() });
+        assert!((gone - 20.0).abs() < 0.1, "as an island both middles go: {gone} px");
     }
 
     /// Rule 1 at sqrt(35) = 5.9 px: alone, a 5.5 px line goes and a 6.5 px one stays; after a

@@ -132,7 +132,7 @@ impl Stage for PrefilterStage {
         "prefilter"
     }
     fn version(&self) -> u32 {
-        2
+        3
     }
     fn doc(&self) -> &'static str {
         "Simplifies a planar map before optimization (SPEC 4, paper 3.5): deletes interior curves shorter than \

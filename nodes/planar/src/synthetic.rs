@@ -145,6 +145,8 @@ pub fn random_map(seed: u64, width: u32, height: u32, lines: usize) -> PlanarMap
     )
     .expect("random drawing triangulates");
     let map = crate::labels::finish(topo, &buffers).expect("labels");
-    let p = PrefilterParams { alpha: 4.0, seed, sliver_area: 1.0, ..PrefilterParams::default() };
+    // The fixture's drawing stays what the tests were written on, whatever the prefilter's
+    // defaults become (thin slivers were added later).
+    let p = PrefilterParams { alpha: 4.0, seed, sliver_area: 1.0, sliver_width: 0.0, ..PrefilterParams::default() };
     crate::prefilter(&map, &buffers, &p, &|| Ok(())).expect("prefilter")
 }
