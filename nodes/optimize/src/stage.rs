@@ -6,6 +6,7 @@ use regionink_core::stage::{outputs, typed_input};
 use regionink_core::{
     Context, Inputs, Outputs, Params, PlanarMap, PortSpec, PriorityIndex, Stage, StageError, Value, ValueKind,
 };
+use regionink_planar::correspond::{between_keyframes, need_lines};
 use regionink_planar::debug::stroke_curves;
 use regionink_planar::simplified::{opaque_image, priorities_in, white_pixmap};
 use regionink_planar::threshold::kept_curves;
@@ -44,12 +45,7 @@ impl Stage for OptimizeStage {
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![
             PortSpec::new("map", ValueKind::PlanarMap, "the prefiltered planar map, with its initial z"),
-            PortSpec::new(
-                "lines",
-                ValueKind::Lines,
-                "the lines the map was built from (what `keyframe_stride` matches)",
-            )
-            .optional(),
+            regionink_planar::correspond::lines_port(),
         ]
     }
     fn keyframes(&self, p: &Self::Params, frame: i64) -> Vec<i64> {
@@ -111,20 +107,9 @@ fn priors_of(
     if asked.is_empty() {
         return Ok((Temporal::default(), Vec::new()));
     }
-    let need_lines = || {
-        StageError::param(
-            "keyframe_stride",
-            "coherence across frames matches curves through the mesh edges they lie on: connect the `lines` input \
-             (the lines the planar map was built from)",
-        )
-    };
     let lines: &Arc<regionink_core::Lines> = typed_input(inputs, "lines").map_err(|_| need_lines())?;
     let handed: Vec<i64> = keyframes.iter().map(|k| k.frame).collect();
-    if handed != asked {
-        return Err(StageError::new(format!(
-            "frame {frame} reads keyframes {asked:?}, but {handed:?} were handed over (is this a sequence run?)"
-        )));
-    }
+    let t = between_keyframes(frame, &asked, &handed)?;
     let curve_pieces = temporal::curve_pieces(map, lines);
     let pieces = match p.ablation.index() {
         PriorityIndex::Variables => temporal::by_variable(map, &curve_pieces),
@@ -145,10 +130,7 @@ fn priors_of(
         curve_priors.push(temporal::keyframe_prior(&curve_pieces, &key_pieces, &decided));
     }
     let between = |of: &[Vec<Option<f32>>]| match of {
-        [first, second] => {
-            let t = (frame - handed[0]) as f32 / (handed[1] - handed[0]) as f32;
-            temporal::decided(&temporal::interpolate(first, second, t))
-        }
+        [first, second] => temporal::decided(&temporal::interpolate(first, second, t)),
         [previous] => temporal::decided(previous),
         _ => unreachable!("chained_keyframes asks for one or two"),
     };

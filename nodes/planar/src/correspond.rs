@@ -15,7 +15,7 @@ use std::collections::HashMap;
 
 use glam::{DVec2, Vec3};
 use regionink_core::planar::Curve;
-use regionink_core::{Lines, PlanarMap};
+use regionink_core::{Lines, PlanarMap, PortSpec, StageError, ValueKind};
 
 /// A mesh edge of one object: (object, smaller welded vertex, larger welded vertex).
 pub type EdgeKey = (u32, u32, u32);
@@ -190,4 +190,33 @@ pub fn interpolate(first: &[Option<f32>], second: &[Option<f32>], t: f32) -> Vec
 /// their keyframes disagree, half way between them.
 pub fn decided(prior: &[Option<f32>]) -> Vec<Option<f32>> {
     prior.iter().map(|p| p.map(|z| if z >= 0.5 { 1.0 } else { 0.0 })).collect()
+}
+
+/// The `lines` input of a stage that stays coherent through the mesh edges its curves lie on.
+pub fn lines_port() -> PortSpec {
+    PortSpec::new("lines", ValueKind::Lines, "the lines the map was built from (what `keyframe_stride` matches)")
+        .optional()
+}
+
+/// The error of a coherent stage whose `lines` input is not connected.
+pub fn need_lines() -> StageError {
+    StageError::param(
+        "keyframe_stride",
+        "coherence across frames matches curves through the mesh edges they lie on: connect the `lines` input \
+         (the lines the planar map was built from)",
+    )
+}
+
+/// Checks that the engine handed over the keyframes a stage asked for at `frame`, and says where
+/// `frame` lies between them (0 at the first; 0 with one keyframe).
+pub fn between_keyframes(frame: i64, asked: &[i64], handed: &[i64]) -> Result<f32, StageError> {
+    if handed != asked {
+        return Err(StageError::new(format!(
+            "frame {frame} reads keyframes {asked:?}, but {handed:?} were handed over (is this a sequence run?)"
+        )));
+    }
+    Ok(match handed {
+        [first, second] => (frame - first) as f32 / (second - first) as f32,
+        _ => 0.0,
+    })
 }

@@ -11,6 +11,7 @@ use regionink_core::{
 use serde::{Deserialize, Serialize};
 
 use crate::build::{Tolerances, build_topology, segments_of};
+use crate::correspond::{between_keyframes, need_lines};
 use crate::debug::{Picture, picture, svg};
 use crate::labels::finish;
 use crate::prefilter::{Coherence, PrefilterParams, prefilter_coherent};
@@ -146,12 +147,7 @@ impl Stage for PrefilterStage {
         vec![
             PortSpec::new("map", ValueKind::PlanarMap, "the planar map"),
             PortSpec::new("buffers", ValueKind::Buffers, "the depth buffer (for the rebuilt map's labels)"),
-            PortSpec::new(
-                "lines",
-                ValueKind::Lines,
-                "the lines the map was built from (what `keyframe_stride` matches)",
-            )
-            .optional(),
+            crate::correspond::lines_port(),
         ]
     }
     fn keyframes(&self, p: &Self::Params, frame: i64) -> Vec<i64> {
@@ -177,21 +173,10 @@ fn coherence_of(ctx: &Context, inputs: &Inputs, p: &PrefilterParams) -> Result<O
     if asked.is_empty() {
         return Ok(None);
     }
-    let need_lines = || {
-        StageError::param(
-            "keyframe_stride",
-            "coherence across frames matches curves through the mesh edges they lie on: connect the `lines` input \
-             (the lines the planar map was built from)",
-        )
-    };
     let lines: &Arc<Lines> = typed_input(inputs, "lines").map_err(|_| need_lines())?;
     let keyframes = ctx.keyframes();
     let handed: Vec<i64> = keyframes.iter().map(|k| k.frame).collect();
-    if handed != asked {
-        return Err(StageError::new(format!(
-            "frame {frame} reads keyframes {asked:?}, but {handed:?} were handed over (is this a sequence run?)"
-        )));
-    }
+    let between = between_keyframes(frame, &asked, &handed)?;
     let mut seen = Vec::with_capacity(keyframes.len());
     for k in keyframes {
         let input = typed_input::<PlanarMap>(&k.inputs, "map")?;
@@ -201,10 +186,6 @@ fn coherence_of(ctx: &Context, inputs: &Inputs, p: &PrefilterParams) -> Result<O
         };
         seen.push((input.as_ref(), key_lines.as_ref(), output.as_ref()));
     }
-    let between = match handed.as_slice() {
-        [first, second] => (frame - first) as f32 / (second - first) as f32,
-        _ => 0.0,
-    };
     Ok(Some(Coherence::new(lines, &seen, between)))
 }
 
