@@ -320,10 +320,34 @@ fn early_cutoff_an_edit_that_leaves_a_node_output_unchanged_reruns_nothing_after
 
 #[test]
 fn deleted_output_is_written_again() {
-    let (f, mut engine) = Fixture::after_one_run(false);
+    let f = Fixture::new();
+    let mut engine = f.engine(false);
+    let first = f.run(&mut engine, &[]);
+    f.probe.take();
+    let total = f.read("out/total.json");
     std::fs::remove_file(f.path("out/y.json")).unwrap();
-    f.run(&mut engine, &[]);
-    assert_eq!(f.probe.take(), ["side"], "only the sink whose file vanished runs; y is loaded from the cache");
+    let second = f.run(&mut engine, &[]);
+    // (On a failure, what both runs said of `out`: this test once failed under load in CI with
+    // `out` run again, and did not again in hundreds of runs.)
+    let said = |r: &RunReport| {
+        let out = r.nodes.iter().find(|n| n.name == "out").unwrap();
+        format!(
+            "status {:?}, key {:?}, warnings {:?}, cache warnings {:?}",
+            out.status,
+            out.key.map(|k| k[0]),
+            out.warnings,
+            r.cache_warnings
+        )
+    };
+    assert_eq!(
+        f.probe.take(),
+        ["side"],
+        "only the sink whose file vanished runs; y is loaded from the cache (out/total.json {total:?} -> {:?}; \
+         first run: {}; second run: {})",
+        f.read("out/total.json"),
+        said(&first),
+        said(&second)
+    );
     assert_eq!(f.read("out/y.json"), "3.0");
 }
 

@@ -23,12 +23,23 @@
 //!   around it is gone (a window outline, a seam between two merged panels, a crease of a merged
 //!   panel).
 //!
-//! For every *part* of M (its regions connected through deleted curves) that is a side of a
-//! stranded curve, every deleted curve between that part and O is kept again: one *restored
-//! outline*. The part becomes its own region again, with its outline. Scopes are visited from the
-//! outermost in, the merged regions recomputed after each restoration, until no scope has a
-//! stranded curve. Parts of an object that merge into the background with nothing kept inside
-//! them, and whole objects merged with everything inside them, are left as the optimizer decided.
+//! A *part* of M (its regions connected through deleted curves) *leaves something behind* when it
+//! is a side of a stranded curve, or of a kept curve to a region outside I (a piece of its outline
+//! that would float on the paper once the rest of it is gone: the part merged through another
+//! side), or of a kept curve to a region of I outside M whose merged region is under half the
+//! part's area (a fin, an engine, a window frame that stayed while the body around it merged
+//! away). A part whose kept borders within I are all with regions at least half its size is a
+//! piece of the object that went: those borders are the object's new silhouette.
+//!
+//! For every part that leaves something behind, every deleted curve between that part and O is
+//! kept again: one *restored outline*. The part becomes its own region again, with its outline.
+//! Scopes are visited from the outermost in, the merged regions recomputed after each
+//! restoration, until no part leaves anything behind. Parts of an object that merge into the
+//! background with nothing of theirs kept, and whole objects merged with everything inside
+//! them, are left as the optimizer decided.
+//!
+//! (The two later conditions were added after a 25-instance scene: a distant object whose body
+//! outline the optimizer let go kept its tail fin, a window and pieces of its outline, floating.)
 //!
 //! **Why the outline is restored rather than the inner curves dropped.** The optimizer kept the
 //! inner curves (z >= tau): they are what it found worth drawing, and a window only reads as a
@@ -45,6 +56,8 @@
 //! Cost: building the nesting is linear in the map; a visit of all scopes is linear in the sum of
 //! their inside sets (the map's size times its nesting depth), one union-find over the curves
 //! after each restoration. Deterministic: everything in index order.
+
+use std::collections::HashMap;
 
 use glam::DVec2;
 use regionink_core::PlanarMap;
@@ -220,6 +233,11 @@ impl Nesting {
     }
 }
 
+/// A part of an object that stayed beside one that merged away is a detail of it (its outline
+/// comes back) when the merged part is over this many times its area; otherwise the merged part
+/// is a piece of the object that went and the border between them its new silhouette.
+const DETAIL_SHARE: f64 = 2.0;
+
 /// Per-region scratch of a scope visit, stamped so that nothing is cleared between scopes.
 struct Scratch {
     stamp: u32,
@@ -328,18 +346,61 @@ fn restore_scope(
             }
         }
     }
-    // Parts of M beside a stranded curve (a kept curve with both sides in M or N).
+    // The area of each part of M (its regions connected through deleted curves), and of each
+    // merged region of I outside M.
+    let mut part_of: HashMap<u32, usize> = HashMap::new();
+    let mut part_area: Vec<f64> = Vec::new();
+    for &r in &scope.inside {
+        if !is(s, r, Class::Merged) || part_of.contains_key(&r) {
+            continue;
+        }
+        let id = part_area.len();
+        let (mut area, mut stack) = (0.0, vec![r]);
+        part_of.insert(r, id);
+        while let Some(u) = stack.pop() {
+            area += map.regions[u as usize].area;
+            for &c in &nesting.region_curves[u as usize] {
+                let curve = &map.curves[c as usize];
+                let other = if curve.left == u { curve.right } else { curve.left };
+                if !keep[c as usize] && is(s, other, Class::Merged) && !part_of.contains_key(&other) {
+                    part_of.insert(other, id);
+                    stack.push(other);
+                }
+            }
+        }
+        part_area.push(area);
+    }
+    let mut group_area: HashMap<u32, f64> = HashMap::new();
+    for &r in &scope.inside {
+        if !is(s, r, Class::Merged) {
+            *group_area.entry(group[r as usize]).or_insert(0.0) += map.regions[r as usize].area;
+        }
+    }
+    // Parts of M that leave something of the object drawn on its own: beside a kept curve with
+    // both sides in M or N (stranded: a window, a seam, a crease), a kept curve between them and
+    // what encloses the object (a piece of their outline, floating once the rest of it is gone),
+    // or a kept curve between them and a smaller part of the object that stayed (a fin whose
+    // body merged away; a part that merges beside a larger one that stayed is left merged).
     let stranded_side = |s: &Scratch, r: u32| is(s, r, Class::Merged) || is(s, r, Class::Unreached);
     let mut seeds = Vec::new();
     for &r in &scope.inside {
         if !is(s, r, Class::Merged) {
             continue;
         }
-        let beside_stranded = nesting.region_curves[r as usize].iter().any(|&c| {
+        let area = part_area[part_of[&r]];
+        let leaves_something = nesting.region_curves[r as usize].iter().any(|&c| {
             let curve = &map.curves[c as usize];
-            keep[c as usize] && stranded_side(s, curve.left) && stranded_side(s, curve.right)
+            if !keep[c as usize] {
+                return false;
+            }
+            let other = if curve.left == r { curve.right } else { curve.left };
+            let stranded = stranded_side(s, curve.left) && stranded_side(s, curve.right);
+            let fragment = s.member[other as usize] != stamp;
+            let smaller_part = is(s, other, Class::Reached)
+                && group_area.get(&group[other as usize]).is_some_and(|&a| a * DETAIL_SHARE < area);
+            stranded || fragment || smaller_part
         });
-        if beside_stranded {
+        if leaves_something {
             seeds.push(r);
         }
     }

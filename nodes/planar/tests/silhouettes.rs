@@ -379,3 +379,39 @@ fn every_car_of_a_grid_of_25_keeps_its_outline_while_its_inside_is_kept() {
     assert!(broken_without > 20, "the scene shows the issue without the rule ({broken_without} cars)");
     assert!(restored > 20, "{restored} outlines restored");
 }
+
+#[test]
+fn a_piece_of_outline_left_around_a_body_that_merged_away_brings_the_rest_back() {
+    // A body split by a seam into two panels, nothing inside: the left panel's outline and the
+    // seam deleted, the right panel's outline kept. Without the rule the right panel merges into
+    // the background through the left one and its outline floats on the paper.
+    let d = panels(false);
+    let (left, right) = ((25.0, 25.0), (100.0, 40.0));
+    let deleted = [[left, BG], [left, right]];
+    let off = d.threshold(&deleted, false);
+    assert!(d.merged(&off, right, BG) && off.map.interior_curve_count() > 0, "the right outline floats");
+    let on = d.threshold(&deleted, true);
+    assert_eq!(on.restored_outlines, 1);
+    assert!(!d.merged(&on, left, BG) && !d.merged(&on, right, BG) && d.merged(&on, left, right));
+    assert_eq!(on.map.interior_curve_count(), 0, "nothing floats");
+}
+
+#[test]
+fn a_fin_whose_body_merged_away_brings_the_body_back_and_a_fin_may_go_alone() {
+    // A body (20..120 x 40..70) with a fin on its top edge (30..45 x 25..40).
+    let mut segs = rect(20.0, 40.0, 120.0, 70.0);
+    segs.extend([[(30.0, 40.0), (30.0, 25.0)], [(30.0, 25.0), (45.0, 25.0)], [(45.0, 25.0), (45.0, 40.0)]]);
+    let d = Drawing::new(W, H, &segs, &[[20.0, 40.0, 120.0, 70.0], [30.0, 25.0, 45.0, 40.0]]);
+    assert_eq!(d.map.regions.len(), 3);
+    let (body, fin) = ((60.0, 60.0), (37.0, 30.0));
+    let off = d.threshold(&[[body, BG]], false);
+    assert!(d.merged(&off, body, BG) && !d.merged(&off, fin, BG), "without the rule the fin floats");
+    let on = d.threshold(&[[body, BG]], true);
+    assert_eq!(on.restored_outlines, 1);
+    assert!(!d.merged(&on, body, BG));
+    // The fin is a detail: it may merge into the background while the body stays (the body's
+    // edge under it is then the silhouette).
+    let fin_gone = d.threshold(&[[fin, BG]], true);
+    assert_eq!(fin_gone.restored_outlines, 0);
+    assert!(d.merged(&fin_gone, fin, BG) && !d.merged(&fin_gone, body, BG));
+}
