@@ -57,8 +57,6 @@
 //! their inside sets (the map's size times its nesting depth), one union-find over the curves
 //! after each restoration. Deterministic: everything in index order.
 
-use std::collections::HashMap;
-
 use glam::DVec2;
 use regionink_core::PlanarMap;
 use regionink_core::union_find::UnionFind;
@@ -245,6 +243,11 @@ struct Scratch {
     outer: Vec<u32>,
     outer_group: Vec<u32>,
     class: Vec<Class>,
+    /// Per region of M: the index of its part (`NONE` until the parts are walked).
+    part: Vec<u32>,
+    /// Per merged group (its representative), stamped: the area of its regions in I outside M.
+    group_stamp: Vec<u32>,
+    group_area: Vec<f64>,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -255,8 +258,6 @@ enum Class {
     Unreached,
     /// In I, reached from O without crossing M.
     Reached,
-    /// In M, in a part already restored or found to border nothing stranded.
-    Done,
 }
 
 /// Keeps, in `keep` (one flag per curve of `map`), every outline the rule of the module
@@ -273,7 +274,10 @@ pub fn keep_silhouettes(map: &PlanarMap, keep: &mut [bool]) -> Restored {
         member: vec![0; n],
         outer: vec![0; n],
         outer_group: vec![0; n],
-        class: vec![Class::Done; n],
+        class: vec![Class::Unreached; n],
+        part: vec![NONE; n],
+        group_stamp: vec![0; n],
+        group_area: vec![0.0; n],
     };
     let mut group = groups(map, keep);
     loop {
@@ -323,6 +327,7 @@ fn restore_scope(
         let merged = s.outer_group[group[r as usize] as usize] == stamp;
         s.member[r as usize] = stamp;
         s.class[r as usize] = if merged { Class::Merged } else { Class::Unreached };
+        s.part[r as usize] = NONE;
         any_merged |= merged;
     }
     if !any_merged {
@@ -346,34 +351,41 @@ fn restore_scope(
             }
         }
     }
-    // The area of each part of M (its regions connected through deleted curves), and of each
-    // merged region of I outside M.
-    let mut part_of: HashMap<u32, usize> = HashMap::new();
+    // The parts of M (their regions connected through deleted curves) with their areas, and the
+    // area of each merged region of I outside M.
+    let mut parts: Vec<Vec<u32>> = Vec::new();
     let mut part_area: Vec<f64> = Vec::new();
     for &r in &scope.inside {
-        if !is(s, r, Class::Merged) || part_of.contains_key(&r) {
+        if !is(s, r, Class::Merged) || s.part[r as usize] != NONE {
             continue;
         }
-        let id = part_area.len();
-        let (mut area, mut stack) = (0.0, vec![r]);
-        part_of.insert(r, id);
-        while let Some(u) = stack.pop() {
+        let id = parts.len() as u32;
+        let (mut part, mut area, mut next) = (vec![r], 0.0, 0);
+        s.part[r as usize] = id;
+        while next < part.len() {
+            let u = part[next];
+            next += 1;
             area += map.regions[u as usize].area;
             for &c in &nesting.region_curves[u as usize] {
                 let curve = &map.curves[c as usize];
                 let other = if curve.left == u { curve.right } else { curve.left };
-                if !keep[c as usize] && is(s, other, Class::Merged) && !part_of.contains_key(&other) {
-                    part_of.insert(other, id);
-                    stack.push(other);
+                if !keep[c as usize] && is(s, other, Class::Merged) && s.part[other as usize] == NONE {
+                    s.part[other as usize] = id;
+                    part.push(other);
                 }
             }
         }
+        parts.push(part);
         part_area.push(area);
     }
-    let mut group_area: HashMap<u32, f64> = HashMap::new();
     for &r in &scope.inside {
         if !is(s, r, Class::Merged) {
-            *group_area.entry(group[r as usize]).or_insert(0.0) += map.regions[r as usize].area;
+            let g = group[r as usize] as usize;
+            if s.group_stamp[g] != stamp {
+                s.group_stamp[g] = stamp;
+                s.group_area[g] = 0.0;
+            }
+            s.group_area[g] += map.regions[r as usize].area;
         }
     }
     // Parts of M that leave something of the object drawn on its own: beside a kept curve with
@@ -382,13 +394,8 @@ fn restore_scope(
     // or a kept curve between them and a smaller part of the object that stayed (a fin whose
     // body merged away; a part that merges beside a larger one that stayed is left merged).
     let stranded_side = |s: &Scratch, r: u32| is(s, r, Class::Merged) || is(s, r, Class::Unreached);
-    let mut seeds = Vec::new();
-    for &r in &scope.inside {
-        if !is(s, r, Class::Merged) {
-            continue;
-        }
-        let area = part_area[part_of[&r]];
-        let leaves_something = nesting.region_curves[r as usize].iter().any(|&c| {
+    let leaves_something = |s: &Scratch, r: u32, area: f64| {
+        nesting.region_curves[r as usize].iter().any(|&c| {
             let curve = &map.curves[c as usize];
             if !keep[c as usize] {
                 return false;
@@ -396,20 +403,18 @@ fn restore_scope(
             let other = if curve.left == r { curve.right } else { curve.left };
             let stranded = stranded_side(s, curve.left) && stranded_side(s, curve.right);
             let fragment = s.member[other as usize] != stamp;
-            let smaller_part = is(s, other, Class::Reached)
-                && group_area.get(&group[other as usize]).is_some_and(|&a| a * DETAIL_SHARE < area);
+            let smaller_part =
+                is(s, other, Class::Reached) && s.group_area[group[other as usize] as usize] * DETAIL_SHARE < area;
             stranded || fragment || smaller_part
-        });
-        if leaves_something {
-            seeds.push(r);
-        }
-    }
+        })
+    };
+    let leaving: Vec<bool> =
+        parts.iter().zip(&part_area).map(|(part, &area)| part.iter().any(|&r| leaves_something(s, r, area))).collect();
     let mut restored = Restored::default();
-    for seed in seeds {
-        if !is(s, seed, Class::Merged) {
-            continue;
-        }
-        let curves = restore_part(map, nesting, seed, keep, s);
+    for (part, _) in parts.iter().zip(leaving).filter(|(_, l)| *l) {
+        // Restoring keeps curves between a part and the regions outside I only, which never
+        // join or split the parts of M: every part is found above, once.
+        let curves = restore_part(map, nesting, part, keep, s.stamp, &s.member);
         if curves > 0 {
             restored.outlines += 1;
             restored.curves += curves;
@@ -418,31 +423,26 @@ fn restore_scope(
     restored
 }
 
-/// Keeps every deleted curve between the part of M holding `seed` (its regions connected
-/// through deleted curves) and the regions outside I; returns how many.
-fn restore_part(map: &PlanarMap, nesting: &Nesting, seed: u32, keep: &mut [bool], s: &mut Scratch) -> usize {
-    let stamp = s.stamp;
-    let mut part = vec![seed];
-    s.class[seed as usize] = Class::Done;
-    let mut outline = Vec::new();
-    let mut next = 0;
-    while next < part.len() {
-        let r = part[next];
-        next += 1;
-        for &c in &nesting.region_curves[r as usize] {
-            if keep[c as usize] {
-                continue;
-            }
+/// Keeps every deleted curve between `part` (regions of M connected through deleted curves)
+/// and the regions outside I (`member` not stamped `stamp`); returns how many.
+fn restore_part(
+    map: &PlanarMap,
+    nesting: &Nesting,
+    part: &[u32],
+    keep: &mut [bool],
+    stamp: u32,
+    member: &[u32],
+) -> usize {
+    let mut outline: Vec<u32> = part
+        .iter()
+        .flat_map(|&r| nesting.region_curves[r as usize].iter().map(move |&c| (r, c)))
+        .filter(|&(r, c)| {
             let curve = &map.curves[c as usize];
             let other = if curve.left == r { curve.right } else { curve.left };
-            if s.member[other as usize] != stamp {
-                outline.push(c);
-            } else if s.class[other as usize] == Class::Merged {
-                s.class[other as usize] = Class::Done;
-                part.push(other);
-            }
-        }
-    }
+            !keep[c as usize] && member[other as usize] != stamp
+        })
+        .map(|(_, c)| c)
+        .collect();
     outline.sort_unstable();
     outline.dedup();
     for &c in &outline {
