@@ -13,6 +13,7 @@ pub mod diagnostics;
 pub mod engine;
 pub mod flicker;
 pub mod graph;
+pub mod http;
 pub mod preview;
 pub mod progress;
 pub mod snapshots;

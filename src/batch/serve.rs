@@ -10,11 +10,10 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use tiny_http::{Method, Response, Server};
-
 use super::jobs::JobsFile;
 use super::reports::{self, TaskState};
-use crate::preview::server::{header, host_allowed, respond, text, with_common_headers};
+use crate::http::{Listener, Request, Response};
+use crate::preview::server::{asset, host_allowed, text, with_common_headers};
 
 const PAGE_HTML: &str = include_str!("page/index.html");
 const PAGE_JS: &str = include_str!("page/batch.js");
@@ -23,41 +22,36 @@ const STYLE_CSS: &str = include_str!("page/batch.css");
 /// Serves the status page of `jobs` on `127.0.0.1:port` until `stop` is set; `on_ready` gets
 /// the page's address.
 pub fn serve(jobs: &JobsFile, port: u16, stop: &Arc<AtomicBool>, on_ready: impl FnOnce(&str)) -> Result<(), String> {
-    let server = Server::http(("127.0.0.1", port)).map_err(|e| format!("cannot serve on 127.0.0.1:{port}: {e}"))?;
-    let port = server.server_addr().to_ip().map(|a| a.port()).ok_or("the status server has no IP address")?;
+    let listener = Listener::bind(port)?;
+    let port = listener.addr().port();
+    let jobs = jobs.clone();
+    let server = listener.serve(0, Arc::new(move |request: Request| answer(&jobs, port, &request).into()))?;
     on_ready(&format!("http://127.0.0.1:{port}/"));
     while !stop.load(Ordering::SeqCst) {
-        let Ok(Some(request)) = server.recv_timeout(std::time::Duration::from_millis(200)) else { continue };
-        if !host_allowed(&request, port) {
-            respond(request, text(403, "forbidden: this page answers only requests addressed to its loopback address"));
-            continue;
-        }
-        if !matches!(request.method(), Method::Get | Method::Head) {
-            respond(request, text(405, "method not allowed"));
-            continue;
-        }
-        let path = request.url().split('?').next().unwrap_or("").to_string();
-        let response = route(jobs, &path);
-        respond(request, response);
+        std::thread::sleep(std::time::Duration::from_millis(200));
     }
+    drop(server);
     Ok(())
 }
 
-fn asset(body: &'static str, content_type: &str) -> Response<std::io::Cursor<Vec<u8>>> {
-    with_common_headers(Response::from_string(body).with_header(header("Content-Type", content_type)))
+fn answer(jobs: &JobsFile, port: u16, request: &Request) -> Response {
+    if !host_allowed(request, port) {
+        return text(403, "forbidden: this page answers only requests addressed to its loopback address");
+    }
+    if !(request.is("GET") || request.is("HEAD")) {
+        return text(405, "method not allowed");
+    }
+    route(jobs, request.path())
 }
 
-fn route(jobs: &JobsFile, path: &str) -> Response<std::io::Cursor<Vec<u8>>> {
+fn route(jobs: &JobsFile, path: &str) -> Response {
     match path {
         "/" | "/index.html" => asset(PAGE_HTML, "text/html; charset=utf-8"),
         "/batch.js" => asset(PAGE_JS, "text/javascript; charset=utf-8"),
         "/batch.css" => asset(STYLE_CSS, "text/css; charset=utf-8"),
-        "/api/status" => with_common_headers(
-            Response::from_string(status(jobs).to_string())
-                .with_header(header("Content-Type", "application/json; charset=utf-8")),
-        ),
+        "/api/status" => asset(&status(jobs).to_string(), "application/json; charset=utf-8"),
         _ => match picture(jobs, path) {
-            Some(png) => with_common_headers(Response::from_data(png).with_header(header("Content-Type", "image/png"))),
+            Some(png) => with_common_headers(Response::new(200, png).with_header("Content-Type", "image/png")),
             None => text(404, "not found"),
         },
     }

@@ -1,10 +1,10 @@
-//! The preview's HTTP server (tiny_http), on 127.0.0.1 only.
+//! The preview's routes on the HTTP server of [`crate::http`], on 127.0.0.1 only.
 //!
 //! Routes: `/` (the page), `/app.js`, `/style.css`, `/favicon.svg` (assets compiled into the
 //! binary: the page needs no network), `/api/state` (the [`State`](super::State) as JSON),
 //! `/events` (server-sent events: the state on connecting and after every change, a comment
-//! every 15 s to keep the stream alive), `/image/NODE/PORT` (a node's current picture, `?frame=F` its picture at frame F of the range, from
-//! memory). Nothing else exists: there is no route to a file, so no path can reach one.
+//! every 15 s to keep the stream alive), `/image/NODE/PORT` (a node's current picture, `?frame=F`
+//! its picture at frame F of the range, from memory). Nothing else exists: there is no route to a file, so no path can reach one.
 //!
 //! A request whose `Host` header is not this server's loopback address (`127.0.0.1:PORT`,
 //! `localhost:PORT`, `[::1]:PORT`) is refused with 403: a page on another site cannot read the
@@ -18,7 +18,8 @@
 //! embeds (`<meta name="regionink-token">`, random at every server start, from the OS) in
 //! `X-Regionink-Token`, an `Origin` that is this server's own loopback origin, no
 //! `Sec-Fetch-Site` but `same-origin`, `Content-Type: application/json` and a body of at most
-//! [`MAX_BODY`] bytes; otherwise 403 (415 for the type, 413 for the size), with the reason. No
+//! [`MAX_BODY`] bytes; otherwise 403 (415 for the type; the server answers 413 for the size),
+//! with the reason. No
 //! CORS header is ever sent and OPTIONS is refused, so a page on another site can neither
 //! read the token nor send the request.
 
@@ -28,7 +29,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
-use tiny_http::{Header, Method, Request, Response, Server};
+use crate::http::{self, Reply, Request, Response};
 
 use super::Preview;
 
@@ -37,7 +38,7 @@ const APP_JS: &str = include_str!("page/app.js");
 const STYLE_CSS: &str = include_str!("page/style.css");
 const FAVICON_SVG: &str = include_str!("page/favicon.svg");
 
-/// At most this many event streams at once; more are answered 503 (each holds a thread).
+/// At most this many event streams at once; more are answered 503 (each holds a connection).
 const MAX_STREAMS: usize = 32;
 /// A keep-alive comment this often on a quiet stream (a closed tab is noticed by then).
 const KEEP_ALIVE: Duration = Duration::from_secs(15);
@@ -58,30 +59,21 @@ fn new_token() -> Result<String, String> {
     Ok(regionink_core::hex(&bytes))
 }
 
-/// A running server; dropping it stops it.
+/// A running server; dropping it stops it and ends its event streams.
 pub struct PreviewServer {
-    server: Arc<Server>,
+    server: Option<http::Server>,
     preview: Preview,
     addr: SocketAddr,
-    thread: Option<std::thread::JoinHandle<()>>,
 }
 
 impl PreviewServer {
     /// Serves `preview` on `127.0.0.1:port` (0: any free port).
     pub fn start(preview: Preview, port: u16) -> Result<Self, String> {
-        let server = Server::http(("127.0.0.1", port)).map_err(|e| format!("cannot serve on 127.0.0.1:{port}: {e}"))?;
-        let addr = server.server_addr().to_ip().ok_or_else(|| "the preview server has no IP address".to_string())?;
-        let server = Arc::new(server);
-        let token = new_token()?;
-        let thread = {
-            let server = server.clone();
-            let preview = preview.clone();
-            std::thread::Builder::new()
-                .name("regionink-preview".into())
-                .spawn(move || accept(&server, &preview, addr.port(), &token))
-                .map_err(|e| format!("cannot start the preview server: {e}"))?
-        };
-        Ok(Self { server, preview, addr, thread: Some(thread) })
+        let listener = http::Listener::bind(port)?;
+        let addr = listener.addr();
+        let site = Arc::new(Site::new(preview.clone(), addr.port(), new_token()?));
+        let server = listener.serve(MAX_BODY, Arc::new(move |request| site.answer(request)))?;
+        Ok(Self { server: Some(server), preview, addr })
     }
 
     /// The address it listens on.
@@ -98,95 +90,79 @@ impl PreviewServer {
 impl Drop for PreviewServer {
     fn drop(&mut self) {
         self.preview.close();
-        self.server.unblock();
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
+        drop(self.server.take());
     }
 }
 
-fn accept(server: &Server, preview: &Preview, port: u16, token: &str) {
-    let index = INDEX_HTML.replace(TOKEN_META, &format!(r#"<meta name="regionink-token" content="{token}">"#));
-    let streams = Arc::new(AtomicUsize::new(0));
-    for request in server.incoming_requests() {
-        if preview.is_closed() {
-            break;
-        }
-        let path = request.url().split('?').next().unwrap_or("").to_string();
-        let frame = frame_query(request.url());
-        if !host_allowed(&request, port) {
-            respond(
-                request,
-                text(403, "forbidden: this preview answers only requests addressed to its loopback address"),
-            );
-            continue;
+/// What every request is answered from: the preview, this server's port and token, the page.
+struct Site {
+    preview: Preview,
+    port: u16,
+    token: String,
+    index: String,
+    streams: Arc<AtomicUsize>,
+}
+
+impl Site {
+    fn new(preview: Preview, port: u16, token: String) -> Self {
+        let index = INDEX_HTML.replace(TOKEN_META, &format!(r#"<meta name="regionink-token" content="{token}">"#));
+        Self { preview, port, token, index, streams: Arc::new(AtomicUsize::new(0)) }
+    }
+
+    fn answer(&self, request: Request) -> Reply {
+        let path = request.path().to_string();
+        if !host_allowed(&request, self.port) {
+            return text(403, "forbidden: this preview answers only requests addressed to its loopback address").into();
         }
         if ACTION_ROUTES.contains(&path.as_str()) {
-            action(request, &path, preview, port, token);
-            continue;
+            return action(&request, &path, &self.preview, self.port, &self.token).into();
         }
-        if !matches!(request.method(), Method::Get | Method::Head) {
-            respond(request, text(405, "method not allowed"));
-            continue;
+        if !(request.is("GET") || request.is("HEAD")) {
+            return text(405, "method not allowed").into();
         }
         if path == "/events" {
-            if streams.fetch_add(1, Ordering::SeqCst) >= MAX_STREAMS {
-                streams.fetch_sub(1, Ordering::SeqCst);
-                respond(request, text(503, "too many event streams"));
-                continue;
+            if self.streams.fetch_add(1, Ordering::SeqCst) >= MAX_STREAMS {
+                self.streams.fetch_sub(1, Ordering::SeqCst);
+                return text(503, "too many event streams").into();
             }
-            let preview = preview.clone();
-            let open = streams.clone();
-            let spawned = std::thread::Builder::new().name("regionink-preview-events".into()).spawn(move || {
-                stream_events(request, &preview);
-                open.fetch_sub(1, Ordering::SeqCst);
-            });
-            if spawned.is_err() {
-                streams.fetch_sub(1, Ordering::SeqCst);
-            }
-            continue;
+            let (preview, open) = (self.preview.clone(), self.streams.clone());
+            let headers = [
+                ("Content-Type", "text/event-stream"),
+                ("Cache-Control", "no-cache"),
+                ("X-Content-Type-Options", "nosniff"),
+            ];
+            return Reply::Stream {
+                headers: headers.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect(),
+                body: Box::new(move |w: &mut dyn Write| {
+                    stream_events(w, &preview);
+                    open.fetch_sub(1, Ordering::SeqCst);
+                }),
+            };
         }
-        let response = route(&path, frame, preview, &index);
-        respond(request, response);
+        route(&path, frame_query(&request.url), &self.preview, &self.index).into()
     }
-}
-
-pub(crate) fn respond(request: Request, response: Response<std::io::Cursor<Vec<u8>>>) {
-    // A client that went away is not an error of the preview.
-    let _ = request.respond(response);
 }
 
 /// Whether the `Host` header names this server: anything else may be a rebinding attack.
 pub(crate) fn host_allowed(request: &Request, port: u16) -> bool {
-    let Some(host) = request.headers().iter().find(|h| h.field.equiv("Host")) else { return false };
-    let host = host.value.as_str().to_ascii_lowercase();
+    let Some(host) = request.header("Host") else { return false };
+    let host = host.to_ascii_lowercase();
     [format!("127.0.0.1:{port}"), format!("localhost:{port}"), format!("[::1]:{port}")].contains(&host)
 }
 
-pub(crate) fn header(name: &str, value: &str) -> Header {
-    Header::from_bytes(name.as_bytes(), value.as_bytes()).expect("static header names and values are valid")
-}
-
-pub(crate) fn with_common_headers(response: Response<std::io::Cursor<Vec<u8>>>) -> Response<std::io::Cursor<Vec<u8>>> {
-    response
-        .with_header(header("X-Content-Type-Options", "nosniff"))
-        .with_header(header("Cache-Control", "no-cache"))
-        .with_header(header(
-            "Content-Security-Policy",
-            "default-src 'self'; img-src 'self'; style-src 'self'; script-src 'self'; connect-src 'self'",
-        ))
-}
-
-pub(crate) fn text(status: u16, body: &str) -> Response<std::io::Cursor<Vec<u8>>> {
-    with_common_headers(
-        Response::from_string(body)
-            .with_status_code(status)
-            .with_header(header("Content-Type", "text/plain; charset=utf-8")),
+pub(crate) fn with_common_headers(response: Response) -> Response {
+    response.with_header("X-Content-Type-Options", "nosniff").with_header("Cache-Control", "no-cache").with_header(
+        "Content-Security-Policy",
+        "default-src 'self'; img-src 'self'; style-src 'self'; script-src 'self'; connect-src 'self'",
     )
 }
 
-fn asset(body: &'static str, content_type: &str) -> Response<std::io::Cursor<Vec<u8>>> {
-    with_common_headers(Response::from_string(body).with_header(header("Content-Type", content_type)))
+pub(crate) fn text(status: u16, body: &str) -> Response {
+    with_common_headers(Response::new(status, body).with_header("Content-Type", "text/plain; charset=utf-8"))
+}
+
+pub(crate) fn asset(body: &str, content_type: &str) -> Response {
+    with_common_headers(Response::new(200, body).with_header("Content-Type", content_type))
 }
 
 /// The `frame=F` of a URL's query, if any.
@@ -195,61 +171,52 @@ fn frame_query(url: &str) -> Option<i64> {
     query.split('&').find_map(|kv| kv.strip_prefix("frame=")?.parse().ok())
 }
 
-fn route(path: &str, frame: Option<i64>, preview: &Preview, index: &str) -> Response<std::io::Cursor<Vec<u8>>> {
+fn route(path: &str, frame: Option<i64>, preview: &Preview, index: &str) -> Response {
     match path {
-        "/" | "/index.html" => with_common_headers(
-            Response::from_string(index).with_header(header("Content-Type", "text/html; charset=utf-8")),
-        ),
+        "/" | "/index.html" => asset(index, "text/html; charset=utf-8"),
         "/app.js" => asset(APP_JS, "text/javascript; charset=utf-8"),
         "/style.css" => asset(STYLE_CSS, "text/css; charset=utf-8"),
         "/favicon.svg" => asset(FAVICON_SVG, "image/svg+xml"),
         "/api/state" => {
             let json = serde_json::to_string(&preview.snapshot()).unwrap_or_else(|_| "{}".into());
-            with_common_headers(
-                Response::from_string(json).with_header(header("Content-Type", "application/json; charset=utf-8")),
-            )
+            asset(&json, "application/json; charset=utf-8")
         }
         _ => match image_route(path).and_then(|(node, port)| match frame {
             Some(f) => preview.frame_image(&node, &port, f),
             None => preview.image(&node, &port),
         }) {
             Some(png) => with_common_headers(
-                Response::from_data(png.bytes.as_ref().clone()).with_header(header("Content-Type", "image/png")),
+                Response::new(200, png.bytes.as_ref().clone()).with_header("Content-Type", "image/png"),
             ),
             None => text(404, "not found"),
         },
     }
 }
 
-fn header_value(request: &Request, name: &'static str) -> Option<String> {
-    request.headers().iter().find(|h| h.field.equiv(name)).map(|h| h.value.as_str().to_string())
-}
-
-/// Why a state-changing request is refused (status, reason), or `None` when it may go on.
+/// Why a state-changing request is refused (status, reason), or `None` when it may go on. (Its
+/// body's size is bounded by the server, [`MAX_BODY`].)
 fn action_refusal(request: &Request, port: u16, token: &str) -> Option<(u16, &'static str)> {
-    if *request.method() != Method::Post {
+    if !request.is("POST") {
         return Some((405, "method not allowed: this route takes only a same-origin POST"));
     }
-    match header_value(request, "X-Regionink-Token") {
+    match request.header("X-Regionink-Token") {
         Some(t) if constant_time_eq(t.as_bytes(), token.as_bytes()) => {}
         _ => return Some((403, "forbidden: the request lacks this preview's token")),
     }
     let origins =
         [format!("http://127.0.0.1:{port}"), format!("http://localhost:{port}"), format!("http://[::1]:{port}")];
-    match header_value(request, "Origin") {
+    match request.header("Origin") {
         Some(o) if origins.contains(&o.to_ascii_lowercase()) => {}
         _ => return Some((403, "forbidden: the request does not come from this preview's page (Origin)")),
     }
-    if header_value(request, "Sec-Fetch-Site").is_some_and(|s| s != "same-origin") {
+    if request.header("Sec-Fetch-Site").is_some_and(|s| s != "same-origin") {
         return Some((403, "forbidden: the request does not come from this preview's page (Sec-Fetch-Site)"));
     }
-    let json = header_value(request, "Content-Type")
+    let json = request
+        .header("Content-Type")
         .is_some_and(|t| t.split(';').next().unwrap_or("").trim().eq_ignore_ascii_case("application/json"));
     if !json {
         return Some((415, "unsupported media type: send application/json"));
-    }
-    if request.body_length().is_some_and(|n| n > MAX_BODY) {
-        return Some((413, "the request body is too large"));
     }
     None
 }
@@ -258,7 +225,7 @@ fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 
-fn json_reply(status: u16, result: Result<serde_json::Value, String>) -> Response<std::io::Cursor<Vec<u8>>> {
+fn json_reply(status: u16, result: Result<serde_json::Value, String>) -> Response {
     let body = match result {
         Ok(mut v) => {
             v["ok"] = true.into();
@@ -267,28 +234,20 @@ fn json_reply(status: u16, result: Result<serde_json::Value, String>) -> Respons
         Err(e) => serde_json::json!({ "ok": false, "error": e }),
     };
     with_common_headers(
-        Response::from_string(body.to_string())
-            .with_status_code(status)
-            .with_header(header("Content-Type", "application/json; charset=utf-8")),
+        Response::new(status, body.to_string()).with_header("Content-Type", "application/json; charset=utf-8"),
     )
 }
 
 /// A state-changing request: checked ([`action_refusal`]), then done.
-fn action(mut request: Request, path: &str, preview: &Preview, port: u16, token: &str) {
-    if let Some((status, why)) = action_refusal(&request, port, token) {
-        respond(request, text(status, why));
-        return;
+fn action(request: &Request, path: &str, preview: &Preview, port: u16, token: &str) -> Response {
+    if let Some((status, why)) = action_refusal(request, port, token) {
+        return text(status, why);
     }
-    let mut body = Vec::new();
-    use std::io::Read;
-    if request.as_reader().take(MAX_BODY as u64 + 1).read_to_end(&mut body).is_err() || body.len() > MAX_BODY {
-        respond(request, text(413, "the request body is too large or unreadable"));
-        return;
-    }
+    let body = &request.body;
     let parsed: Result<serde_json::Value, String> = if body.iter().all(u8::is_ascii_whitespace) {
         Ok(serde_json::json!({}))
     } else {
-        serde_json::from_slice(&body).map_err(|e| format!("the request is not JSON: {e}"))
+        serde_json::from_slice(body).map_err(|e| format!("the request is not JSON: {e}"))
     };
     let result = parsed.and_then(|v| match path {
         "/api/set" => {
@@ -313,7 +272,7 @@ fn action(mut request: Request, path: &str, preview: &Preview, port: u16, token:
         }
     });
     let status = if result.is_ok() { 200 } else { 422 };
-    respond(request, json_reply(status, result));
+    json_reply(status, result)
 }
 
 /// `/image/NODE/PORT` with both segments percent-decoded; `None` for any other shape.
@@ -326,17 +285,14 @@ fn image_route(path: &str) -> Option<(String, String)> {
 }
 
 /// Streams the state as server-sent events until the client goes away or the preview closes.
-fn stream_events(request: Request, preview: &Preview) {
-    let mut writer = request.into_writer();
-    let head = "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\nCache-Control: no-cache\r\n\
-                X-Content-Type-Options: nosniff\r\nConnection: close\r\n\r\n";
+fn stream_events(writer: &mut dyn Write, preview: &Preview) {
     let mut state = preview.snapshot();
     let send = |w: &mut dyn Write, state: &super::State| -> std::io::Result<()> {
         let json = serde_json::to_string(state).unwrap_or_else(|_| "{}".into());
         write!(w, "event: state\nid: {}\ndata: {json}\n\n", state.version)?;
         w.flush()
     };
-    if writer.write_all(head.as_bytes()).and_then(|()| send(&mut writer, &state)).is_err() {
+    if send(writer, &state).is_err() {
         return;
     }
     loop {
@@ -346,7 +302,7 @@ fn stream_events(request: Request, preview: &Preview) {
         let sent = match preview.wait_newer(state.version, KEEP_ALIVE) {
             Some(newer) => {
                 state = newer;
-                send(&mut writer, &state)
+                send(writer, &state)
             }
             None => writer.write_all(b": keep-alive\n\n").and_then(|()| writer.flush()),
         };
