@@ -170,14 +170,21 @@ fn accept(listener: &TcpListener, stop: &AtomicBool, max_body: usize, handler: &
             let _ = write_response(&mut stream, &Response::new(503, "too many connections"), false, false);
             continue;
         }
-        let (handler, count) = (handler.clone(), open.clone());
-        let spawned = std::thread::Builder::new().name("regionink-http-connection".into()).spawn(move || {
+        let (handler, slot) = (handler.clone(), Slot(open.clone()));
+        // The slot is given back when the thread ends, a panic included, or when it cannot start.
+        let _ = std::thread::Builder::new().name("regionink-http-connection".into()).spawn(move || {
+            let _slot = slot;
             connection(stream, max_body, &handler);
-            count.fetch_sub(1, Ordering::SeqCst);
         });
-        if spawned.is_err() {
-            open.fetch_sub(1, Ordering::SeqCst);
-        }
+    }
+}
+
+/// One taken place of a bounded count, given back when dropped.
+pub struct Slot(pub Arc<AtomicUsize>);
+
+impl Drop for Slot {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::SeqCst);
     }
 }
 

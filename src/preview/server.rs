@@ -125,7 +125,8 @@ impl Site {
                 self.streams.fetch_sub(1, Ordering::SeqCst);
                 return text(503, "too many event streams").into();
             }
-            let (preview, open) = (self.preview.clone(), self.streams.clone());
+            // Given back when the stream ends, or when its body is never written (HEAD).
+            let (preview, slot) = (self.preview.clone(), http::Slot(self.streams.clone()));
             let headers = [
                 ("Content-Type", "text/event-stream"),
                 ("Cache-Control", "no-cache"),
@@ -134,8 +135,8 @@ impl Site {
             return Reply::Stream {
                 headers: headers.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect(),
                 body: Box::new(move |w: &mut dyn Write| {
+                    let _slot = slot;
                     stream_events(w, &preview);
-                    open.fetch_sub(1, Ordering::SeqCst);
                 }),
             };
         }
@@ -315,6 +316,21 @@ fn stream_events(writer: &mut dyn Write, preview: &Preview) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn head_requests_on_the_event_stream_give_their_place_back() {
+        use std::io::Read;
+        let server = PreviewServer::start(Preview::new(std::path::Path::new("g.ron")), 0).unwrap();
+        let addr = server.addr();
+        for _ in 0..MAX_STREAMS + 8 {
+            let mut s = std::net::TcpStream::connect(addr).unwrap();
+            s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+            write!(s, "HEAD /events HTTP/1.1\r\nHost: {addr}\r\n\r\n").unwrap();
+            let mut all = String::new();
+            s.read_to_string(&mut all).unwrap();
+            assert!(all.starts_with("HTTP/1.1 200 OK\r\n") && all.contains("text/event-stream"), "{all}");
+        }
+    }
 
     #[test]
     fn a_frame_is_read_from_the_query() {

@@ -9,6 +9,7 @@
 //!   OPTIMIZE_BENCH=models cargo bench -p regionink-optimize --bench optimize   # only the models
 //!   OPTIMIZE_BENCH=growth cargo bench -p regionink-optimize --bench optimize   # only R's growth
 //!   OPTIMIZE_BENCH=car cargo bench -p regionink-optimize --bench optimize      # only the car-scale drawing
+//!   OPTIMIZE_BENCH=tolerance cargo bench -p regionink-optimize --bench optimize # only the 10,000-curve terms
 //!
 //! The car-scale drawing is `regionink_planar::synthetic::busy_drawing`, the planar bench's
 //! (1920 x 1080, 2x buffers; ~1,000 curves and ~300 regions after prefilter), so the figures
@@ -218,6 +219,27 @@ fn terms_only(label: &str, lines: &Lines, buffers: &Buffers, later: u32) {
             per_step(&objective, Term::Perceptual, &z),
             per_step(&objective, Term::Density, &z),
         );
+        // R at other tolerances of the bounded closure: its time and its error (value, and the
+        // gradient in the max norm relative to the exact gradient's largest entry).
+        let mut g_exact = vec![0.0; z.len()];
+        let reference = exact::evaluate(region, &z, RegionGradient::Path, Some(&mut g_exact));
+        let scale = g_exact.iter().map(|g: &f64| g.abs()).fold(0.0, f64::max).max(f64::MIN_POSITIVE);
+        for tolerance in [1e-4, 3e-4, 1e-3] {
+            let loose = region.clone().with_tolerance(tolerance);
+            let mut g = vec![0.0; z.len()];
+            let ms = time_ms(5, || {
+                g.iter_mut().for_each(|g| *g = 0.0);
+                loose.evaluate(&z, RegionGradient::Path, Some(&mut g));
+            });
+            let value = loose.evaluate(&z, RegionGradient::Path, None);
+            let interior = |v: &usize| z[*v] < 1.0;
+            let worst = (0..z.len()).filter(interior).map(|v| (g[v] - g_exact[v]).abs()).fold(0.0, f64::max);
+            println!(
+                "    R at tolerance {tolerance:e}: {ms:.1} ms, value within {:.1e}, gradient within {:.1e}",
+                (value - reference).abs() / reference.max(f64::MIN_POSITIVE),
+                worst / scale
+            );
+        }
     }
 }
 
@@ -310,6 +332,10 @@ fn main() {
     match std::env::var("OPTIMIZE_BENCH").as_deref() {
         Ok("models") => return models(),
         Ok("growth") => return growth(),
+        Ok("tolerance") => {
+            let (lines, buffers) = regionink_planar::synthetic::busy_drawing_with(46, 63, 2500);
+            return terms_only("10,000-curve synthetic drawing", &lines, &buffers, 2);
+        }
         Ok("car") => {
             let (lines, buffers) = regionink_planar::synthetic::busy_drawing();
             return bench("car-scale synthetic drawing", &lines, &buffers);
