@@ -1,7 +1,8 @@
 //! The small blocking HTTP/1.1 server under the live preview and the batch status page: requests
 //! parsed by `httparse`, one thread per connection (at most [`MAX_CONNECTIONS`]), keep-alive
 //! with an idle timeout, bodies by `Content-Length` only, and a streamed reply (server-sent
-//! events) that owns its connection until it ends.
+//! events) that owns its connection until it ends. A client that stops reading is dropped after
+//! 30 s (`STALLED`).
 //!
 //! It replaced tiny_http 0.12, whose connection pool could leave a new connection queued behind
 //! kept-alive ones when several arrived at once on a busy machine: a picture of the preview
@@ -17,6 +18,8 @@ use std::time::Duration;
 pub const MAX_CONNECTIONS: usize = 64;
 /// A kept-alive connection with no new request for this long is closed.
 const IDLE: Duration = Duration::from_secs(10);
+/// A client that takes no bytes for this long (a stalled tab) is dropped.
+const STALLED: Duration = Duration::from_secs(30);
 /// The largest request head (request line and headers).
 const MAX_HEAD: usize = 16 * 1024;
 /// The most headers a request may have.
@@ -199,6 +202,7 @@ enum ReadFailure {
 /// Serves the requests of one connection until it closes, idles out or asks to close.
 fn connection(stream: TcpStream, max_body: usize, handler: &Handler) {
     let _ = stream.set_read_timeout(Some(IDLE));
+    let _ = stream.set_write_timeout(Some(STALLED));
     let _ = stream.set_nodelay(true);
     let Ok(mut writer) = stream.try_clone() else { return };
     let mut reader = BufReader::new(stream);
