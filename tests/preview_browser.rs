@@ -317,7 +317,7 @@ fn browser_sees_edits_errors_and_fixes_live() {
     tab.eval("window.__sameDocument = 'yes'");
 
     // An edit: new pictures arrive by themselves.
-    save(&graph, &GRAPH.replace("azimuth: 30.0", "azimuth: 80.0"));
+    save(graph, &GRAPH.replace("azimuth: 30.0", "azimuth: 80.0"));
     let new_normals =
         thumb(tab, "normals", "a new normals picture", &format!("img.getAttribute('src') !== '{first_normals}'"));
     thumb(tab, "lines", "a new lines picture", &format!("img.getAttribute('src') !== '{first_lines}'"));
@@ -327,7 +327,7 @@ fn browser_sees_edits_errors_and_fixes_live() {
     screenshot(tab, "2-edited");
 
     // A broken graph: the located error inline; the last pictures stay.
-    save(&graph, &GRAPH.replace("(stage: \"camera\",", "(stage: \"camera\""));
+    save(graph, &GRAPH.replace("(stage: \"camera\",", "(stage: \"camera\""));
     let error = tab.wait_for(
         "the graph's error",
         "(() => { const e = document.getElementById('error'); return !e.hidden && e.innerText.includes('g.ron:5:') ? e.innerText : null; })()",
@@ -338,7 +338,7 @@ fn browser_sees_edits_errors_and_fixes_live() {
     screenshot(tab, "3-broken");
 
     // Fixed: the error goes; the pictures are the fixed graph's.
-    save(&graph, &GRAPH.replace("azimuth: 30.0", "azimuth: 80.0"));
+    save(graph, &GRAPH.replace("azimuth: 30.0", "azimuth: 80.0"));
     tab.wait_for(
         "the error cleared",
         "document.getElementById('error').hidden && document.body.dataset.phase === 'ok'",

@@ -41,7 +41,7 @@ impl<T: Pod> Visitor<'_> for PodVisitor<T> {
 
     fn visit_bytes<E: de::Error>(self, bytes: &[u8]) -> Result<Vec<T>, E> {
         let size = std::mem::size_of::<T>();
-        if size == 0 || bytes.len() % size != 0 {
+        if size == 0 || !bytes.len().is_multiple_of(size) {
             return Err(E::invalid_length(bytes.len(), &self));
         }
         let mut out = vec![T::zeroed(); bytes.len() / size];
