@@ -53,6 +53,13 @@ pub struct Priorities {
     /// itself (NaN where none; empty when `prior` is): a curve whose variable ended as its prior
     /// said takes it, so a variable that joins lines the keyframes decided apart keeps them apart.
     pub curve_prior: Vec<f32>,
+    /// Coherence across frames: per curve of the map, empty unless its keyframes kept part of it
+    /// and deleted the rest (a junction of theirs missing at this frame joined two of their
+    /// curves into one); then per segment ([`crate::planar::Curve::segments`]), 1 where they
+    /// kept it, 0 where they deleted it, NaN where they say nothing. `threshold` draws the kept
+    /// part of such a curve when it deletes the curve. Empty outside a shot.
+    #[serde(default)]
+    pub part_prior: Vec<Vec<f32>>,
 }
 
 impl Priorities {

@@ -6,7 +6,7 @@ use regionink_core::stage::{outputs, typed_input};
 use regionink_core::{
     Context, Inputs, Outputs, Params, PlanarMap, PortSpec, PriorityIndex, Stage, StageError, Value, ValueKind,
 };
-use regionink_planar::correspond::{between_keyframes, need_lines};
+use regionink_planar::correspond::{MIXED_PX, SegmentGrid, between_keyframes, need_lines, segment_pieces};
 use regionink_planar::debug::stroke_curves;
 use regionink_planar::simplified::{opaque_image, priorities_in, white_pixmap};
 use regionink_planar::threshold::kept_curves;
@@ -29,7 +29,7 @@ impl Stage for OptimizeStage {
         "optimize"
     }
     fn version(&self) -> u32 {
-        6
+        7
     }
     fn doc(&self) -> &'static str {
         "Optimizes a keep-priority z per variable of a prefiltered planar map (SPEC 5): S = w1 R + w2 P + w3 D, \
@@ -72,7 +72,7 @@ impl Stage for OptimizeStage {
             Ok(())
         };
         let objective = Objective::new(map, p.settings_for(map)?);
-        let (prior, curve_prior) = priors_of(ctx, inputs, map, p)?;
+        let Priors { temporal: prior, curve: curve_prior, part: part_prior } = priors_of(ctx, inputs, map, p)?;
         if !prior.prior.is_empty() {
             ctx.progress_message(&format!("{} of {} priorities have a prior", prior.covered(), prior.prior.len()));
         }
@@ -84,6 +84,7 @@ impl Stage for OptimizeStage {
         let mut priorities = run_with_prior(map, &objective, schedule, &prior, &mut on_round)?;
         priorities.prior = nan_for_none(&prior.prior);
         priorities.curve_prior = nan_for_none(&curve_prior);
+        priorities.part_prior = part_prior;
         Ok(outputs([("priorities", Value::Priorities(Arc::new(priorities)))]))
     }
 }
@@ -95,17 +96,12 @@ fn keyframes_of(p: &OptimizeParams, frame: i64) -> Vec<i64> {
 
 /// The priors of this frame from the keyframes the engine handed over, per priority (the
 /// temporal term's) and per curve; none at frame 0 or without `keyframe_stride`.
-fn priors_of(
-    ctx: &Context,
-    inputs: &Inputs,
-    map: &PlanarMap,
-    p: &OptimizeParams,
-) -> Result<(Temporal, Vec<Option<f32>>), StageError> {
+fn priors_of(ctx: &Context, inputs: &Inputs, map: &PlanarMap, p: &OptimizeParams) -> Result<Priors, StageError> {
     let keyframes = ctx.keyframes();
     let frame = ctx.frame().frame;
     let asked = keyframes_of(p, frame);
     if asked.is_empty() {
-        return Ok((Temporal::default(), Vec::new()));
+        return Ok(Priors::default());
     }
     let lines: &Arc<regionink_core::Lines> = typed_input(inputs, "lines").map_err(|_| need_lines())?;
     let handed: Vec<i64> = keyframes.iter().map(|k| k.frame).collect();
@@ -115,7 +111,13 @@ fn priors_of(
         PriorityIndex::Variables => temporal::by_variable(map, &curve_pieces),
         PriorityIndex::Curves => curve_pieces.clone(),
     };
+    // One bag of pieces per segment of every curve, for the priors of curves' parts.
+    let grid = SegmentGrid::new(lines);
+    let segment_bags: Vec<Vec<Vec<temporal::Piece>>> =
+        map.curves.iter().map(|c| segment_pieces(&grid, &map.vertices, c)).collect();
+    let flat_bags: Vec<Vec<temporal::Piece>> = segment_bags.iter().flatten().cloned().collect();
     let (mut priors, mut curve_priors) = (Vec::with_capacity(2), Vec::with_capacity(2));
+    let mut segment_priors = Vec::with_capacity(2);
     for k in keyframes {
         let (Ok(key_map), Ok(key_lines)) =
             (typed_input::<PlanarMap>(&k.inputs, "map"), typed_input::<regionink_core::Lines>(&k.inputs, "lines"))
@@ -128,6 +130,7 @@ fn priors_of(
         let key_pieces = temporal::curve_pieces(key_map, key_lines);
         priors.push(temporal::keyframe_prior(&pieces, &key_pieces, &decided));
         curve_priors.push(temporal::keyframe_prior(&curve_pieces, &key_pieces, &decided));
+        segment_priors.push(temporal::keyframe_prior(&flat_bags, &key_pieces, &decided));
     }
     let between = |of: &[Vec<Option<f32>>]| match of {
         [first, second] => temporal::decided(&temporal::interpolate(first, second, t)),
@@ -138,7 +141,54 @@ fn priors_of(
         1 => p.hold_at_keyframes,
         _ => p.hold_between_keyframes,
     };
-    Ok((Temporal { prior: between(&priors), hold }, between(&curve_priors)))
+    Ok(Priors {
+        temporal: Temporal { prior: between(&priors), hold },
+        curve: between(&curve_priors),
+        part: part_priors(map, &between(&segment_priors)),
+    })
+}
+
+/// What the keyframes say of this frame: per priority (the temporal term's), per curve, and per
+/// segment of the curves whose keyframes kept part and deleted part.
+#[derive(Default)]
+struct Priors {
+    temporal: Temporal,
+    curve: Vec<Option<f32>>,
+    part: Vec<Vec<f32>>,
+}
+
+/// `Priorities::part_prior` from the decided prior of every segment of every curve (curve by
+/// curve, in order): a segment the keyframes say nothing of (one too short to look up, or off
+/// their lines) takes the decision of the nearest one before it, else after it, on its curve; a
+/// curve is mixed when at least [`MIXED_PX`] of it is on either side.
+fn part_priors(map: &PlanarMap, segment_prior: &[Option<f32>]) -> Vec<Vec<f32>> {
+    let mut at = 0;
+    let mut out = Vec::with_capacity(map.curves.len());
+    for curve in &map.curves {
+        let lengths: Vec<f64> =
+            curve.segments().map(|[a, b]| map.vertices[a as usize].distance(map.vertices[b as usize])).collect();
+        let mut said: Vec<Option<f32>> = segment_prior[at..at + lengths.len()].to_vec();
+        at += lengths.len();
+        let mut last = None;
+        for s in said.iter_mut() {
+            *s = s.or(last);
+            last = *s;
+        }
+        let mut next = None;
+        for s in said.iter_mut().rev() {
+            *s = s.or(next);
+            next = *s;
+        }
+        let on = |kept: bool| -> f64 {
+            said.iter().zip(&lengths).filter(|(s, _)| s.is_some_and(|z| (z >= 0.5) == kept)).map(|(_, l)| l).sum()
+        };
+        out.push(if on(true) >= MIXED_PX && on(false) >= MIXED_PX {
+            said.iter().map(|s| s.unwrap_or(f32::NAN)).collect()
+        } else {
+            Vec::new()
+        });
+    }
+    if out.iter().all(Vec::is_empty) { Vec::new() } else { out }
 }
 
 fn nan_for_none(prior: &[Option<f32>]) -> Vec<f32> {
@@ -198,5 +248,46 @@ impl Stage for PrioritiesImageStage {
         };
         stroke_curves(&mut pixmap, map, p.width, &ink);
         Ok(outputs([("image", opaque_image(pixmap))]))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Segment priors for `map` (curve by curve) from `f(curve, segment, count)`.
+    fn segment_priors(map: &PlanarMap, f: impl Fn(usize, usize, usize) -> Option<f32>) -> Vec<Option<f32>> {
+        let mut out = Vec::new();
+        for (i, c) in map.curves.iter().enumerate() {
+            let n = c.segments().count();
+            out.extend((0..n).map(|k| f(i, k, n)));
+        }
+        out
+    }
+
+    #[test]
+    fn a_curve_is_mixed_when_its_keyframes_kept_enough_of_it_and_deleted_enough() {
+        let map = regionink_planar::synthetic::random_map(3, 320, 200, 12);
+        let length = |c: usize| -> f64 {
+            map.curves[c].segments().map(|[a, b]| map.vertices[a as usize].distance(map.vertices[b as usize])).sum()
+        };
+        let target = (0..map.curves.len())
+            .find(|&c| map.curves[c].segments().count() >= 4 && length(c) > 6.0 * MIXED_PX)
+            .expect("a long curve of several segments");
+        // The target: its first half kept, a segment with no say, the rest deleted; every other
+        // curve decided one way whole.
+        let priors = segment_priors(&map, |c, k, n| match (c == target, k) {
+            (true, k) if k == n / 2 => None,
+            (true, k) => Some(if k < n / 2 { 1.0 } else { 0.0 }),
+            (false, _) => Some(1.0),
+        });
+        let parts = part_priors(&map, &priors);
+        assert_eq!(parts.len(), map.curves.len());
+        let n = map.curves[target].segments().count();
+        let expected: Vec<f32> = (0..n).map(|k| if k <= n / 2 { 1.0 } else { 0.0 }).collect();
+        assert_eq!(parts[target], expected, "the segment with no say takes the one before it");
+        assert!(parts.iter().enumerate().all(|(c, p)| c == target || p.is_empty()), "only the target is mixed");
+        // Nothing mixed: no part priors at all.
+        assert!(part_priors(&map, &segment_priors(&map, |_, _, _| Some(0.0))).is_empty());
     }
 }

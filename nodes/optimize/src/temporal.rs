@@ -161,6 +161,7 @@ mod tests {
             weights: [1.0; 3],
             prior: Vec::new(),
             curve_prior: Vec::new(),
+            part_prior: Vec::new(),
         };
         let drew = kept_at_keyframe(&map, &priorities, 0.1).unwrap();
         assert_eq!(drew[window], 1.0, "kept from tau up, though below 0.5");

@@ -27,6 +27,9 @@ pub const PIECE_PX: f64 = 2.0;
 /// The share of a variable's length that must lie on edges a keyframe drew for it to take that
 /// keyframe's prior.
 pub const MIN_SHARED: f64 = 0.5;
+/// A curve is mixed when its keyframes kept at least this much of it (px) and deleted at least
+/// this much: `threshold` then draws its kept part when it deletes it (`Priorities::part_prior`).
+pub const MIXED_PX: f64 = 4.0 * PIECE_PX;
 /// A priority whose pieces on lines are shorter than this (px) takes no prior: it is one lookup
 /// at a junction, where the lines that meet all pass within reach, so the edge it finds may be
 /// another line's (one a keyframe deleted), and holding it there opens the regions it closes.
@@ -113,24 +116,26 @@ pub fn curve_pieces(map: &PlanarMap, lines: &Lines) -> Vec<Vec<Piece>> {
 
 /// Per curve (its vertices indexing `vertices`): the pieces of it that lie on the lines of `grid`.
 pub fn pieces_of(grid: &SegmentGrid, vertices: &[DVec2], curves: &[Curve]) -> Vec<Vec<Piece>> {
-    let mut out: Vec<Vec<Piece>> = vec![Vec::new(); curves.len()];
-    for (curve, bag) in curves.iter().zip(&mut out) {
-        let points: Vec<DVec2> = curve.vertices.iter().map(|&v| vertices[v as usize]).collect();
-        let n = points.len();
-        let count = if curve.closed && n > 2 { n } else { n.saturating_sub(1) };
-        for k in 0..count {
-            let (a, b) = (points[k], points[(k + 1) % n]);
+    curves.iter().map(|c| segment_pieces(grid, vertices, c).into_iter().flatten().collect()).collect()
+}
+
+/// Per segment of `curve` (in [`Curve::segments`] order): the pieces of it that lie on the lines
+/// of `grid`.
+pub fn segment_pieces(grid: &SegmentGrid, vertices: &[DVec2], curve: &Curve) -> Vec<Vec<Piece>> {
+    curve
+        .segments()
+        .map(|[a, b]| {
+            let (a, b) = (vertices[a as usize], vertices[b as usize]);
             let length = a.distance(b);
             let pieces = (length / PIECE_PX).ceil().max(1.0);
-            for j in 0..pieces as usize {
-                let middle = a.lerp(b, (j as f64 + 0.5) / pieces);
-                if let Some((edge, point)) = grid.edge_near(middle) {
-                    bag.push(Piece { edge, point, length: length / pieces });
-                }
-            }
-        }
-    }
-    out
+            (0..pieces as usize)
+                .filter_map(|j| {
+                    let (edge, point) = grid.edge_near(a.lerp(b, (j as f64 + 0.5) / pieces))?;
+                    Some(Piece { edge, point, length: length / pieces })
+                })
+                .collect()
+        })
+        .collect()
 }
 
 /// What one keyframe says of a frame's priorities: per priority of the frame, the

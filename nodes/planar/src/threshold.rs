@@ -13,6 +13,11 @@
 //! The rule, and why the outline is kept rather than the inner curves dropped, are in
 //! [`crate::silhouettes`]; [`threshold_with`] switches it off.
 //!
+//! **Parts of deleted curves (issue 18, in a shot):** a deleted curve whose keyframes kept part
+//! of it (`Priorities::part_prior`: a junction of theirs missing at this frame joined a kept line
+//! to a deleted one) has that part drawn as a line hanging from its junction into the merged
+//! region (`kept_parts`); it ends inside the region, so it changes no region.
+//!
 //! **Invariant (checked on every run, and an error if it fails):** the rebuilt map has exactly
 //! the merged regions the union-find tracked — every original region lies in one rebuilt
 //! region, two original regions share a rebuilt region exactly when they were merged, and every
@@ -35,6 +40,14 @@ use serde::{Deserialize, Serialize};
 /// the low mark of the optimizer's intermittent thresholding).
 pub const TAU: f32 = 0.1;
 
+/// A kept part of a deleted curve (`kept_parts`) this close to a kept line is a near-duplicate of
+/// it and is not drawn (px).
+const DUPLICATE_PX: f64 = 2.0;
+
+/// The shortest kept part of a deleted curve that is drawn (px): shorter ones are mostly a few
+/// pieces matched to another line of the keyframe where lines meet at a grazing angle.
+const MIN_PART_PX: f64 = 24.0;
+
 /// Regions smaller than this (px^2) are degenerate slivers, followed rather than located.
 const DEGENERATE_AREA: f64 = 1e-6;
 
@@ -52,7 +65,10 @@ pub fn kept_curves(map: &PlanarMap, p: &Priorities, tau: f32) -> Result<Vec<bool
         )));
     }
     let priors_fit = (p.prior.is_empty() || p.prior.len() == expected)
-        && (p.curve_prior.is_empty() || p.curve_prior.len() == map.curves.len());
+        && (p.curve_prior.is_empty() || p.curve_prior.len() == map.curves.len())
+        && (p.part_prior.is_empty()
+            || p.part_prior.len() == map.curves.len()
+                && p.part_prior.iter().zip(&map.curves).all(|(s, c)| s.is_empty() || s.len() == c.segments().count()));
     if !priors_fit {
         return Err(StageError::new(
             "the priorities' keyframe priors do not fit the map (were they optimized on another map?)",
@@ -157,7 +173,8 @@ pub fn threshold_with(
 ) -> Result<Simplified, StageError> {
     let mut keep = kept_curves(map, p, tau)?;
     let restored = if silhouettes { keep_silhouettes(map, &mut keep) } else { Restored::default() };
-    let mut s = rebuild(map, &keep, tau, buffers, colour_seed)?;
+    let parts = kept_parts(map, p, &keep);
+    let mut s = rebuild_with_parts(map, &keep, &parts, tau, buffers, colour_seed)?;
     s.restored_outlines = restored.outlines;
     s.restored_outline_curves = restored.curves;
     Ok(s)
@@ -169,12 +186,109 @@ pub fn unsimplified(map: &PlanarMap, buffers: &Buffers, colour_seed: u64) -> Res
     rebuild(map, &vec![true; map.curves.len()], 0.0, buffers, colour_seed)
 }
 
+/// In a shot, the segments of deleted curves that their keyframes kept (`Priorities::part_prior`):
+/// a curve that joins, at this frame only, a line the keyframes kept to one they deleted keeps
+/// drawing the kept one, as a line hanging into the region its deletion merges. A run of kept
+/// segments is drawn when it starts at an end of its curve shared with a kept curve (so it never
+/// floats), is at least [`MIN_PART_PX`] long, and is not beside a kept line (a near-duplicate).
+fn kept_parts(map: &PlanarMap, p: &Priorities, keep: &[bool]) -> Vec<[DVec2; 2]> {
+    if p.part_prior.len() != map.curves.len() {
+        return Vec::new();
+    }
+    let mut kept_ends = std::collections::HashSet::new();
+    for (c, _) in map.curves.iter().zip(keep).filter(|(c, k)| **k && !c.closed) {
+        if let (Some(&first), Some(&last)) = (c.vertices.first(), c.vertices.last()) {
+            kept_ends.extend([first, last]);
+        }
+    }
+    // The kept curves' segments on a grid: a part beside one of them is its near-duplicate (two
+    // lines on the same mesh edge, one the keyframes kept), which would draw the line twice.
+    let cell = 4.0 * DUPLICATE_PX;
+    let key = |p: DVec2| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
+    let mut grid: std::collections::HashMap<(i64, i64), Vec<[u32; 2]>> = std::collections::HashMap::new();
+    for (c, _) in map.curves.iter().zip(keep).filter(|(_, k)| **k) {
+        for s in c.segments() {
+            let [a, b] = s.map(|v| map.vertices[v as usize]);
+            let (lo, hi) = (key(a.min(b) - DVec2::splat(DUPLICATE_PX)), key(a.max(b) + DVec2::splat(DUPLICATE_PX)));
+            for y in lo.1..=hi.1 {
+                for x in lo.0..=hi.0 {
+                    grid.entry((x, y)).or_default().push(s);
+                }
+            }
+        }
+    }
+    // The kept lines that meet a curve at its ends are beside it there, not duplicates of it.
+    let beside_a_kept_line = |p: DVec2, ends: [u32; 2]| {
+        grid.get(&key(p)).is_some_and(|list| {
+            list.iter().filter(|s| !s.iter().any(|v| ends.contains(v))).any(|s| {
+                let [a, b] = s.map(|v| map.vertices[v as usize]);
+                let ab = b - a;
+                let t = if ab.length_squared() > 0.0 {
+                    ((p - a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                (a + ab * t).distance(p) < DUPLICATE_PX
+            })
+        })
+    };
+    let mut parts = Vec::new();
+    for ((c, &kept), prior) in map.curves.iter().zip(keep).zip(&p.part_prior) {
+        if kept || prior.is_empty() {
+            continue;
+        }
+        let segments: Vec<[u32; 2]> = c.segments().collect();
+        let ends = [c.vertices[0], c.vertices[c.vertices.len() - 1]];
+        let drawn: Vec<bool> = segments
+            .iter()
+            .zip(prior)
+            .map(|(s, &z)| {
+                let [a, b] = s.map(|v| map.vertices[v as usize]);
+                z >= 0.5 && !beside_a_kept_line((a + b) / 2.0, ends)
+            })
+            .collect();
+        let mut k = 0;
+        while k < segments.len() {
+            if !drawn.get(k).copied().unwrap_or(false) {
+                k += 1;
+                continue;
+            }
+            let start = k;
+            while k < segments.len() && drawn.get(k).copied().unwrap_or(false) {
+                k += 1;
+            }
+            let attached = !c.closed
+                && ((start == 0 && kept_ends.contains(&segments[0][0]))
+                    || (k == segments.len() && kept_ends.contains(&segments[k - 1][1])));
+            let run: Vec<[DVec2; 2]> = segments[start..k].iter().map(|s| s.map(|v| map.vertices[v as usize])).collect();
+            let long = run.iter().map(|[a, b]| a.distance(*b)).sum::<f64>() >= MIN_PART_PX;
+            if attached && long {
+                parts.extend(run);
+            }
+        }
+    }
+    parts
+}
+
 /// Rebuilds `map` from the curves whose `keep` flag is set (one per curve), merging the regions
 /// the others separated; `tau` is recorded in the result as the threshold that decided `keep`.
 /// `buffers` and `colour_seed` as in [`threshold`].
 pub fn rebuild(
     map: &PlanarMap,
     keep: &[bool],
+    tau: f32,
+    buffers: &Buffers,
+    colour_seed: u64,
+) -> Result<Simplified, StageError> {
+    rebuild_with_parts(map, keep, &[], tau, buffers, colour_seed)
+}
+
+/// [`rebuild`], also drawing `parts`: segments of deleted curves, each a piece of a curve short of
+/// its whole, so they end inside the merged region and never separate regions.
+fn rebuild_with_parts(
+    map: &PlanarMap,
+    keep: &[bool],
+    parts: &[[DVec2; 2]],
     tau: f32,
     buffers: &Buffers,
     colour_seed: u64,
@@ -199,6 +313,7 @@ pub fn rebuild(
         .zip(keep)
         .filter(|(_, k)| **k)
         .flat_map(|(c, _)| c.segments().map(|[a, b]| [map.vertices[a as usize], map.vertices[b as usize]]))
+        .chain(parts.iter().copied())
         .collect();
     // The kept curves are constraint chains of the original triangulation: rebuilt without
     // snapping or merging they give the same geometry, with no new crossing.
