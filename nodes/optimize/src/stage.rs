@@ -106,16 +106,17 @@ fn priors_of(ctx: &Context, inputs: &Inputs, map: &PlanarMap, p: &OptimizeParams
     let lines: &Arc<regionink_core::Lines> = typed_input(inputs, "lines").map_err(|_| need_lines())?;
     let handed: Vec<i64> = keyframes.iter().map(|k| k.frame).collect();
     let t = between_keyframes(frame, &asked, &handed)?;
-    let curve_pieces = temporal::curve_pieces(map, lines);
+    // Each curve's pieces looked up once, segment by segment: the per-segment bags give the
+    // priors of curves' parts, and flattened per curve the curves' own.
+    let grid = SegmentGrid::new(lines);
+    let segment_bags: Vec<Vec<Vec<temporal::Piece>>> =
+        map.curves.iter().map(|c| segment_pieces(&grid, &map.vertices, c)).collect();
+    let curve_pieces: Vec<Vec<temporal::Piece>> = segment_bags.iter().map(|s| s.concat()).collect();
+    let flat_bags: Vec<Vec<temporal::Piece>> = segment_bags.into_iter().flatten().collect();
     let pieces = match p.ablation.index() {
         PriorityIndex::Variables => temporal::by_variable(map, &curve_pieces),
         PriorityIndex::Curves => curve_pieces.clone(),
     };
-    // One bag of pieces per segment of every curve, for the priors of curves' parts.
-    let grid = SegmentGrid::new(lines);
-    let segment_bags: Vec<Vec<Vec<temporal::Piece>>> =
-        map.curves.iter().map(|c| segment_pieces(&grid, &map.vertices, c)).collect();
-    let flat_bags: Vec<Vec<temporal::Piece>> = segment_bags.iter().flatten().cloned().collect();
     let (mut priors, mut curve_priors) = (Vec::with_capacity(2), Vec::with_capacity(2));
     let mut segment_priors = Vec::with_capacity(2);
     for k in keyframes {

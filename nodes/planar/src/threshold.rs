@@ -24,7 +24,7 @@
 //! rebuilt region holds at least one original region. No gaps, no leaks. (Degenerate slivers
 //! under 1e-6 px^2, which only a map that was not prefiltered has, follow their merged group.)
 
-use crate::build::{Tolerances, build_topology};
+use crate::build::{Tolerances, build_topology, closest};
 use crate::debug::colour;
 use crate::silhouettes::{Restored, keep_silhouettes};
 use glam::DVec2;
@@ -192,7 +192,8 @@ pub fn unsimplified(map: &PlanarMap, buffers: &Buffers, colour_seed: u64) -> Res
 /// segments is drawn when it starts at an end of its curve shared with a kept curve (so it never
 /// floats), is at least [`MIN_PART_PX`] long, and is not beside a kept line (a near-duplicate).
 fn kept_parts(map: &PlanarMap, p: &Priorities, keep: &[bool]) -> Vec<[DVec2; 2]> {
-    if p.part_prior.len() != map.curves.len() {
+    let mixed_and_deleted = |(c, &kept): (usize, &bool)| !kept && !p.part_prior[c].is_empty();
+    if p.part_prior.len() != map.curves.len() || !keep.iter().enumerate().any(mixed_and_deleted) {
         return Vec::new();
     }
     let mut kept_ends = std::collections::HashSet::new();
@@ -222,13 +223,7 @@ fn kept_parts(map: &PlanarMap, p: &Priorities, keep: &[bool]) -> Vec<[DVec2; 2]>
         grid.get(&key(p)).is_some_and(|list| {
             list.iter().filter(|s| !s.iter().any(|v| ends.contains(v))).any(|s| {
                 let [a, b] = s.map(|v| map.vertices[v as usize]);
-                let ab = b - a;
-                let t = if ab.length_squared() > 0.0 {
-                    ((p - a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0)
-                } else {
-                    0.0
-                };
-                (a + ab * t).distance(p) < DUPLICATE_PX
+                closest(a, b, p).1.distance(p) < DUPLICATE_PX
             })
         })
     };
@@ -248,13 +243,13 @@ fn kept_parts(map: &PlanarMap, p: &Priorities, keep: &[bool]) -> Vec<[DVec2; 2]>
             })
             .collect();
         let mut k = 0;
-        while k < segments.len() {
-            if !drawn.get(k).copied().unwrap_or(false) {
+        while k < drawn.len() {
+            if !drawn[k] {
                 k += 1;
                 continue;
             }
             let start = k;
-            while k < segments.len() && drawn.get(k).copied().unwrap_or(false) {
+            while k < drawn.len() && drawn[k] {
                 k += 1;
             }
             let attached = !c.closed
