@@ -433,7 +433,15 @@ pub fn run_with_prior(
     let mut terms = objective.evaluate(&z, None);
     terms.total += p.temporal_weight * prior.evaluate(&z, p.temporal_weight, None);
     history.push(record(ran, &terms, &z));
-    Ok(Priorities { index, z, history, weights: objective.weights, prior: Vec::new(), curve_prior: Vec::new(), part_prior: Vec::new() })
+    Ok(Priorities {
+        index,
+        z,
+        history,
+        weights: objective.weights,
+        prior: Vec::new(),
+        curve_prior: Vec::new(),
+        part_prior: Vec::new(),
+    })
 }
 
 #[cfg(test)]

@@ -29,7 +29,7 @@ impl Stage for OptimizeStage {
         "optimize"
     }
     fn version(&self) -> u32 {
-        7
+        8
     }
     fn doc(&self) -> &'static str {
         "Optimizes a keep-priority z per variable of a prefiltered planar map (SPEC 5): S = w1 R + w2 P + w3 D, \

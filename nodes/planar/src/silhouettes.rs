@@ -28,7 +28,11 @@
 //! that would float on the paper once the rest of it is gone: the part merged through another
 //! side), or of a kept curve to a region of I outside M whose merged region is under half the
 //! part's area (a fin, an engine, a window frame that stayed while the body around it merged
-//! away). A part whose kept borders within I are all with regions at least half its size is a
+//! away). In a prefiltered map, a merged region under alpha px² (smaller than an island the
+//! prefilter deletes) is measured with everything of I outside M it is attached to: a sliver
+//! between kept lines at a junction beside a panel that stayed counts as that panel, and does not
+//! bring a whole outline back for a few pixels (nor flip it from frame to frame of a shot), while
+//! one that would float alone (the tip of a wing) is still a fin. A part whose kept borders within I are all with regions at least half its size is a
 //! piece of the object that went: those borders are the object's new silhouette.
 //!
 //! For every part that leaves something behind, every deleted curve between that part and O is
@@ -56,6 +60,8 @@
 //! Cost: building the nesting is linear in the map; a visit of all scopes is linear in the sum of
 //! their inside sets (the map's size times its nesting depth), one union-find over the curves
 //! after each restoration. Deterministic: everything in index order.
+
+use std::collections::HashMap;
 
 use glam::DVec2;
 use regionink_core::PlanarMap;
@@ -394,6 +400,10 @@ fn restore_scope(
     // or a kept curve between them and a smaller part of the object that stayed (a fin whose
     // body merged away; a part that merges beside a larger one that stayed is left merged).
     let stranded_side = |s: &Scratch, r: u32| is(s, r, Class::Merged) || is(s, r, Class::Unreached);
+    // A part that stayed counts from the area of the smallest island the prefilter keeps: a
+    // sliver of a few pixels between two kept lines is no fin.
+    let min_detail = map.prefilter.as_ref().map_or(0.0, |p| p.alpha);
+    let attached = attached_areas(map, scope, s, group, min_detail);
     let leaves_something = |s: &Scratch, r: u32, area: f64| {
         nesting.region_curves[r as usize].iter().any(|&c| {
             let curve = &map.curves[c as usize];
@@ -403,8 +413,9 @@ fn restore_scope(
             let other = if curve.left == r { curve.right } else { curve.left };
             let stranded = stranded_side(s, curve.left) && stranded_side(s, curve.right);
             let fragment = s.member[other as usize] != stamp;
-            let smaller_part =
-                is(s, other, Class::Reached) && s.group_area[group[other as usize] as usize] * DETAIL_SHARE < area;
+            let own = s.group_area[group[other as usize] as usize];
+            let stayed = if own < min_detail { attached.get(&other).copied().unwrap_or(own) } else { own };
+            let smaller_part = is(s, other, Class::Reached) && stayed * DETAIL_SHARE < area;
             stranded || fragment || smaller_part
         })
     };
@@ -421,6 +432,44 @@ fn restore_scope(
         }
     }
     restored
+}
+
+/// Per region of I reached from O whose merged group is under `min_detail` (px²), the area of all
+/// the reached regions it touches, at any remove, through the others: a sliver of a few pixels
+/// between kept lines at a junction is measured by what it is attached to, while one that floats
+/// alone (the tip of a wing) is still a fin. Empty when there is no such region.
+fn attached_areas(map: &PlanarMap, scope: &Scope, s: &Scratch, group: &[u32], min_detail: f64) -> HashMap<u32, f64> {
+    let reached = |r: u32| s.member[r as usize] == s.stamp && s.class[r as usize] == Class::Reached;
+    let small: Vec<u32> = scope
+        .inside
+        .iter()
+        .copied()
+        .filter(|&r| reached(r) && s.group_area[group[r as usize] as usize] < min_detail)
+        .collect();
+    let mut out = HashMap::new();
+    if small.is_empty() {
+        return out;
+    }
+    let local: HashMap<u32, u32> =
+        scope.inside.iter().copied().filter(|&r| reached(r)).enumerate().map(|(i, r)| (r, i as u32)).collect();
+    let mut clusters = UnionFind::new(local.len());
+    for (&r, &i) in &local {
+        for q in &map.regions[r as usize].neighbours {
+            if let Some(&j) = local.get(q) {
+                clusters.union(i, j);
+            }
+        }
+    }
+    let mut area: HashMap<u32, f64> = HashMap::new();
+    let mut order: Vec<(u32, u32)> = local.iter().map(|(&r, &i)| (r, i)).collect();
+    order.sort_unstable();
+    for &(r, i) in &order {
+        *area.entry(clusters.find(i)).or_default() += map.regions[r as usize].area;
+    }
+    for r in small {
+        out.insert(r, area[&clusters.find(local[&r])]);
+    }
+    out
 }
 
 /// Keeps every deleted curve between `part` (regions of M connected through deleted curves)

@@ -56,7 +56,7 @@ impl Stage for ThresholdStage {
         "threshold"
     }
     fn version(&self) -> u32 {
-        4
+        5
     }
     fn doc(&self) -> &'static str {
         "Thresholds optimized priorities (SPEC 6): deletes every variable below tau, merges the regions a deleted \

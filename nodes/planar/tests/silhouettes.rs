@@ -415,3 +415,43 @@ fn a_fin_whose_body_merged_away_brings_the_body_back_and_a_fin_may_go_alone() {
     assert_eq!(fin_gone.restored_outlines, 0);
     assert!(d.merged(&fin_gone, fin, BG) && !d.merged(&fin_gone, body, BG));
 }
+
+#[test]
+fn a_sliver_at_a_junction_is_measured_by_what_it_is_attached_to() {
+    // A body (20..120 x 40..70) beside a panel (120..180): the body may merge into the background
+    // while the panel stays (the panel is over half its size: the border between them is the new
+    // silhouette). A notch of 4 x 3 px where they meet, a sliver between kept lines, touches the
+    // body, the panel and the background. In a prefiltered map (alpha 35) the sliver is smaller
+    // than an island the prefilter deletes and counts with the panel it is attached to, so the body
+    // still merges away; below that scale it is a fin of its own and brings the body back.
+    let mut segs = rect(20.0, 40.0, 120.0, 70.0);
+    segs.extend([[(120.0, 40.0), (180.0, 40.0)], [(180.0, 40.0), (180.0, 70.0)], [(180.0, 70.0), (120.0, 70.0)]]);
+    segs.extend([[(118.0, 40.0), (118.0, 37.0)], [(118.0, 37.0), (122.0, 37.0)], [(122.0, 37.0), (122.0, 40.0)]]);
+    let mut d = Drawing::new(W, H, &segs, &[[20.0, 40.0, 180.0, 70.0], [118.0, 37.0, 122.0, 40.0]]);
+    assert_eq!(d.map.regions.len(), 4);
+    let (body, panel, notch) = ((60.0, 60.0), (150.0, 60.0), (120.0, 38.5));
+    let notch_area = d.map.regions[d.at(notch.0, notch.1) as usize].area;
+    assert!(notch_area > 5.0 && notch_area < 35.0, "notch area {notch_area}");
+    for (alpha, restored) in [(35.0, 0), (5.0, 1)] {
+        d.map.prefilter = Some(regionink_core::planar::PrefilterStats { alpha, ..Default::default() });
+        let s = d.threshold(&[[body, BG]], true);
+        assert_eq!(s.restored_outlines, restored, "alpha {alpha}");
+        assert_eq!(d.merged(&s, body, BG), restored == 0, "alpha {alpha}");
+        assert!(!d.merged(&s, panel, BG) && !d.merged(&s, notch, BG), "alpha {alpha}");
+    }
+}
+
+#[test]
+fn a_small_fin_that_would_float_alone_still_brings_its_body_back() {
+    // The fin of the test above at 4 x 3 px, touching only the body and the background: once the
+    // body merges away it would float on the paper, however small, so the body comes back.
+    let mut segs = rect(20.0, 40.0, 120.0, 70.0);
+    segs.extend([[(30.0, 40.0), (30.0, 37.0)], [(30.0, 37.0), (34.0, 37.0)], [(34.0, 37.0), (34.0, 40.0)]]);
+    let mut d = Drawing::new(W, H, &segs, &[[20.0, 40.0, 120.0, 70.0], [30.0, 37.0, 34.0, 40.0]]);
+    d.map.prefilter = Some(regionink_core::planar::PrefilterStats { alpha: 35.0, ..Default::default() });
+    let (body, fin) = ((60.0, 60.0), (32.0, 38.5));
+    assert!(d.map.regions[d.at(fin.0, fin.1) as usize].area < 35.0);
+    let s = d.threshold(&[[body, BG]], true);
+    assert_eq!(s.restored_outlines, 1);
+    assert!(!d.merged(&s, body, BG));
+}
