@@ -32,8 +32,9 @@
 //! prefilter deletes) is measured with everything of I outside M it is attached to: a sliver
 //! between kept lines at a junction beside a panel that stayed counts as that panel, and does not
 //! bring a whole outline back for a few pixels (nor flip it from frame to frame of a shot), while
-//! one that would float alone (the tip of a wing) is still a fin. A part whose kept borders within I are all with regions at least half its size is a
-//! piece of the object that went: those borders are the object's new silhouette.
+//! one that would float alone (the tip of a wing) is still a fin. A part whose kept borders
+//! within I are all with regions at least half its size is a piece of the object that went: those
+//! borders are the object's new silhouette.
 //!
 //! For every part that leaves something behind, every deleted curve between that part and O is
 //! kept again: one *restored outline*. The part becomes its own region again, with its outline.
@@ -400,8 +401,8 @@ fn restore_scope(
     // or a kept curve between them and a smaller part of the object that stayed (a fin whose
     // body merged away; a part that merges beside a larger one that stayed is left merged).
     let stranded_side = |s: &Scratch, r: u32| is(s, r, Class::Merged) || is(s, r, Class::Unreached);
-    // A part that stayed counts from the area of the smallest island the prefilter keeps: a
-    // sliver of a few pixels between two kept lines is no fin.
+    // A part that stayed smaller than an island the prefilter deletes is measured with what it is
+    // attached to (a sliver at a junction is no fin; the tip of a wing floating alone is).
     let min_detail = map.prefilter.as_ref().map_or(0.0, |p| p.alpha);
     let attached = attached_areas(map, scope, s, group, min_detail);
     let leaves_something = |s: &Scratch, r: u32, area: f64| {
