@@ -515,8 +515,10 @@ mod tests {
     #[test]
     fn the_pass_reaches_a_fixpoint_and_only_adds_curves() {
         let mut restored_any = 0;
-        for seed in 0..12 {
-            let map = random_map(seed, 160, 96, 14);
+        for (seed, alpha) in (0..12).flat_map(|seed| [(seed, None), (seed, Some(35.0))]) {
+            let mut map = random_map(seed, 160, 96, 14);
+            // With the prefilter's alpha, slivers are measured with what they are attached to.
+            map.prefilter = alpha.map(|alpha| regionink_core::planar::PrefilterStats { alpha, ..Default::default() });
             for p in [0.2, 0.5, 0.8] {
                 let before = random_keep(&map, seed + 100, p);
                 let mut keep = before.clone();
