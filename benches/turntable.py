@@ -14,7 +14,12 @@ keyframe 12 included, over 11). With --alone, the shot again with every frame si
 20 %), worst and mean.
 
     cargo build --release && python3 benches/turntable.py target/release/regionink [MODEL ...] [--alone]
-        [--set NODE.PARAM=VALUE ...] [--keep DIR]
+        [--set NODE.PARAM=VALUE ...] [--keep DIR] [--starts A,B,...]
+
+With --starts, the shot is run from each starting azimuth (degrees; the camera then turns
+`A + 0.5 * frame`) and the table gives the flicker ratio and fill colour change from each, with
+their mean and worst: one shot's ratio moves by a tenth with small changes to how a few
+priorities are decided (BENCHMARKS.md, eighth session), so compare changes over several starts.
 
 MODEL is a folder name of ../shared/models (all that have a mesh when none is given).
 """
@@ -93,11 +98,14 @@ def main():
     args.add_argument("--alone", action="store_true", help="also run every frame alone and compare kept curves")
     args.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE", help="passed to every run")
     args.add_argument("--keep", metavar="DIR", help="write the pictures under DIR (kept) instead of a temporary folder")
+    args.add_argument("--starts", metavar="A,B,...", help="run the shot from each starting azimuth (degrees)")
     a = args.parse_args()
     if not MODELS.is_dir():
         sys.exit(f"{MODELS} is missing: the turntable bench reads the shared models")
     names = a.models or sorted(p.name for p in MODELS.iterdir() if model_file(p.name))
     binary = str(Path(a.binary).resolve())
+    if a.starts:
+        return starts(binary, names, [float(x) for x in a.starts.split(",")], a)
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(a.keep).resolve() if a.keep else Path(tmp)
         rows = []
@@ -123,6 +131,35 @@ def main():
         print("|" + "---|" * len(head))
         for row in rows:
             print("| " + " | ".join(row) + " |")
+
+
+def starts(binary, names, azimuths, a):
+    """The shot from each starting azimuth: per model, the ratio and fill change from each, their mean and worst."""
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(a.keep).resolve() if a.keep else Path(tmp)
+        rows = []
+        for name in names:
+            model = model_file(name)
+            if model is None:
+                sys.exit(f"no mesh in {MODELS / name}")
+            ratios, fills = [], []
+            for azimuth in azimuths:
+                out = root / f"{name}-from-{azimuth:g}"
+                turn = f'camera.azimuth=Expr("{azimuth:g} + 0.5 * frame")'
+                shot(binary, model, out, a.set + [turn])
+                f = flicker(binary, out)
+                ratios.append(f["ratio"])
+                fills.append(f["fill_mean"])
+            row = [name] + [f"{r:.2f} ({c:.4f})" for r, c in zip(ratios, fills)]
+            row += [f"{sum(ratios) / len(ratios):.3f}", f"{max(ratios):.2f}", f"{sum(fills) / len(fills):.4f}"]
+            rows.append(row)
+            print(" | ".join(row), file=sys.stderr, flush=True)
+    head = ["model"] + [f"from {x:g} degrees: ratio (fill change)" for x in azimuths]
+    head += ["mean ratio", "worst ratio", "mean fill change"]
+    print("| " + " | ".join(head) + " |")
+    print("|" + "---|" * len(head))
+    for row in rows:
+        print("| " + " | ".join(row) + " |")
 
 
 if __name__ == "__main__":
