@@ -80,8 +80,31 @@ pub struct PlanarMapStage;
 /// Builds the planar map of `lines` with `buffers` (the function behind `planar_map`).
 pub fn planar_map(lines: &Lines, buffers: &Buffers, p: &PlanarMapParams) -> Result<PlanarMap, StageError> {
     check_sizes(lines.width, lines.height, buffers)?;
-    let topo = build_topology(lines.width, lines.height, &segments_of(lines), p.tolerances())?;
-    finish(topo, buffers)
+    let segments = segments_of(lines);
+    let map = finish(build_topology(lines.width, lines.height, &segments, p.tolerances())?, buffers)?;
+    let leaked = leaked_area(&map);
+    if leaked < LEAK_SHARE * f64::from(lines.width) * f64::from(lines.height) || p.extend_tolerance <= 0.0 {
+        return Ok(map);
+    }
+    // An object's outline is open (a line stops short of the one it meets by more than
+    // `extend_tolerance`) and part of the object is one region with the background: its ends
+    // reach farther, and the map that closes the leak is taken.
+    for factor in [1.5, 2.0, 3.0] {
+        let reach = PlanarMapParams { extend_tolerance: p.extend_tolerance * factor, ..p.clone() };
+        let again = finish(build_topology(lines.width, lines.height, &segments, reach.tolerances())?, buffers)?;
+        if leaked_area(&again) * 2.0 < leaked {
+            return Ok(again);
+        }
+    }
+    Ok(map)
+}
+
+/// A map leaks when its background regions hold this share of the frame in object pixels.
+const LEAK_SHARE: f64 = 1e-3;
+
+/// The object pixels' area (px²) inside background regions.
+fn leaked_area(map: &PlanarMap) -> f64 {
+    map.regions.iter().filter(|r| r.background).map(|r| r.area * (1.0 - f64::from(r.background_fraction))).sum()
 }
 
 impl Stage for PlanarMapStage {
@@ -90,8 +113,9 @@ impl Stage for PlanarMapStage {
         "planar_map"
     }
     // 3: points within 1e-6 px of a segment always split it (the clean-up's step 5).
+    // 6: a map whose background regions hold object pixels is built again with a longer reach.
     fn version(&self) -> u32 {
-        5
+        6
     }
     fn doc(&self) -> &'static str {
         "Builds the planar map of a drawing (SPEC 3): the constrained Delaunay triangulation of every visible \
@@ -100,7 +124,10 @@ impl Stage for PlanarMapStage {
          curve, and per region its area, neighbours, island flag, background flag and depth percentiles from a \
          label image at depth-buffer resolution. Extensions of the paper: near-duplicate points merge and \
          dangling ends within snap_tolerance snap onto the line or frame they miss, and ends that stop \
-         short of a line straight ahead, or beside another end (within extend_tolerance), join it."
+         short of a line straight ahead, or beside another end (within extend_tolerance), join it; when the \
+         background regions still hold object pixels (over 0.1 % of the frame: an object's outline left \
+         open), the map is built again with the ends reaching 1.5, 2 or 3 times as far, and the first that \
+         halves the leak is taken."
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![

@@ -370,3 +370,35 @@ fn planar_map_and_prefilter_do_not_depend_on_the_thread_count() {
     assert_eq!(pre1, pre3);
     assert!(json_bytes(&pre1) == json_bytes(&pre3), "prefilter: the same values, but not bit for bit");
 }
+
+/// An object's outline left open by more than `extend_tolerance` (an occluded line stopping 3 px
+/// short of the contour that hides it) leaks the object into the background region; the map is
+/// built again with the ends reaching farther, and the object is a region of its own.
+#[test]
+fn an_outline_open_by_a_few_pixels_is_closed_when_the_object_leaks_into_the_background() {
+    let (w, h) = (200u32, 120u32);
+    // A body 40..160 x 30..90 whose right side stops 3 px short of its top.
+    let segs = [
+        [(40.0, 30.0), (160.0, 30.0)],
+        [(40.0, 30.0), (40.0, 90.0)],
+        [(40.0, 90.0), (160.0, 90.0)],
+        [(160.0, 90.0), (160.0, 33.0)],
+    ];
+    let buffers = buffers_with(w, h, 1.0, |x, y| x > 40.0 && x < 160.0 && y > 30.0 && y < 90.0);
+    let lines = lines_of(w, h, &segs);
+    let body_in = |map: &PlanarMap| {
+        let r = Locator::new(map).regions_at(glam::DVec2::new(100.0, 60.0));
+        !map.regions[r[0] as usize].background
+    };
+    let map = planar_map(&lines, &buffers, &PlanarMapParams::default()).unwrap();
+    check_map(&map, 0);
+    assert!(body_in(&map), "the body is a region of its own");
+    assert_eq!(map.regions.len(), 2);
+    // Without a longer reach (extend_tolerance 0 turns the ends' reach off) it stays open.
+    let off = planar_map(&lines, &buffers, &PlanarMapParams { extend_tolerance: 0.0, ..Default::default() }).unwrap();
+    assert!(!body_in(&off), "with no reach the body is one region with the background");
+    // A gap the longer reach cannot close (12 px) is left as the lines draw it.
+    let wide = [segs[0], segs[1], segs[2], [(160.0, 90.0), (160.0, 42.0)]];
+    let map = planar_map(&lines_of(w, h, &wide), &buffers, &PlanarMapParams::default()).unwrap();
+    assert!(!body_in(&map));
+}
