@@ -109,10 +109,7 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(a.keep).resolve() if a.keep else Path(tmp)
         rows = []
-        for name in names:
-            model = model_file(name)
-            if model is None:
-                sys.exit(f"no mesh in {MODELS / name}")
+        for name, model in models(names):
             report, seconds, peak = shot(binary, model, root / name, a.set)
             f = flicker(binary, root / name)
             row = [name, f"{f['lines_mean']:.4f}", f"{f['kept_mean']:.4f}", f"{f['ratio']:.2f}", f"{f['fill_mean']:.4f}"]
@@ -125,23 +122,32 @@ def main():
                 row += [f"{100 * worst:+.1f} % ({100 * sum(diffs) / max(len(diffs), 1):+.1f} %)"]
             rows.append(row)
             print(" | ".join(row), file=sys.stderr, flush=True)
-        head = ["model", "extracted lines' change", "kept lines' change", "flicker ratio", "fill colour change"]
-        head += ["whole shot", "per frame after the first", "peak"] + (["kept curves vs alone, worst (mean)"] if a.alone else [])
-        print("| " + " | ".join(head) + " |")
-        print("|" + "---|" * len(head))
-        for row in rows:
-            print("| " + " | ".join(row) + " |")
+    head = ["model", "extracted lines' change", "kept lines' change", "flicker ratio", "fill colour change"]
+    head += ["whole shot", "per frame after the first", "peak"] + (["kept curves vs alone, worst (mean)"] if a.alone else [])
+    table(head, rows)
 
+
+def models(names):
+    """(name, mesh file) of each model folder named, or exit when one has no mesh."""
+    for name in names:
+        model = model_file(name)
+        if model is None:
+            sys.exit(f"no mesh in {MODELS / name}")
+        yield name, model
+
+
+def table(head, rows):
+    print("| " + " | ".join(head) + " |")
+    print("|" + "---|" * len(head))
+    for row in rows:
+        print("| " + " | ".join(row) + " |")
 
 def starts(binary, names, azimuths, a):
     """The shot from each starting azimuth: per model, the ratio and fill change from each, their mean and worst."""
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(a.keep).resolve() if a.keep else Path(tmp)
         rows = []
-        for name in names:
-            model = model_file(name)
-            if model is None:
-                sys.exit(f"no mesh in {MODELS / name}")
+        for name, model in models(names):
             ratios, fills = [], []
             for azimuth in azimuths:
                 out = root / f"{name}-from-{azimuth:g}"
@@ -155,12 +161,7 @@ def starts(binary, names, azimuths, a):
             rows.append(row)
             print(" | ".join(row), file=sys.stderr, flush=True)
     head = ["model"] + [f"from {x:g} degrees: ratio (fill change)" for x in azimuths]
-    head += ["mean ratio", "worst ratio", "mean fill change"]
-    print("| " + " | ".join(head) + " |")
-    print("|" + "---|" * len(head))
-    for row in rows:
-        print("| " + " | ".join(row) + " |")
-
+    table(head + ["mean ratio", "worst ratio", "mean fill change"], rows)
 
 if __name__ == "__main__":
     main()
