@@ -201,7 +201,7 @@ fn clip(s: [DVec2; 2], w: f64, h: f64) -> Option<[DVec2; 2]> {
 }
 
 /// The clean-up of the module documentation, steps 1 to 5.
-fn clean(width: u32, height: u32, raw: &[[DVec2; 2]], tol: Tolerances) -> Cleaned {
+fn clean(width: u32, height: u32, raw: &[[DVec2; 2]], tol: Tolerances, longer: &LongerReach) -> Cleaned {
     let (w, h) = (f64::from(width), f64::from(height));
     let mut stats = BuildStats { input_segments: raw.len(), ..Default::default() };
     let on_eps = 1e-6 * (w.max(h) / 1024.0).max(1.0);
@@ -238,7 +238,7 @@ fn clean(width: u32, height: u32, raw: &[[DVec2; 2]], tol: Tolerances) -> Cleane
     let snap = if tol.snap_tolerance.is_finite() { tol.snap_tolerance.max(0.0) } else { 0.0 };
     let extend = if tol.extend_tolerance.is_finite() { tol.extend_tolerance.max(0.0) } else { 0.0 };
     if snap > 0.0 || extend > 0.0 {
-        segments = snap_dangling(&mut points, segments, w, h, Reach { snap, extend }, &mut stats);
+        segments = snap_dangling(&mut points, segments, w, h, Reach { snap, extend }, longer, &mut stats);
     }
     segments = split_at_points_on(&points, segments, w, h, on_eps, &mut stats);
     Cleaned { points, segments, stats }
@@ -486,9 +486,11 @@ fn snap_dangling(
     w: f64,
     h: f64,
     reach: Reach,
+    longer: &LongerReach,
     stats: &mut BuildStats,
 ) -> Vec<[u32; 2]> {
-    let tol = reach.snap.max(reach.extend);
+    let farthest = if longer.is_empty() { reach.extend } else { longer.farthest(reach.extend) };
+    let grid_tol = reach.snap.max(farthest);
     // The frame sides are candidates too: segments 0..4 of `all`.
     let mut all: Vec<[u32; 2]> = vec![[0, 1], [1, 2], [2, 3], [3, 0]];
     all.extend_from_slice(&segments);
@@ -499,7 +501,7 @@ fn snap_dangling(
     }
     // At most ~4096 cells along a frame side, however large the frame (any cell size finds
     // the same nearest segment; 8 px up to a 32768 px frame).
-    let cell = (tol * 8.0).max(8.0).max(w.max(h) / 4096.0);
+    let cell = (grid_tol * 8.0).max(8.0).max(w.max(h) / 4096.0);
     let key = |p: DVec2| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
     let mut grid: HashMap<(i64, i64), Vec<u32>> = HashMap::default();
     for (si, s) in all.iter().enumerate() {
@@ -541,8 +543,10 @@ fn snap_dangling(
             if !free[v as usize] || degree[v as usize] != 1 {
                 continue;
             }
-            let own = own_polyline_near(v, &all, &incident, points, 2.0 * tol);
             let p = points[v as usize];
+            let reach = Reach { extend: longer.extend_at(p, reach.extend), ..reach };
+            let tol = reach.snap.max(reach.extend);
+            let own = own_polyline_near(v, &all, &incident, points, 2.0 * tol);
             let (lo, hi) = (key(p - DVec2::splat(tol)), key(p + DVec2::splat(tol)));
             let candidates = || {
                 (lo.1..=hi.1)
@@ -703,10 +707,60 @@ pub fn build_topology(
     segments: &[[DVec2; 2]],
     tol: Tolerances,
 ) -> Result<Topology, StageError> {
+    build_topology_reaching(width, height, segments, tol, &LongerReach::default())
+}
+
+/// Dangling ends that reach farther than `extend_tolerance`: those at exactly these points (as the
+/// clean-up leaves them: a map's dangling vertices, built from the same segments and tolerances).
+#[derive(Clone, Debug, Default)]
+pub struct LongerReach {
+    ends: HashSet<(u64, u64)>,
+    /// px; how far those ends reach straight ahead or to another end.
+    pub extend: f64,
+}
+
+impl LongerReach {
+    /// `ends` reach `extend` px.
+    pub fn new(ends: impl IntoIterator<Item = DVec2>, extend: f64) -> Self {
+        Self { ends: ends.into_iter().map(point_key).collect(), extend }
+    }
+
+    /// How far the end at `p` reaches straight ahead, given everyone else's `extend`.
+    fn extend_at(&self, p: DVec2, extend: f64) -> f64 {
+        if extend > 0.0 && self.extend.is_finite() && self.ends.contains(&point_key(p)) {
+            extend.max(self.extend)
+        } else {
+            extend
+        }
+    }
+
+    /// The farthest any end reaches, given everyone else's `extend`.
+    fn farthest(&self, extend: f64) -> f64 {
+        if extend > 0.0 && self.extend.is_finite() { extend.max(self.extend) } else { extend }
+    }
+
+    /// Whether no end reaches farther than the rest.
+    pub fn is_empty(&self) -> bool {
+        self.ends.is_empty()
+    }
+}
+
+fn point_key(p: DVec2) -> (u64, u64) {
+    (p.x.to_bits(), p.y.to_bits())
+}
+
+/// [`build_topology`], with the dangling ends of `longer` reaching farther.
+pub fn build_topology_reaching(
+    width: u32,
+    height: u32,
+    segments: &[[DVec2; 2]],
+    tol: Tolerances,
+    longer: &LongerReach,
+) -> Result<Topology, StageError> {
     if width == 0 || height == 0 {
         return Err(StageError::new(format!("cannot build a planar map of a {width} x {height} image")));
     }
-    let cleaned = clean(width, height, segments, tol);
+    let cleaned = clean(width, height, segments, tol, longer);
     // What the clean-up does not prevent is a stage error, never a crash of the run.
     let cdt = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| triangulate(width, height, &cleaned)))
         .map_err(|_| StageError::new("the triangulation library failed on this input (internal panic)"))??;
@@ -1032,7 +1086,7 @@ mod tests {
             [22.595357110473607, 22.61153323696104, 20.56185823510783, 25.318280005020686],
         ]);
         let tol = Tolerances { snap_tolerance: 3.560060502233202, merge_distance: 0.05, extend_tolerance: 0.0 };
-        let cleaned = clean(33, 96, &s, tol);
+        let cleaned = clean(33, 96, &s, tol, &LongerReach::default());
         for seg in &cleaned.segments {
             let (a, b) = (cleaned.points[seg[0] as usize], cleaned.points[seg[1] as usize]);
             for (i, p) in cleaned.points.iter().enumerate() {

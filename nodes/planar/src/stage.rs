@@ -3,6 +3,7 @@
 
 use std::sync::Arc;
 
+use glam::DVec2;
 use regionink_core::stage::{outputs, typed_input, write_sink};
 use regionink_core::{
     Buffers, Context, ImageData, Inputs, Lines, Outputs, Params, PlanarMap, PortSpec, Stage, StageError, Value,
@@ -10,7 +11,7 @@ use regionink_core::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::build::{Tolerances, build_topology, segments_of};
+use crate::build::{LongerReach, Tolerances, build_topology, build_topology_reaching, segments_of};
 use crate::correspond::{between_keyframes, need_lines};
 use crate::debug::{Picture, picture, svg};
 use crate::labels::finish;
@@ -87,11 +88,16 @@ pub fn planar_map(lines: &Lines, buffers: &Buffers, p: &PlanarMapParams) -> Resu
         return Ok(map);
     }
     // An object's outline is open (a line stops short of the one it meets by more than
-    // `extend_tolerance`) and part of the object is one region with the background: its ends
-    // reach farther, and the map that closes the leak is taken.
+    // `extend_tolerance`) and part of the object is one region with the background: the ends
+    // that leave the gap reach farther, and the map that closes the leak is taken.
+    let ends = leaking_ends(&map, buffers, leaked);
+    if ends.is_empty() {
+        return Ok(map);
+    }
     for factor in [1.5, 2.0, 3.0] {
-        let reach = PlanarMapParams { extend_tolerance: p.extend_tolerance * factor, ..p.clone() };
-        let again = finish(build_topology(lines.width, lines.height, &segments, reach.tolerances())?, buffers)?;
+        let longer = LongerReach::new(ends.iter().copied(), p.extend_tolerance * factor);
+        let topo = build_topology_reaching(lines.width, lines.height, &segments, p.tolerances(), &longer)?;
+        let again = finish(topo, buffers)?;
         if leaked_area(&again) * 2.0 < leaked {
             return Ok(again);
         }
@@ -101,6 +107,69 @@ pub fn planar_map(lines: &Lines, buffers: &Buffers, p: &PlanarMapParams) -> Resu
 
 /// A map leaks when its background regions hold this share of the frame in object pixels.
 const LEAK_SHARE: f64 = 1e-3;
+
+/// px; an end is at the object's edge when object and background pixels both lie this close.
+const EDGE_RADIUS: f64 = 3.0;
+
+/// The dangling ends that may leave a leak open: the free ends of curves inside a background
+/// region holding at least a tenth of the `leaked` object pixels, where the object meets the
+/// background (an interior line's end, all object around it, keeps its reach).
+fn leaking_ends(map: &PlanarMap, buffers: &Buffers, leaked: f64) -> Vec<DVec2> {
+    let leaking: Vec<bool> = map
+        .regions
+        .iter()
+        .map(|r| r.background && r.area * (1.0 - f64::from(r.background_fraction)) >= 0.1 * leaked)
+        .collect();
+    let mut ends_at = vec![0u32; map.vertices.len()];
+    for c in map.curves.iter().filter(|c| !c.closed) {
+        if let (Some(&a), Some(&b)) = (c.vertices.first(), c.vertices.last()) {
+            ends_at[a as usize] += 1;
+            ends_at[b as usize] += 1;
+        }
+    }
+    let mut ends: Vec<DVec2> = map
+        .curves
+        .iter()
+        .filter(|c| !c.closed && c.left == c.right && leaking.get(c.left as usize).copied().unwrap_or(false))
+        .flat_map(|c| [c.vertices.first().copied(), c.vertices.last().copied()])
+        .flatten()
+        .filter(|&v| ends_at[v as usize] == 1)
+        .map(|v| map.vertices[v as usize])
+        .filter(|&q| at_the_object_edge(buffers, q, EDGE_RADIUS))
+        .collect();
+    ends.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    ends.dedup();
+    ends
+}
+
+/// Whether buffer pixels of the object and of the background both lie within `radius` image px
+/// of `p`.
+fn at_the_object_edge(buffers: &Buffers, p: DVec2, radius: f64) -> bool {
+    let scale = f64::from(buffers.scale);
+    let (bw, bh) = (i64::from(buffers.width), i64::from(buffers.height));
+    let (cx, cy, r) = (p.x * scale, p.y * scale, radius * scale);
+    let (x0, x1) = (((cx - r).floor() as i64).max(0), ((cx + r).ceil() as i64).min(bw - 1));
+    let (y0, y1) = (((cy - r).floor() as i64).max(0), ((cy + r).ceil() as i64).min(bh - 1));
+    let (mut object, mut background) = (false, false);
+    for y in y0..=y1 {
+        for x in x0..=x1 {
+            let (dx, dy) = (x as f64 + 0.5 - cx, y as f64 + 0.5 - cy);
+            if dx * dx + dy * dy > r * r {
+                continue;
+            }
+            let i = (y * bw + x) as usize;
+            if buffers.is_background(i) || !buffers.depth[i].is_finite() {
+                background = true;
+            } else {
+                object = true;
+            }
+            if object && background {
+                return true;
+            }
+        }
+    }
+    false
+}
 
 /// The object pixels' area (px²) inside background regions.
 fn leaked_area(map: &PlanarMap) -> f64 {
@@ -114,8 +183,9 @@ impl Stage for PlanarMapStage {
     }
     // 3: points within 1e-6 px of a segment always split it (the clean-up's step 5).
     // 6: a map whose background regions hold object pixels is built again with a longer reach.
+    // 7: ... for the ends at the object's edge inside those regions only.
     fn version(&self) -> u32 {
-        6
+        7
     }
     fn doc(&self) -> &'static str {
         "Builds the planar map of a drawing (SPEC 3): the constrained Delaunay triangulation of every visible \
@@ -126,8 +196,8 @@ impl Stage for PlanarMapStage {
          dangling ends within snap_tolerance snap onto the line or frame they miss, and ends that stop \
          short of a line straight ahead, or beside another end (within extend_tolerance), join it; when the \
          background regions still hold object pixels (over 0.1 % of the frame: an object's outline left \
-         open), the map is built again with the ends reaching 1.5, 2 or 3 times as far, and the first that \
-         halves the leak is taken."
+         open), the map is built again with the free ends inside those regions, where the object meets the \
+         background, reaching 1.5, 2 or 3 times as far, and the first that halves the leak is taken."
     }
     fn inputs(&self, _p: &Self::Params) -> Vec<PortSpec> {
         vec![

@@ -401,4 +401,12 @@ fn an_outline_open_by_a_few_pixels_is_closed_when_the_object_leaks_into_the_back
     let wide = [segs[0], segs[1], segs[2], [(160.0, 90.0), (160.0, 42.0)]];
     let map = planar_map(&lines_of(w, h, &wide), &buffers, &PlanarMapParams::default()).unwrap();
     assert!(!body_in(&map));
+    // Only the ends at the gap reach farther: an interior line that stops as short of the top
+    // (5 px, closed at 3 x extend_tolerance) keeps its free end, the body one region.
+    let open = [segs[0], segs[1], segs[2], [(160.0, 90.0), (160.0, 35.0)], [(100.0, 90.0), (100.0, 35.0)]];
+    let map = planar_map(&lines_of(w, h, &open), &buffers, &PlanarMapParams::default()).unwrap();
+    check_map(&map, 0);
+    assert!(body_in(&map), "the gap is closed");
+    assert_eq!(map.regions.len(), 2, "the interior line still ends inside the body");
+    assert_eq!(map.stats.dangling_ends, 1);
 }
