@@ -441,6 +441,7 @@ pub fn run_with_prior(
         prior: Vec::new(),
         curve_prior: Vec::new(),
         part_prior: Vec::new(),
+        between_keyframes: false,
     })
 }
 

@@ -28,8 +28,9 @@ impl Stage for OptimizeStage {
     fn name(&self) -> &'static str {
         "optimize"
     }
+    // 9: the priorities say whether the frame lies between two keyframes.
     fn version(&self) -> u32 {
-        8
+        9
     }
     fn doc(&self) -> &'static str {
         "Optimizes a keep-priority z per variable of a prefiltered planar map (SPEC 5): S = w1 R + w2 P + w3 D, \
@@ -72,7 +73,8 @@ impl Stage for OptimizeStage {
             Ok(())
         };
         let objective = Objective::new(map, p.settings_for(map)?);
-        let Priors { temporal: prior, curve: curve_prior, part: part_prior } = priors_of(ctx, inputs, map, p)?;
+        let Priors { temporal: prior, curve: curve_prior, part: part_prior, between_keyframes } =
+            priors_of(ctx, inputs, map, p)?;
         if !prior.prior.is_empty() {
             ctx.progress_message(&format!("{} of {} priorities have a prior", prior.covered(), prior.prior.len()));
         }
@@ -85,6 +87,7 @@ impl Stage for OptimizeStage {
         priorities.prior = nan_for_none(&prior.prior);
         priorities.curve_prior = nan_for_none(&curve_prior);
         priorities.part_prior = part_prior;
+        priorities.between_keyframes = between_keyframes;
         Ok(outputs([("priorities", Value::Priorities(Arc::new(priorities)))]))
     }
 }
@@ -146,6 +149,7 @@ fn priors_of(ctx: &Context, inputs: &Inputs, map: &PlanarMap, p: &OptimizeParams
         temporal: Temporal { prior: between(&priors), hold },
         curve: between(&curve_priors),
         part: part_priors(map, &between(&segment_priors)),
+        between_keyframes: handed.len() == 2,
     })
 }
 
@@ -156,6 +160,7 @@ struct Priors {
     temporal: Temporal,
     curve: Vec<Option<f32>>,
     part: Vec<Vec<f32>>,
+    between_keyframes: bool,
 }
 
 /// `Priorities::part_prior` from the decided prior of every segment of every curve (curve by

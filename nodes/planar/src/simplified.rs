@@ -55,8 +55,9 @@ impl Stage for ThresholdStage {
     fn name(&self) -> &'static str {
         "threshold"
     }
+    // 6: in a shot, kept interior curves drawn without the run their keyframes deleted at a free end.
     fn version(&self) -> u32 {
-        5
+        6
     }
     fn doc(&self) -> &'static str {
         "Thresholds optimized priorities (SPEC 6): deletes every variable below tau, merges the regions a deleted \

@@ -16,7 +16,9 @@
 //! **Parts of deleted curves (issue 18, in a shot):** a deleted curve whose keyframes kept part
 //! of it (`Priorities::part_prior`: a junction of theirs missing at this frame joined a kept line
 //! to a deleted one) has that part drawn as a line hanging from its junction into the merged
-//! region (`kept_parts`); it ends inside the region, so it changes no region.
+//! region (`kept_parts`); it ends inside the region, so it changes no region. Likewise a kept
+//! interior curve whose keyframes deleted a run at its free end is drawn without it
+//! (`trimmed_ends`).
 //!
 //! **Invariant (checked on every run, and an error if it fails):** the rebuilt map has exactly
 //! the merged regions the union-find tracked — every original region lies in one rebuilt
@@ -35,6 +37,8 @@ use regionink_core::{
     Buffers, NO_TRIANGLE, PlanarMap, Priorities, PriorityIndex, Simplified, SimplifiedRegion, StageError,
 };
 use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use std::ops::Range;
 
 /// SPEC 6's threshold: priorities below it are deleted (the `threshold` stage's default tau, and
 /// the low mark of the optimizer's intermittent thresholding).
@@ -173,8 +177,9 @@ pub fn threshold_with(
 ) -> Result<Simplified, StageError> {
     let mut keep = kept_curves(map, p, tau)?;
     let restored = if silhouettes { keep_silhouettes(map, &mut keep) } else { Restored::default() };
-    let parts = kept_parts(map, p, &keep);
-    let mut s = rebuild_with_parts(map, &keep, &parts, tau, buffers, colour_seed)?;
+    let trimmed = trimmed_ends(map, p, &keep);
+    let parts = kept_parts(map, p, &keep, &trimmed);
+    let mut s = rebuild_with_parts(map, &keep, &Drawn { parts, trimmed }, tau, buffers, colour_seed)?;
     s.restored_outlines = restored.outlines;
     s.restored_outline_curves = restored.curves;
     Ok(s)
@@ -191,14 +196,23 @@ pub fn unsimplified(map: &PlanarMap, buffers: &Buffers, colour_seed: u64) -> Res
 /// drawing the kept one, as a line hanging into the region its deletion merges. A run of kept
 /// segments is drawn when it starts at an end of its curve shared with a kept curve (so it never
 /// floats), is at least [`MIN_PART_PX`] long, and is not beside a kept line (a near-duplicate).
-fn kept_parts(map: &PlanarMap, p: &Priorities, keep: &[bool]) -> Vec<[DVec2; 2]> {
+fn kept_parts(
+    map: &PlanarMap,
+    p: &Priorities,
+    keep: &[bool],
+    trimmed: &HashMap<usize, Range<usize>>,
+) -> Vec<[DVec2; 2]> {
     let mixed_and_deleted = |(c, &kept): (usize, &bool)| !kept && !p.part_prior[c].is_empty();
     if p.part_prior.len() != map.curves.len() || !keep.iter().enumerate().any(mixed_and_deleted) {
         return Vec::new();
     }
     let mut kept_ends = std::collections::HashSet::new();
-    for (c, _) in map.curves.iter().zip(keep).filter(|(c, k)| **k && !c.closed) {
-        if let (Some(&first), Some(&last)) = (c.vertices.first(), c.vertices.last()) {
+    for (index, (c, _)) in map.curves.iter().zip(keep).enumerate().filter(|(_, (c, k))| **k && !c.closed) {
+        if let Some(range) = trimmed.get(&index) {
+            // A trimmed curve's ends are where its drawing ends.
+            let segments: Vec<[u32; 2]> = c.segments().collect();
+            kept_ends.extend([segments[range.start][0], segments[range.end - 1][1]]);
+        } else if let (Some(&first), Some(&last)) = (c.vertices.first(), c.vertices.last()) {
             kept_ends.extend([first, last]);
         }
     }
@@ -265,6 +279,74 @@ fn kept_parts(map: &PlanarMap, p: &Priorities, keep: &[bool]) -> Vec<[DVec2; 2]>
     parts
 }
 
+/// At a frame between two keyframes (`Priorities::between_keyframes`), the kept interior curves
+/// (the same region on both sides) whose keyframes deleted a
+/// run of segments at a free end (no other kept curve ends there): a junction of theirs missing at
+/// this frame joined a line they deleted onto the end of one they kept. The curve is drawn without
+/// that run, as the keyframes drew it; being interior, it changes no region. Both the run and
+/// what is left are at least [`MIN_PART_PX`] long. Per curve trimmed: the range of its segments
+/// drawn.
+fn trimmed_ends(map: &PlanarMap, p: &Priorities, keep: &[bool]) -> HashMap<usize, Range<usize>> {
+    let mut trimmed = HashMap::new();
+    let mixed_interior_kept =
+        |c: usize| keep[c] && !p.part_prior[c].is_empty() && map.curves[c].left == map.curves[c].right;
+    if !p.between_keyframes || p.part_prior.len() != map.curves.len() || !(0..map.curves.len()).any(mixed_interior_kept)
+    {
+        return trimmed;
+    }
+    // A closed curve starts and ends at its junction, if it has one (a loop hanging from it).
+    let mut kept_ends_at: HashMap<u32, u32> = HashMap::new();
+    for (c, _) in map.curves.iter().zip(keep).filter(|(_, k)| **k) {
+        for v in [c.vertices[0], c.vertices[c.vertices.len() - 1]] {
+            *kept_ends_at.entry(v).or_default() += 1;
+        }
+    }
+    for (index, c) in map.curves.iter().enumerate() {
+        if c.closed || !mixed_interior_kept(index) {
+            continue;
+        }
+        let prior = &p.part_prior[index];
+        let lengths: Vec<f64> =
+            c.segments().map(|[a, b]| map.vertices[a as usize].distance(map.vertices[b as usize])).collect();
+        if prior.len() != lengths.len() {
+            continue;
+        }
+        let deleted = |k: usize| prior[k] < 0.5;
+        let (first, last) = (c.vertices[0], c.vertices[c.vertices.len() - 1]);
+        // Ends shared only with deleted curves (this curve counts once; a curve from an end to
+        // itself twice).
+        let free = |v: u32| kept_ends_at.get(&v).copied().unwrap_or(0) <= 1 + u32::from(first == last);
+        let mut start = 0;
+        if free(first) {
+            start = (0..lengths.len()).take_while(|&k| deleted(k)).count();
+        }
+        let mut end = lengths.len();
+        if free(last) {
+            end -= (0..lengths.len()).rev().take_while(|&k| deleted(k)).count();
+        }
+        let long = |r: Range<usize>| lengths[r].iter().sum::<f64>() >= MIN_PART_PX;
+        if start > 0 && !long(0..start) {
+            start = 0;
+        }
+        if end < lengths.len() && !long(end..lengths.len()) {
+            end = lengths.len();
+        }
+        if (start > 0 || end < lengths.len()) && start < end && long(start..end) {
+            trimmed.insert(index, start..end);
+        }
+    }
+    trimmed
+}
+
+/// What a rebuild draws besides the kept curves whole.
+#[derive(Default)]
+struct Drawn {
+    /// Segments of deleted curves (`kept_parts`).
+    parts: Vec<[DVec2; 2]>,
+    /// Kept curves drawn in part: the range of their segments drawn (`trimmed_ends`).
+    trimmed: HashMap<usize, Range<usize>>,
+}
+
 /// Rebuilds `map` from the curves whose `keep` flag is set (one per curve), merging the regions
 /// the others separated; `tau` is recorded in the result as the threshold that decided `keep`.
 /// `buffers` and `colour_seed` as in [`threshold`].
@@ -275,15 +357,16 @@ pub fn rebuild(
     buffers: &Buffers,
     colour_seed: u64,
 ) -> Result<Simplified, StageError> {
-    rebuild_with_parts(map, keep, &[], tau, buffers, colour_seed)
+    rebuild_with_parts(map, keep, &Drawn::default(), tau, buffers, colour_seed)
 }
 
-/// [`rebuild`], also drawing `parts`: segments of deleted curves, each a piece of a curve short of
-/// its whole, so they end inside the merged region and never separate regions.
+/// [`rebuild`], also drawing `drawn.parts`: segments of deleted curves, each a piece of a curve
+/// short of its whole, so they end inside the merged region and never separate regions; and
+/// drawing the kept interior curves of `drawn.trimmed` in part (they separate no regions either).
 fn rebuild_with_parts(
     map: &PlanarMap,
     keep: &[bool],
-    parts: &[[DVec2; 2]],
+    drawn: &Drawn,
     tau: f32,
     buffers: &Buffers,
     colour_seed: u64,
@@ -306,9 +389,16 @@ fn rebuild_with_parts(
         .curves
         .iter()
         .zip(keep)
-        .filter(|(_, k)| **k)
-        .flat_map(|(c, _)| c.segments().map(|[a, b]| [map.vertices[a as usize], map.vertices[b as usize]]))
-        .chain(parts.iter().copied())
+        .enumerate()
+        .filter(|(_, (_, k))| **k)
+        .flat_map(|(index, (c, _))| {
+            let range = drawn.trimmed.get(&index).cloned().unwrap_or(0..usize::MAX);
+            c.segments()
+                .enumerate()
+                .filter(move |(k, _)| range.contains(k))
+                .map(|(_, [a, b])| [map.vertices[a as usize], map.vertices[b as usize]])
+        })
+        .chain(drawn.parts.iter().copied())
         .collect();
     // The kept curves are constraint chains of the original triangulation: rebuilt without
     // snapping or merging they give the same geometry, with no new crossing.

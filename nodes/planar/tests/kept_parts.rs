@@ -113,3 +113,64 @@ fn part_priors_of_another_map_are_an_error() {
     let e = threshold(&map, &p, &buffers, 0.1, 0).unwrap_err();
     assert!(e.to_string().contains("another map"), "{e}");
 }
+
+/// A square object with an interior line from its left side to x = 120 (a free end), drawn as
+/// ten 8 px pieces (one curve of ten segments, the same region on both sides).
+fn interior_line() -> (PlanarMap, Buffers, usize) {
+    let mut segs = vec![[(20.0, 20.0), (180.0, 20.0)], [(180.0, 20.0), (180.0, 100.0)]];
+    segs.extend([[(180.0, 100.0), (20.0, 100.0)], [(20.0, 100.0), (20.0, 20.0)]]);
+    for k in 0..10 {
+        let x = 40.0 + 8.0 * f64::from(k);
+        segs.push([(x, 60.0), (x + 8.0, 60.0)]);
+    }
+    segs.push([(20.0, 60.0), (40.0, 60.0)]);
+    let buffers = buffers_with(W, H, 1.0, |x, y| x > 20.0 && x < 180.0 && y > 20.0 && y < 100.0);
+    let map = planar_map(&lines_of(W, H, &segs), &buffers, &PlanarMapParams::default()).unwrap();
+    check_map(&map, 0);
+    let line = map
+        .curves
+        .iter()
+        .position(|c| {
+            c.vertices.len() > 2 && c.vertices.iter().all(|&v| (map.vertices[v as usize].y - 60.0).abs() < 1e-9)
+        })
+        .expect("the interior line is one curve");
+    assert_eq!(map.curves[line].left, map.curves[line].right, "an interior curve");
+    (map, buffers, line)
+}
+
+/// Every curve kept, the interior line's keyframes having kept the segments whose middle
+/// `kept_at` holds.
+fn keep_all(map: &PlanarMap, buffers: &Buffers, line: usize, kept_at: impl Fn(DVec2) -> bool) -> Simplified {
+    let mut part_prior = vec![Vec::new(); map.curves.len()];
+    part_prior[line] = map.curves[line]
+        .segments()
+        .map(|[a, b]| if kept_at((map.vertices[a as usize] + map.vertices[b as usize]) / 2.0) { 1.0 } else { 0.0 })
+        .collect();
+    let p = Priorities { z: vec![1.0; map.variables.len()], part_prior, between_keyframes: true, ..Default::default() };
+    let s = threshold(map, &p, buffers, 0.1, 0).unwrap();
+    assert_eq!(s.map.regions.len(), map.regions.len(), "no region changes");
+    // At a keyframe (which the frames after it read curve by curve) the line is drawn whole.
+    let at_keyframe = Priorities { between_keyframes: false, ..p };
+    let whole = threshold(map, &at_keyframe, buffers, 0.1, 0).unwrap();
+    assert!(drawn_at(&whole, 30.0, 60.0) && drawn_at(&whole, 115.0, 60.0), "drawn whole at a keyframe");
+    s
+}
+
+/// A kept interior line whose keyframes deleted its last 40 px (at its free end) is drawn without
+/// them; a run they deleted at the end where it meets the outline, or a short one, is drawn.
+#[test]
+fn a_kept_interior_line_is_drawn_without_the_run_its_keyframes_deleted_at_its_free_end() {
+    let (map, buffers, line) = interior_line();
+    let s = keep_all(&map, &buffers, line, |m| m.x < 80.0);
+    assert!(drawn_at(&s, 30.0, 60.0) && drawn_at(&s, 75.0, 60.0), "the part the keyframes kept is drawn");
+    assert!(!drawn_at(&s, 85.0, 60.0) && !drawn_at(&s, 115.0, 60.0), "the run they deleted is not");
+    // Deleted where it meets the outline: drawing it in part would leave it floating.
+    let s = keep_all(&map, &buffers, line, |m| m.x > 60.0);
+    assert!(drawn_at(&s, 30.0, 60.0) && drawn_at(&s, 115.0, 60.0), "drawn whole");
+    // A 16 px run at the free end is too short to be the keyframes' say (a grazing lookup).
+    let s = keep_all(&map, &buffers, line, |m| m.x < 104.0);
+    assert!(drawn_at(&s, 115.0, 60.0), "drawn whole");
+    // Without the keyframes' say it is drawn whole.
+    let p = Priorities { z: vec![1.0; map.variables.len()], ..Default::default() };
+    assert!(drawn_at(&threshold(&map, &p, &buffers, 0.1, 0).unwrap(), 115.0, 60.0));
+}
