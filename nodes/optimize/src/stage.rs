@@ -28,7 +28,8 @@ impl Stage for OptimizeStage {
     fn name(&self) -> &'static str {
         "optimize"
     }
-    // 9: the priorities say whether the frame lies between two keyframes.
+    // 9: the priorities say whether the frame lies between two keyframes; keyframes read
+    // segment by segment, as their threshold draws them.
     fn version(&self) -> u32 {
         9
     }
@@ -128,10 +129,10 @@ fn priors_of(ctx: &Context, inputs: &Inputs, map: &PlanarMap, p: &OptimizeParams
         else {
             return Err(need_lines());
         };
-        // What the keyframe decided, curve by curve (its own priors included), as the threshold
-        // after it keeps them.
-        let decided = temporal::kept_at_keyframe(key_map, priorities_in(&k.outputs)?, p.keyframe_tau)?;
-        let key_pieces = temporal::curve_pieces(key_map, key_lines);
+        // What the keyframe drew, segment by segment (its own priors included), as the threshold
+        // after it draws them.
+        let (key_pieces, decided) =
+            temporal::drawn_at_keyframe(key_map, key_lines, priorities_in(&k.outputs)?, p.keyframe_tau)?;
         priors.push(temporal::keyframe_prior(&pieces, &key_pieces, &decided));
         curve_priors.push(temporal::keyframe_prior(&curve_pieces, &key_pieces, &decided));
         segment_priors.push(temporal::keyframe_prior(&flat_bags, &key_pieces, &decided));

@@ -47,6 +47,24 @@ pub fn kept_at_keyframe(map: &PlanarMap, priorities: &Priorities, tau: f32) -> R
     Ok(keep.into_iter().map(|k| if k { 1.0 } else { 0.0 }).collect())
 }
 
+/// What a keyframe drew, segment by segment of its curves (in curve order, then segment order):
+/// each segment's pieces on `lines` and 1 where `threshold` at `tau` draws it, 0 where not
+/// ([`regionink_planar::threshold::drawn_segments`]: [`kept_at_keyframe`]'s curves, less the runs
+/// trimmed off kept lines, plus the kept parts of deleted ones).
+pub fn drawn_at_keyframe(
+    map: &PlanarMap,
+    lines: &Lines,
+    priorities: &Priorities,
+    tau: f32,
+) -> Result<(Vec<Vec<Piece>>, Vec<f32>), StageError> {
+    let drawn = regionink_planar::threshold::drawn_segments(map, priorities, tau)?;
+    let grid = regionink_planar::correspond::SegmentGrid::new(lines);
+    let pieces: Vec<Vec<Piece>> =
+        map.curves.iter().flat_map(|c| regionink_planar::correspond::segment_pieces(&grid, &map.vertices, c)).collect();
+    let decided: Vec<f32> = drawn.into_iter().flatten().map(|d| if d { 1.0 } else { 0.0 }).collect();
+    Ok((pieces, decided))
+}
+
 /// The temporal term: T = sum over priorities with a prior of (z_i - zhat_i)^2.
 #[derive(Clone, Debug, Default)]
 pub struct Temporal {

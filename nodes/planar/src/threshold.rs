@@ -178,11 +178,43 @@ pub fn threshold_with(
     let mut keep = kept_curves(map, p, tau)?;
     let restored = if silhouettes { keep_silhouettes(map, &mut keep) } else { Restored::default() };
     let trimmed = trimmed_ends(map, p, &keep);
-    let parts = kept_parts(map, p, &keep, &trimmed);
+    let parts = kept_parts(map, p, &keep, &trimmed)
+        .into_iter()
+        .flat_map(|(c, run)| {
+            let segments: Vec<[u32; 2]> = map.curves[c].segments().collect();
+            segments[run].iter().map(|s| s.map(|v| map.vertices[v as usize])).collect::<Vec<_>>()
+        })
+        .collect();
     let mut s = rebuild_with_parts(map, &keep, &Drawn { parts, trimmed }, tau, buffers, colour_seed)?;
     s.restored_outlines = restored.outlines;
     s.restored_outline_curves = restored.curves;
     Ok(s)
+}
+
+/// What [`threshold`] draws of each curve, segment by segment ([`regionink_core::planar::Curve::segments`]):
+/// a kept curve's segments (but a trimmed run), a deleted curve's kept parts. In a shot, the frames
+/// after a keyframe read its decisions from this, so they hold what it drew, not only which
+/// curves it kept.
+pub fn drawn_segments(map: &PlanarMap, p: &Priorities, tau: f32) -> Result<Vec<Vec<bool>>, StageError> {
+    let mut keep = kept_curves(map, p, tau)?;
+    keep_silhouettes(map, &mut keep);
+    let trimmed = trimmed_ends(map, p, &keep);
+    let mut drawn: Vec<Vec<bool>> = map
+        .curves
+        .iter()
+        .zip(&keep)
+        .enumerate()
+        .map(|(c, (curve, &kept))| {
+            let range = trimmed.get(&c).cloned().unwrap_or(0..usize::MAX);
+            (0..curve.segments().count()).map(|k| kept && range.contains(&k)).collect()
+        })
+        .collect();
+    for (c, run) in kept_parts(map, p, &keep, &trimmed) {
+        for flag in &mut drawn[c][run] {
+            *flag = true;
+        }
+    }
+    Ok(drawn)
 }
 
 /// A map taken as it is: every curve kept, every region its own (for stylizing an unsimplified
@@ -194,14 +226,15 @@ pub fn unsimplified(map: &PlanarMap, buffers: &Buffers, colour_seed: u64) -> Res
 /// In a shot, the segments of deleted curves that their keyframes kept (`Priorities::part_prior`):
 /// a curve that joins, at this frame only, a line the keyframes kept to one they deleted keeps
 /// drawing the kept one, as a line hanging into the region its deletion merges. A run of kept
-/// segments is drawn when it starts at an end of its curve shared with a kept curve (so it never
-/// floats), is at least [`MIN_PART_PX`] long, and is not beside a kept line (a near-duplicate).
+/// segments is drawn when it starts at an end of its curve shared with a kept curve, or at a free
+/// end of the map (the end of a line, where nothing else meets it), so it never floats; is at
+/// least [`MIN_PART_PX`] long; and is not beside a kept line (a near-duplicate).
 fn kept_parts(
     map: &PlanarMap,
     p: &Priorities,
     keep: &[bool],
     trimmed: &HashMap<usize, Range<usize>>,
-) -> Vec<[DVec2; 2]> {
+) -> Vec<(usize, Range<usize>)> {
     let mixed_and_deleted = |(c, &kept): (usize, &bool)| !kept && !p.part_prior[c].is_empty();
     if p.part_prior.len() != map.curves.len() || !keep.iter().enumerate().any(mixed_and_deleted) {
         return Vec::new();
@@ -216,6 +249,16 @@ fn kept_parts(
             kept_ends.extend([first, last]);
         }
     }
+    // The free ends of the map (where one curve ends and nothing else does): a kept part there
+    // is the end of a line, as the keyframes drew it.
+    let mut ends_at: HashMap<u32, u32> = HashMap::new();
+    for c in &map.curves {
+        for v in [c.vertices[0], c.vertices[c.vertices.len() - 1]] {
+            *ends_at.entry(v).or_default() += 1;
+        }
+    }
+    let free_ends: std::collections::HashSet<u32> =
+        ends_at.into_iter().filter(|&(_, n)| n == 1).map(|(v, _)| v).collect();
     // The kept curves' segments on a grid: a part beside one of them is its near-duplicate (two
     // lines on the same mesh edge, one the keyframes kept), which would draw the line twice.
     let cell = 4.0 * DUPLICATE_PX;
@@ -242,7 +285,7 @@ fn kept_parts(
         })
     };
     let mut parts = Vec::new();
-    for ((c, &kept), prior) in map.curves.iter().zip(keep).zip(&p.part_prior) {
+    for (index, ((c, &kept), prior)) in map.curves.iter().zip(keep).zip(&p.part_prior).enumerate() {
         if kept || prior.is_empty() {
             continue;
         }
@@ -266,13 +309,16 @@ fn kept_parts(
             while k < drawn.len() && drawn[k] {
                 k += 1;
             }
+            let held = |v: u32| kept_ends.contains(&v) || free_ends.contains(&v);
             let attached = !c.closed
-                && ((start == 0 && kept_ends.contains(&segments[0][0]))
-                    || (k == segments.len() && kept_ends.contains(&segments[k - 1][1])));
-            let run: Vec<[DVec2; 2]> = segments[start..k].iter().map(|s| s.map(|v| map.vertices[v as usize])).collect();
-            let long = run.iter().map(|[a, b]| a.distance(*b)).sum::<f64>() >= MIN_PART_PX;
+                && ((start == 0 && held(segments[0][0])) || (k == segments.len() && held(segments[k - 1][1])));
+            let long = segments[start..k]
+                .iter()
+                .map(|s| map.vertices[s[0] as usize].distance(map.vertices[s[1] as usize]))
+                .sum::<f64>()
+                >= MIN_PART_PX;
             if attached && long {
-                parts.extend(run);
+                parts.push((index, start..k));
             }
         }
     }

@@ -1,8 +1,10 @@
 //! Parts of deleted curves (issue 18): in a shot, a curve that joins at one frame a line its
 //! keyframes kept to one they deleted is deleted whole, and `threshold` draws the kept line as a
-//! line hanging from the junction it starts at, while the regions merge as the priorities say. A
-//! part that would float (no kept junction at either end) or a short one is not drawn, nor is a
-//! part beside a kept line.
+//! line hanging from the junction it starts at (or ending at the line's free end), while the
+//! regions merge as the priorities say. A part that would float (neither a kept junction nor a
+//! free end at either end) or a short one is not drawn, nor is a part beside a kept line. The
+//! other way round, between keyframes, a kept interior line is drawn without the run they
+//! deleted at its free end.
 
 mod common;
 
@@ -173,4 +175,32 @@ fn a_kept_interior_line_is_drawn_without_the_run_its_keyframes_deleted_at_its_fr
     // Without the keyframes' say it is drawn whole.
     let p = Priorities { z: vec![1.0; map.variables.len()], ..Default::default() };
     assert!(drawn_at(&threshold(&map, &p, &buffers, 0.1, 0).unwrap(), 115.0, 60.0));
+}
+
+/// A deleted interior line whose keyframes kept its last 40 px (at its free end: the end of a
+/// line, where nothing else meets it) has that run drawn, as they drew it; `drawn_segments`, what
+/// the frames after a keyframe read, says the same segment by segment.
+#[test]
+fn a_kept_part_at_a_free_end_is_drawn_and_read_segment_by_segment() {
+    let (map, buffers, line) = interior_line();
+    let kept_at = |m: DVec2| m.x > 80.0;
+    let mut z = vec![1.0; map.variables.len()];
+    z[map.curves[line].variable as usize] = 0.0;
+    let mut part_prior = vec![Vec::new(); map.curves.len()];
+    part_prior[line] = map.curves[line]
+        .segments()
+        .map(|[a, b]| if kept_at((map.vertices[a as usize] + map.vertices[b as usize]) / 2.0) { 1.0 } else { 0.0 })
+        .collect();
+    let p = Priorities { z, part_prior, ..Default::default() };
+    let s = threshold(&map, &p, &buffers, 0.1, 0).unwrap();
+    assert!(drawn_at(&s, 115.0, 60.0) && drawn_at(&s, 85.0, 60.0), "the run at the free end is drawn");
+    assert!(!drawn_at(&s, 30.0, 60.0) && !drawn_at(&s, 75.0, 60.0), "the rest is not");
+    let drawn = regionink_planar::threshold::drawn_segments(&map, &p, 0.1).unwrap();
+    for (c, curve) in map.curves.iter().enumerate() {
+        for ([a, b], &flag) in curve.segments().zip(&drawn[c]) {
+            let middle = (map.vertices[a as usize] + map.vertices[b as usize]) / 2.0;
+            let expected = c != line || kept_at(middle);
+            assert_eq!(flag, expected, "curve {c}, segment at {middle}");
+        }
+    }
 }
