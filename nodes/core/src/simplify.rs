@@ -60,12 +60,6 @@ pub struct Priorities {
     /// part of such a curve when it deletes the curve. Empty outside a shot.
     #[serde(default)]
     pub part_prior: Vec<Vec<f32>>,
-    /// Coherence across frames: the frame lies between two keyframes (both decided what
-    /// `part_prior` says), so `threshold` also draws a kept interior curve without the run at its
-    /// free end that they deleted. False at a keyframe, whose drawing the next frames read per
-    /// curve.
-    #[serde(default)]
-    pub between_keyframes: bool,
 }
 
 impl Priorities {

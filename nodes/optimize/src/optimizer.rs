@@ -441,7 +441,6 @@ pub fn run_with_prior(
         prior: Vec::new(),
         curve_prior: Vec::new(),
         part_prior: Vec::new(),
-        between_keyframes: false,
     })
 }
 

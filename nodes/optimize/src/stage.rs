@@ -28,8 +28,7 @@ impl Stage for OptimizeStage {
     fn name(&self) -> &'static str {
         "optimize"
     }
-    // 9: the priorities say whether the frame lies between two keyframes; keyframes read
-    // segment by segment, as their threshold draws them.
+    // 9: keyframes read segment by segment, as their threshold draws them.
     fn version(&self) -> u32 {
         9
     }
@@ -74,8 +73,7 @@ impl Stage for OptimizeStage {
             Ok(())
         };
         let objective = Objective::new(map, p.settings_for(map)?);
-        let Priors { temporal: prior, curve: curve_prior, part: part_prior, between_keyframes } =
-            priors_of(ctx, inputs, map, p)?;
+        let Priors { temporal: prior, curve: curve_prior, part: part_prior } = priors_of(ctx, inputs, map, p)?;
         if !prior.prior.is_empty() {
             ctx.progress_message(&format!("{} of {} priorities have a prior", prior.covered(), prior.prior.len()));
         }
@@ -88,7 +86,6 @@ impl Stage for OptimizeStage {
         priorities.prior = nan_for_none(&prior.prior);
         priorities.curve_prior = nan_for_none(&curve_prior);
         priorities.part_prior = part_prior;
-        priorities.between_keyframes = between_keyframes;
         Ok(outputs([("priorities", Value::Priorities(Arc::new(priorities)))]))
     }
 }
@@ -150,7 +147,6 @@ fn priors_of(ctx: &Context, inputs: &Inputs, map: &PlanarMap, p: &OptimizeParams
         temporal: Temporal { prior: between(&priors), hold },
         curve: between(&curve_priors),
         part: part_priors(map, &between(&segment_priors)),
-        between_keyframes: handed.len() == 2,
     })
 }
 
@@ -161,7 +157,6 @@ struct Priors {
     temporal: Temporal,
     curve: Vec<Option<f32>>,
     part: Vec<Vec<f32>>,
-    between_keyframes: bool,
 }
 
 /// `Priorities::part_prior` from the decided prior of every segment of every curve (curve by

@@ -180,7 +180,6 @@ mod tests {
             prior: Vec::new(),
             curve_prior: Vec::new(),
             part_prior: Vec::new(),
-            between_keyframes: false,
         };
         let drew = kept_at_keyframe(&map, &priorities, 0.1).unwrap();
         assert_eq!(drew[window], 1.0, "kept from tau up, though below 0.5");

@@ -325,8 +325,7 @@ fn kept_parts(
     parts
 }
 
-/// At a frame between two keyframes (`Priorities::between_keyframes`), the kept interior curves
-/// (the same region on both sides) whose keyframes deleted a
+/// In a shot, the kept interior curves (the same region on both sides) whose keyframes deleted a
 /// run of segments at a free end (no other kept curve ends there): a junction of theirs missing at
 /// this frame joined a line they deleted onto the end of one they kept. The curve is drawn without
 /// that run, as the keyframes drew it; being interior, it changes no region. Both the run and
@@ -336,8 +335,7 @@ fn trimmed_ends(map: &PlanarMap, p: &Priorities, keep: &[bool]) -> HashMap<usize
     let mut trimmed = HashMap::new();
     let mixed_interior_kept =
         |c: usize| keep[c] && !p.part_prior[c].is_empty() && map.curves[c].left == map.curves[c].right;
-    if !p.between_keyframes || p.part_prior.len() != map.curves.len() || !(0..map.curves.len()).any(mixed_interior_kept)
-    {
+    if p.part_prior.len() != map.curves.len() || !(0..map.curves.len()).any(mixed_interior_kept) {
         return trimmed;
     }
     // A closed curve starts and ends at its junction, if it has one (a loop hanging from it).

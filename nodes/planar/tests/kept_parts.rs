@@ -3,7 +3,7 @@
 //! line hanging from the junction it starts at (or ending at the line's free end), while the
 //! regions merge as the priorities say. A part that would float (neither a kept junction nor a
 //! free end at either end) or a short one is not drawn, nor is a part beside a kept line. The
-//! other way round, between keyframes, a kept interior line is drawn without the run they
+//! other way round, a kept interior line is drawn without the run they
 //! deleted at its free end.
 
 mod common;
@@ -148,13 +148,17 @@ fn keep_all(map: &PlanarMap, buffers: &Buffers, line: usize, kept_at: impl Fn(DV
         .segments()
         .map(|[a, b]| if kept_at((map.vertices[a as usize] + map.vertices[b as usize]) / 2.0) { 1.0 } else { 0.0 })
         .collect();
-    let p = Priorities { z: vec![1.0; map.variables.len()], part_prior, between_keyframes: true, ..Default::default() };
+    let p = Priorities { z: vec![1.0; map.variables.len()], part_prior, ..Default::default() };
     let s = threshold(map, &p, buffers, 0.1, 0).unwrap();
     assert_eq!(s.map.regions.len(), map.regions.len(), "no region changes");
-    // At a keyframe (which the frames after it read curve by curve) the line is drawn whole.
-    let at_keyframe = Priorities { between_keyframes: false, ..p };
-    let whole = threshold(map, &at_keyframe, buffers, 0.1, 0).unwrap();
-    assert!(drawn_at(&whole, 30.0, 60.0) && drawn_at(&whole, 115.0, 60.0), "drawn whole at a keyframe");
+    // What the frames after a keyframe read of it: the same, segment by segment.
+    let drawn = regionink_planar::threshold::drawn_segments(map, &p, 0.1).unwrap();
+    for (c, curve) in map.curves.iter().enumerate() {
+        for ([a, b], &flag) in curve.segments().zip(&drawn[c]) {
+            let middle = (map.vertices[a as usize] + map.vertices[b as usize]) / 2.0;
+            assert_eq!(flag, drawn_at(&s, middle.x, middle.y), "curve {c}, segment at {middle}");
+        }
+    }
     s
 }
 
