@@ -489,8 +489,7 @@ fn snap_dangling(
     longer: &LongerReach,
     stats: &mut BuildStats,
 ) -> Vec<[u32; 2]> {
-    let farthest = if longer.is_empty() { reach.extend } else { longer.farthest(reach.extend) };
-    let grid_tol = reach.snap.max(farthest);
+    let grid_tol = reach.snap.max(longer.farthest(reach.extend));
     // The frame sides are candidates too: segments 0..4 of `all`.
     let mut all: Vec<[u32; 2]> = vec![[0, 1], [1, 2], [2, 3], [3, 0]];
     all.extend_from_slice(&segments);
@@ -736,7 +735,7 @@ impl LongerReach {
 
     /// The farthest any end reaches, given everyone else's `extend`.
     fn farthest(&self, extend: f64) -> f64 {
-        if extend > 0.0 && self.extend.is_finite() { extend.max(self.extend) } else { extend }
+        if extend > 0.0 && !self.ends.is_empty() && self.extend.is_finite() { extend.max(self.extend) } else { extend }
     }
 
     /// Whether no end reaches farther than the rest.

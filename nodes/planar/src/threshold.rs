@@ -175,10 +175,8 @@ pub fn threshold_with(
     colour_seed: u64,
     silhouettes: bool,
 ) -> Result<Simplified, StageError> {
-    let mut keep = kept_curves(map, p, tau)?;
-    let restored = if silhouettes { keep_silhouettes(map, &mut keep) } else { Restored::default() };
-    let trimmed = trimmed_ends(map, p, &keep);
-    let parts = kept_parts(map, p, &keep, &trimmed)
+    let Decided { keep, restored, trimmed, parts } = decide(map, p, tau, silhouettes)?;
+    let parts = parts
         .into_iter()
         .flat_map(|(c, run)| {
             let segments: Vec<[u32; 2]> = map.curves[c].segments().collect();
@@ -196,9 +194,7 @@ pub fn threshold_with(
 /// after a keyframe read its decisions from this, so they hold what it drew, not only which
 /// curves it kept.
 pub fn drawn_segments(map: &PlanarMap, p: &Priorities, tau: f32) -> Result<Vec<Vec<bool>>, StageError> {
-    let mut keep = kept_curves(map, p, tau)?;
-    keep_silhouettes(map, &mut keep);
-    let trimmed = trimmed_ends(map, p, &keep);
+    let Decided { keep, trimmed, parts, .. } = decide(map, p, tau, true)?;
     let mut drawn: Vec<Vec<bool>> = map
         .curves
         .iter()
@@ -209,12 +205,43 @@ pub fn drawn_segments(map: &PlanarMap, p: &Priorities, tau: f32) -> Result<Vec<V
             (0..curve.segments().count()).map(|k| kept && range.contains(&k)).collect()
         })
         .collect();
-    for (c, run) in kept_parts(map, p, &keep, &trimmed) {
+    for (c, run) in parts {
         for flag in &mut drawn[c][run] {
             *flag = true;
         }
     }
     Ok(drawn)
+}
+
+/// What `threshold` decides of every curve: kept or not, the outlines silhouettes-before-details
+/// restored, the trimmed runs of kept curves and the kept parts (curve, segments) of deleted ones.
+/// The one place both the drawing ([`threshold_with`]) and its reading by later frames
+/// ([`drawn_segments`]) take it from.
+struct Decided {
+    keep: Vec<bool>,
+    restored: Restored,
+    trimmed: HashMap<usize, Range<usize>>,
+    parts: Vec<(usize, Range<usize>)>,
+}
+
+fn decide(map: &PlanarMap, p: &Priorities, tau: f32, silhouettes: bool) -> Result<Decided, StageError> {
+    let mut keep = kept_curves(map, p, tau)?;
+    let restored = if silhouettes { keep_silhouettes(map, &mut keep) } else { Restored::default() };
+    let trimmed = trimmed_ends(map, p, &keep);
+    let parts = kept_parts(map, p, &keep, &trimmed);
+    Ok(Decided { keep, restored, trimmed, parts })
+}
+
+/// How many ends of the curves `counted` picks lie at each vertex (a closed curve's two at its
+/// first vertex: its junction, when it hangs from one).
+fn ends_at(map: &PlanarMap, counted: impl Fn(usize) -> bool) -> HashMap<u32, u32> {
+    let mut ends: HashMap<u32, u32> = HashMap::new();
+    for (_, c) in map.curves.iter().enumerate().filter(|(i, _)| counted(*i)) {
+        for v in [c.vertices[0], c.vertices[c.vertices.len() - 1]] {
+            *ends.entry(v).or_default() += 1;
+        }
+    }
+    ends
 }
 
 /// A map taken as it is: every curve kept, every region its own (for stylizing an unsimplified
@@ -251,14 +278,8 @@ fn kept_parts(
     }
     // The free ends of the map (where one curve ends and nothing else does): a kept part there
     // is the end of a line, as the keyframes drew it.
-    let mut ends_at: HashMap<u32, u32> = HashMap::new();
-    for c in &map.curves {
-        for v in [c.vertices[0], c.vertices[c.vertices.len() - 1]] {
-            *ends_at.entry(v).or_default() += 1;
-        }
-    }
     let free_ends: std::collections::HashSet<u32> =
-        ends_at.into_iter().filter(|&(_, n)| n == 1).map(|(v, _)| v).collect();
+        ends_at(map, |_| true).into_iter().filter(|&(_, n)| n == 1).map(|(v, _)| v).collect();
     // The kept curves' segments on a grid: a part beside one of them is its near-duplicate (two
     // lines on the same mesh edge, one the keyframes kept), which would draw the line twice.
     let cell = 4.0 * DUPLICATE_PX;
@@ -338,13 +359,7 @@ fn trimmed_ends(map: &PlanarMap, p: &Priorities, keep: &[bool]) -> HashMap<usize
     if p.part_prior.len() != map.curves.len() || !(0..map.curves.len()).any(mixed_interior_kept) {
         return trimmed;
     }
-    // A closed curve starts and ends at its junction, if it has one (a loop hanging from it).
-    let mut kept_ends_at: HashMap<u32, u32> = HashMap::new();
-    for (c, _) in map.curves.iter().zip(keep).filter(|(_, k)| **k) {
-        for v in [c.vertices[0], c.vertices[c.vertices.len() - 1]] {
-            *kept_ends_at.entry(v).or_default() += 1;
-        }
-    }
+    let kept_ends_at = ends_at(map, |c| keep[c]);
     for (index, c) in map.curves.iter().enumerate() {
         if c.closed || !mixed_interior_kept(index) {
             continue;
